@@ -283,12 +283,13 @@ def observer_step(p_a, p_l, v_a, v, p_v, a_u, injection, dt, P, V):
     return p_a + dt * d0, p_l + dt * d1
 
 
-def filter_step(y, ybar, factor, tau, first):
-    """DSC filter: ``(output, derivative, new state)``, both before the update."""
+def filter_step(y, ybar, factor, rate, first):
+    """DSC filter: ``(output, derivative, new state)``, both before the update;
+    ``rate = 1/tau``."""
     if first:
         y = ybar
     out = y
-    slope = (ybar - out) / tau
+    slope = (ybar - out) * rate
     return out, slope, y + factor * (ybar - out)
 
 
@@ -342,22 +343,23 @@ def controller_step(cs, x_meas, p_meas, x_d, dx_d, ddx_d, P, V, G):
     # Step 1 (Eq. 12-13).
     e1 = x - x_d
     x2bar = dx_d - k1 * e1
-    x2d, dx2d, x2d_s = filter_step(x2d_s, x2bar, f1, tau1, first)
+    x2d, dx2d, x2d_s = filter_step(x2d_s, x2bar, f1, 1.0 / tau1, first)
     # Step 2 (Eq. 15-20), friction regressor with the friction_ref/friction_lead extension.
     s1 = v - x2d
     s_f = coulomb_shape((1.0 - fric_ref) * v + fric_ref * (x2d + fric_lead * ddx_d))
-    sbar = ((load + b_h * v + F_h * s_f + d_h) / m + dx2d - (k2 + robust) * s1) / a_bar
-    rate = -s1 / m
+    inv_m = 1.0 / m
+    sbar = ((load + b_h * v + F_h * s_f + d_h) * inv_m + dx2d - (k2 + robust) * s1) * (m / A_a)
+    rate = -s1 * inv_m
     b_h = clamp(b_h + dt * gamma1 * v * rate, b_min, b_max)
     F_h = clamp(F_h + dt * gamma2 * coulomb_shape(v) * rate, F_min, F_max)
     d_h = clamp(d_h + dt * gamma3 * rate, d_min, d_max)
-    sd, dsd, sd_s = filter_step(sd_s, sbar, f2, tau2, first)
+    sd, dsd, sd_s = filter_step(sd_s, sbar, f2, 1.0 / tau2, first)
     # Step 3 (Eq. 21-23, E4).
     v_a = V_a0 + A_a * (0.5 * L_c + x)
     rta = rt * k_a * p_meas
     s2 = pa_h - sd
-    zbar = v_a / rta * ((rta / v_a + A_a * v / v_a) * pa_h + dsd - k3 * s2)
-    zd, dzd, zd_s = filter_step(zd_s, zbar, f3, tau3, first)
+    zbar = ((rta + A_a * v) * pa_h + v_a * (dsd - k3 * s2)) / rta
+    zd, dzd, zd_s = filter_step(zd_s, zbar, f3, 1.0 / tau3, first)
     # Step 4 (Eq. 24-25, E5).
     s3 = pl_h - zd
     a = k_a * p_meas

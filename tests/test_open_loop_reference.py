@@ -287,3 +287,31 @@ def test_open_loop_upper_end_stop_choked_exhaust(pneumri, upper_stop_case):
     assert np.max(np.abs(arrays["x"][held] - HALF)) <= 1e-9, "x not clamped at +L_c/2"
     assert np.max(np.abs(arrays["v"][held])) <= 1e-9, "v not zero at +L_c/2"
     assert arrays["x"][-1] < HALF - 10e-3, "piston not released from +L_c/2"
+
+
+@pytest.mark.parametrize(
+    "kind, coarse, fine",
+    [
+        ("etd4-adaptive", ("etd4-adaptive", 2.0, 2, 200), ("etd4-adaptive", 2.0, 16, 200)),
+        ("ros2", ("ros2", 2), ("ros2", 16)),
+    ],
+)
+def test_alternative_schemes_converge_to_the_reference(pneumri, main_case, kind, coarse, fine):
+    """The non-default schemes of the integrator comparison (benches/integrators.py) solve
+    the same equations: refining them 8x shrinks the pressure error at least 8x (ETDRK4 is
+    fourth order, with order reduction at stiff rates; ROS2 is second order) and the fine
+    run meets the loose tolerances."""
+    u, expected = main_case
+    err = []
+    for integrator in (coarse, fine):
+        res = pneumri.open_loop(u, dt=DT, integrator=integrator)
+        err.append(float(np.max(np.abs(np.asarray(res.p_a) - expected.p_a))))
+    assert err[1] * 8.0 <= err[0], f"{kind}: p_a error {err[0]:.3g} -> {err[1]:.3g} Pa"
+    _compare(f"{kind} fine", res, expected, u.size)
+
+
+def test_unknown_integrator_names_the_choices(pneumri):
+    with pytest.raises(pneumri.ParameterError) as info:
+        pneumri.open_loop(np.full(3, 5.0), integrator=("euler", 1))
+    assert info.value.field == "integrator"
+    assert "etd4-adaptive" in str(info.value)

@@ -221,8 +221,9 @@ def _faults(faults, reference: Reference) -> dict[str, tuple | None]:
 
 
 def _integrator(integrator):
-    """``None`` (default: RK4 with the stiffness substep rule), ``("rk4-fixed", n)`` or
-    ``("rk4-adaptive", h_lambda, n_min, n_max)``."""
+    """``None`` (default: exponential RK4 with the substep rule, as
+    ``("etd4-adaptive", 2.0, 1, 200)``), ``("rk4-fixed", n)``, ``("ros2", n)`` or
+    ``("rk4-adaptive" | "etd4-adaptive", h_lambda, n_min, n_max)``."""
     if integrator is None:
         return None
     if isinstance(integrator, str):
@@ -233,10 +234,14 @@ def _integrator(integrator):
     if kind == "rk4-adaptive" and len(rest) <= 3:
         h, n_min, n_max = (list(rest) + [1.0, 2, 200][len(rest) :])[:3]
         return ("rk4-adaptive", float(h), int(n_min), int(n_max))
+    if kind == "etd4-adaptive" and len(rest) <= 3:
+        h, n_min, n_max = (list(rest) + [2.0, 1, 200][len(rest) :])[:3]
+        return ("etd4-adaptive", float(h), int(n_min), int(n_max))
     raise _error(
         "integrator",
         integrator,
-        "None, ('rk4-fixed', n), ('ros2', n) or ('rk4-adaptive', h_lambda, n_min, n_max)",
+        "None, ('rk4-fixed', n), ('ros2', n), ('rk4-adaptive', h_lambda, n_min, n_max) or "
+        "('etd4-adaptive', h_lambda, n_min, n_max)",
     )
 
 

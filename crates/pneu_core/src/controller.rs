@@ -157,15 +157,23 @@ pub struct Controller {
     f1: f64,
     f2: f64,
     f3: f64,
-    /// Velocity estimator gains (alpha-beta filter).
+    /// Filter rates `1/tau_i`.
+    r1: f64,
+    r2: f64,
+    r3: f64,
+    /// Velocity estimator gains (alpha-beta filter); `beta_dt = beta/T`.
     alpha: f64,
-    beta: f64,
+    beta_dt: f64,
     /// Constant load `p_b A_b + p_0 A_r`, N.
     load: f64,
     /// Samples of an unchanged reading that make it stale (0: detection off).
     stale_limit: u64,
-    /// `A_a / m` (Eq. 14).
-    a_bar: f64,
+    /// `1/m`.
+    inv_m: f64,
+    /// `1/a_bar = m / A_a` (Eq. 14: `a_bar = A_a/m`).
+    inv_a_bar: f64,
+    /// `V_l / (R T_s)`.
+    vl_rt: f64,
     /// Robust gain `h_1^2 / (4 eta_1)` (Eq. 15).
     robust: f64,
 }
@@ -197,11 +205,16 @@ impl Controller {
             f1: -(-dt / gains.tau1).exp_m1(),
             f2: -(-dt / gains.tau2).exp_m1(),
             f3: -(-dt / gains.tau3).exp_m1(),
+            r1: 1.0 / gains.tau1,
+            r2: 1.0 / gains.tau2,
+            r3: 1.0 / gains.tau3,
             alpha: 1.0 - rho * rho,
-            beta: (1.0 - rho) * (1.0 - rho),
+            beta_dt: (1.0 - rho) * (1.0 - rho) / dt,
             load: params.p_b * params.A_b + params.p_0 * params.A_r,
             stale_limit: (gains.stale_time / dt).round() as u64,
-            a_bar: params.A_a / params.m,
+            inv_m: 1.0 / params.m,
+            inv_a_bar: params.m / params.A_a,
+            vl_rt: params.V_l / (params.R * params.T_s),
             robust: gains.h1 * gains.h1 / (4.0 * gains.eta1),
             params,
             gains,
@@ -369,7 +382,7 @@ impl Controller {
             let x_pred = st.x_hat + dt * st.v_hat;
             let r = x - x_pred;
             st.x_hat = x_pred + self.alpha * r;
-            st.v_hat += self.beta / dt * r;
+            st.v_hat += self.beta_dt * r;
         }
         if st.started {
             if self.kind == ControllerKind::Dsc {
@@ -410,7 +423,7 @@ impl Controller {
         // Step 1 (Eq. 12-13): virtual velocity through its filter.
         st.e1 = x - inp.x_d;
         let x2bar = inp.dx_d - g.k1 * st.e1;
-        let (x2d, dx2d) = filter_step(&mut st.x2d, x2bar, self.f1, g.tau1, first);
+        let (x2d, dx2d) = filter_step(&mut st.x2d, x2bar, self.f1, self.r1, first);
 
         // Step 2 (Eq. 15-20): virtual chamber pressure, adaptation with projection, filter.
         st.s1 = v - x2d;
@@ -427,15 +440,15 @@ impl Controller {
                 (1.0 - g.friction_ref) * v + g.friction_ref * (x2d + g.friction_lead * inp.ddx_d),
             )
         };
-        let (a_bar, robust) = (self.a_bar, self.robust);
-        let sbar = ((self.load + st.b_hat * v + st.F_f_hat * s_f + st.d_f_hat) / p.m + dx2d
-            - (g.k2 + robust) * st.s1)
-            / a_bar;
-        let rate = -st.s1 / p.m;
+        let sbar = ((self.load + st.b_hat * v + st.F_f_hat * s_f + st.d_f_hat) * self.inv_m
+            + dx2d
+            - (g.k2 + self.robust) * st.s1)
+            * self.inv_a_bar;
+        let rate = -st.s1 * self.inv_m;
         st.b_hat = (st.b_hat + dt * g.gamma1 * v * rate).clamp(g.b_min, g.b_max);
         st.F_f_hat = (st.F_f_hat + dt * g.gamma2 * s_f_v * rate).clamp(g.F_f_min, g.F_f_max);
         st.d_f_hat = (st.d_f_hat + dt * g.gamma3 * rate).clamp(g.d_f_min, g.d_f_max);
-        let (sd, dsd) = filter_step(&mut st.sd, sbar, self.f2, g.tau2, first);
+        let (sd, dsd) = filter_step(&mut st.sd, sbar, self.f2, self.r2, first);
 
         let v_a = p.chamber_volume(x);
         // Steps 3-4: the wanted valve flow, and the pressure the valve works against.
@@ -445,12 +458,13 @@ impl Controller {
                 let rta = self.rt * self.k_a * inp.p;
                 // Step 3 (Eq. 21-23, E4): virtual line pressure, filter.
                 st.s2 = p_a - sd;
-                let zbar = v_a / rta * ((rta / v_a + p.A_a * v / v_a) * p_a + dsd - g.k3 * st.s2);
-                let (zd, dzd) = filter_step(&mut st.zd, zbar, self.f3, g.tau3, first);
+                // z_bar = (V_a/rta) ((rta/V_a + A_a v/V_a) p_a + ds_d - k3 s2), one division.
+                let zbar = ((rta + p.A_a * v) * p_a + v_a * (dsd - g.k3 * st.s2)) / rta;
+                let (zd, dzd) = filter_step(&mut st.zd, zbar, self.f3, self.r3, first);
                 // Step 4 (Eq. 24-25, E5): wanted valve mass flow.
                 st.s3 = p_l - zd;
                 let a = self.k_a * inp.p;
-                let q = a * (p_l - p_a) + p.V_l / self.rt * (dzd - g.k4 * st.s3);
+                let q = a * (p_l - p_a) + self.vl_rt * (dzd - g.k4 * st.s3);
                 (q, p_l)
             }
             ControllerKind::NoLineCompensation => {
@@ -490,14 +504,14 @@ impl Controller {
 
 /// One step of the first-order filter `tau y' + y = ybar` discretised exactly for a held
 /// input (MODEL.md section 6): returns the output at this sample and its derivative
-/// `(ybar - y)/tau`, both before the update; `first` sets `y(0) = ybar(0)`.
+/// `(ybar - y)/tau` (`rate = 1/tau`), both before the update; `first` sets `y(0) = ybar(0)`.
 #[inline]
-fn filter_step(y: &mut f64, ybar: f64, factor: f64, tau: f64, first: bool) -> (f64, f64) {
+fn filter_step(y: &mut f64, ybar: f64, factor: f64, rate: f64, first: bool) -> (f64, f64) {
     if first {
         *y = ybar;
     }
     let out = *y;
-    let slope = (ybar - out) / tau;
+    let slope = (ybar - out) * rate;
     *y += factor * (ybar - out);
     (out, slope)
 }
@@ -512,15 +526,15 @@ mod tests {
         let factor = -(-1e-3f64 / tau).exp_m1();
         // Starts on its input and stays there with zero slope.
         let mut y = 0.0;
-        let (out, slope) = filter_step(&mut y, 3.5, factor, tau, true);
+        let (out, slope) = filter_step(&mut y, 3.5, factor, 1.0 / tau, true);
         assert_eq!((out, slope, y), (3.5, 0.0, 3.5));
         for _ in 0..100 {
-            let (out, slope) = filter_step(&mut y, 3.5, factor, tau, false);
+            let (out, slope) = filter_step(&mut y, 3.5, factor, 1.0 / tau, false);
             assert_eq!((out, slope), (3.5, 0.0));
         }
         // A step of the input: the samples follow 1 - exp(-t/tau) exactly.
         for k in 1..=20 {
-            filter_step(&mut y, 4.5, factor, tau, false);
+            filter_step(&mut y, 4.5, factor, 1.0 / tau, false);
             let exact = 4.5 - (-(k as f64) * 1e-3 / tau).exp();
             assert!((y - exact).abs() < 1e-14, "k {k}: {y} vs {exact}");
         }

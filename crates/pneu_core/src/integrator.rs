@@ -24,6 +24,19 @@ pub enum Integrator {
         /// Most substeps per period.
         n_max: u32,
     },
+    /// Exponential RK4 (Cox and Matthews 2002, ETDRK4) with the chamber's stiff
+    /// relaxation `-R T_s a(p_l) p_a / V_a` as its linear part (frozen per substep, solved
+    /// exactly) and the rest explicit; `n = clamp(ceil(T lambda / h_lambda), n_min, n_max)`
+    /// with `lambda` the largest NON-chamber rate (friction near a reversal, valve slope
+    /// near equal pressures). With the linear part zero it is classical RK4.
+    Etd4Adaptive {
+        /// Largest `h lambda` allowed in a substep for the explicit rates.
+        h_lambda: f64,
+        /// Fewest substeps per period.
+        n_min: u32,
+        /// Most substeps per period.
+        n_max: u32,
+    },
     /// Classical RK4 with a fixed number of equal substeps per period.
     Rk4Fixed {
         /// Substeps per period.
@@ -53,6 +66,11 @@ impl Integrator {
     pub fn validate(&self) -> Result<(), ParameterError> {
         match *self {
             Integrator::Rk4Adaptive {
+                h_lambda,
+                n_min,
+                n_max,
+            }
+            | Integrator::Etd4Adaptive {
                 h_lambda,
                 n_min,
                 n_max,
@@ -93,6 +111,11 @@ impl Integrator {
                 h_lambda,
                 n_min,
                 n_max,
+            }
+            | Integrator::Etd4Adaptive {
+                h_lambda,
+                n_min,
+                n_max,
             } => {
                 let want = (dt * lambda / h_lambda).ceil();
                 // NaN compares false and falls to n_max: the caller reports the NaN state.
@@ -122,6 +145,122 @@ pub fn rk4_step<const N: usize>(
     let k3 = f(&(*y + k2 * (0.5 * h)));
     let k4 = f(&(*y + k3 * h));
     *y += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+    project(y);
+}
+
+/// Coefficients of one ETDRK4 substep of size `h` for a scalar linear part `-lambda`: `(e^{z/2}, e^z, h phi_1(z/2)/2, h f1, 2 h f2, h f3)` with `z = -lambda h`
+/// and Cox-Matthews' `f1 = phi1 - 3 phi2 + 4 phi3`, `f2 = phi2 - 2 phi3`,
+/// `f3 = 4 phi3 - phi2`. For `lambda = 0` they are RK4's `(1, 1, h/2, h/6, h/3, h/6)`.
+/// The `phi_k` come from the closed forms with `expm1` (their Taylor series for tiny `|z|`).
+#[inline]
+pub fn etd4_coefficients(lambda: f64, h: f64) -> [f64; 6] {
+    let z = -lambda * h;
+    let em_half = (0.5 * z).exp_m1();
+    let e_half = 1.0 + em_half;
+    // e^z - 1 = (e^{z/2} - 1)(e^{z/2} + 1), without cancellation.
+    let em = em_half * (e_half + 1.0);
+    let (phi1_half, phi1, phi2, phi3) = if z.abs() < 0.02 {
+        // Tiny z (a very weak linear part): the Taylor series, 7 terms (error < 1e-16).
+        (
+            phi_series(0.5 * z, 1),
+            phi_series(z, 1),
+            phi_series(z, 2),
+            phi_series(z, 3),
+        )
+    } else {
+        // Closed forms; phi_k divides by z^k, so the relative error of phi_3 is about
+        // eps/|z|^3 < 3e-11 here, which scales an update of h |f| (negligible).
+        let inv_z = 1.0 / z;
+        let phi1 = em * inv_z;
+        let phi2 = (phi1 - 1.0) * inv_z;
+        let phi3 = (phi2 - 0.5) * inv_z;
+        (em_half * 2.0 * inv_z, phi1, phi2, phi3)
+    };
+    [
+        e_half,
+        1.0 + em,
+        0.5 * h * phi1_half,
+        h * (phi1 - 3.0 * phi2 + 4.0 * phi3),
+        2.0 * h * (phi2 - 2.0 * phi3),
+        h * (4.0 * phi3 - phi2),
+    ]
+}
+
+/// `phi_k(z) = sum_j z^j/(j + k)!` by Horner's rule on 7 terms, `k` in 1..=3.
+#[inline]
+fn phi_series(z: f64, k: usize) -> f64 {
+    const INV: [f64; 11] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 3.0,
+        1.0 / 4.0,
+        1.0 / 5.0,
+        1.0 / 6.0,
+        1.0 / 7.0,
+        1.0 / 8.0,
+        1.0 / 9.0,
+        1.0 / 10.0,
+    ];
+    let inv = |i: usize| INV.get(i).copied().unwrap_or(0.0);
+    let mut t = 1.0;
+    for i in (1..=7).rev() {
+        t = 1.0 + z * t * inv(k + i);
+    }
+    // 1/k! for k = 1, 2, 3.
+    let inv_fact = match k {
+        1 => 1.0,
+        2 => 0.5,
+        _ => 1.0 / 6.0,
+    };
+    t * inv_fact
+}
+
+/// One ETDRK4 substep (Cox and Matthews 2002, their Eq. 26-29) of size `h` for
+/// `y' = f(y)` whose component `stiff` has the linear part `-lambda y[stiff]` (taken out
+/// of `f` for the exponential, kept in `f` for the others), then `project`.
+#[inline]
+pub fn etd4_step<const N: usize>(
+    y: &mut SVector<f64, N>,
+    h: f64,
+    stiff: usize,
+    lambda: f64,
+    f: &impl Fn(&SVector<f64, N>) -> SVector<f64, N>,
+    project: &impl Fn(&mut SVector<f64, N>),
+) {
+    let [e_half, e, q, w1, w2, w3] = etd4_coefficients(lambda, h);
+    let rk = etd4_coefficients(0.0, h);
+    let mut ev_half = SVector::<f64, N>::repeat(rk[0]);
+    let mut ev = SVector::<f64, N>::repeat(rk[1]);
+    let mut qv = SVector::<f64, N>::repeat(rk[2]);
+    let mut w1v = SVector::<f64, N>::repeat(rk[3]);
+    let mut w2v = SVector::<f64, N>::repeat(rk[4]);
+    let mut w3v = SVector::<f64, N>::repeat(rk[5]);
+    let mut lin = SVector::<f64, N>::zeros();
+    if let (Some(a), Some(b), Some(c), Some(d), Some(g), Some(k), Some(l)) = (
+        ev_half.get_mut(stiff),
+        ev.get_mut(stiff),
+        qv.get_mut(stiff),
+        w1v.get_mut(stiff),
+        w2v.get_mut(stiff),
+        w3v.get_mut(stiff),
+        lin.get_mut(stiff),
+    ) {
+        (*a, *b, *c, *d, *g, *k, *l) = (e_half, e, q, w1, w2, w3, lambda);
+    }
+    // Nonlinear remainder N(y) = f(y) + lambda y on the stiff component.
+    let n = |y: &SVector<f64, N>| f(y) + lin.component_mul(y);
+    let nu = n(y);
+    let a = ev_half.component_mul(y) + qv.component_mul(&nu);
+    let na = n(&a);
+    let b = ev_half.component_mul(y) + qv.component_mul(&na);
+    let nb = n(&b);
+    let c = ev_half.component_mul(&a) + qv.component_mul(&(nb * 2.0 - nu));
+    let nc = n(&c);
+    *y = ev.component_mul(y)
+        + w1v.component_mul(&nu)
+        + w2v.component_mul(&(na + nb))
+        + w3v.component_mul(&nc);
     project(y);
 }
 
@@ -188,5 +327,55 @@ mod tests {
         }
         .validate()
         .is_err());
+    }
+}
+
+#[cfg(test)]
+mod etd_tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    /// `y0' = -lambda y0 + cos(50 t)`, `t' = 1`: ETDRK4 is exact for the linear part, of
+    /// fourth order in the forcing (the error ratio for h -> h/2 is about 16) and stable
+    /// where explicit RK4 (h lambda = 20) is not.
+    #[test]
+    fn etd4_is_fourth_order_at_any_stiffness() {
+        for lam in [0.0, 10.0, 3000.0, 20000.0] {
+            let f = |y: &Vector2<f64>| Vector2::new(-lam * y[0] + (50.0 * y[1]).cos(), 1.0);
+            let run = |n: u32| {
+                let mut y = Vector2::new(1.0, 0.0);
+                let h = 1e-3 / n as f64;
+                for _ in 0..(10 * n) {
+                    etd4_step(&mut y, h, 0, lam, &f, &|_| {});
+                }
+                y[0]
+            };
+            // Exact solution of the linear ODE at t = 10 ms.
+            let t: f64 = 0.01;
+            let w: f64 = 50.0;
+            let exact = (-lam * t).exp() * (1.0 - lam / (lam * lam + w * w))
+                + (lam * (w * t).cos() + w * (w * t).sin()) / (lam * lam + w * w);
+            let (e1, e2) = ((run(1) - exact).abs(), (run(2) - exact).abs());
+            assert!(e1 < 1e-9, "lambda {lam}: error {e1:e}");
+            // Fourth order while h lambda is moderate; at h lambda = 20 the known order
+            // reduction of ETDRK4 shows (ratio about 5.5), the error stays small.
+            let want = if lam * 1e-3 <= 3.0 { 12.0 } else { 4.0 };
+            assert!(e1 / e2 > want && e1 / e2 < 20.0, "lambda {lam}: ratio {}", e1 / e2);
+        }
+    }
+
+    #[test]
+    fn etd4_without_linear_part_has_rk4_weights() {
+        let h = 1e-4;
+        let c = etd4_coefficients(0.0, h);
+        let want = [1.0, 1.0, h / 2.0, h / 6.0, h / 3.0, h / 6.0];
+        for (a, b) in c.iter().zip(want) {
+            assert!((a - b).abs() <= 1e-15 * b.abs(), "{a} vs {b}");
+        }
+        // Both branches of the phi functions meet at |z| = 0.02.
+        let (lo, hi) = (etd4_coefficients(199.999_999, h), etd4_coefficients(200.000_001, h));
+        for (a, b) in lo.iter().zip(hi) {
+            assert!((a - b).abs() <= 1e-9 * b.abs(), "{a} vs {b}");
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! The lumped plant of MODEL.md section 2 (Eq. 1-6 with errata), with end stops.
 
 use crate::error::{ParameterError, SimulationError};
-use crate::integrator::{rk4_step, ros2_step, Integrator};
+use crate::integrator::{etd4_step, rk4_step, ros2_step, Integrator};
 use crate::params::{coulomb_shape, coulomb_shape_slope, PlantParams};
 use crate::valve::Valve;
 use nalgebra::{Matrix4, Vector4};
@@ -88,7 +88,7 @@ pub struct LumpedPlant {
     /// `V_a0 + A_a L_c / 2`, so that `V_a(x) = v_a_mid + A_a x`.
     v_a_mid: f64,
     /// Friction rate at zero velocity, `(b + F_f (2/pi) 900)/m`, 1/s.
-    friction_rate: f64,
+    friction_rate_zero: f64,
 }
 
 impl LumpedPlant {
@@ -104,7 +104,7 @@ impl LumpedPlant {
             inv_m: 1.0 / params.m,
             rt_vl: params.R * params.T_s / params.V_l,
             v_a_mid: params.V_a0 + 0.5 * params.A_a * params.L_c,
-            friction_rate: (params.b + params.F_f * coulomb_shape_slope(0.0)) / params.m,
+            friction_rate_zero: (params.b + params.F_f * coulomb_shape_slope(0.0)) / params.m,
             params,
             integrator,
         })
@@ -182,7 +182,7 @@ impl LumpedPlant {
     }
 
     /// `derivative` with the valve `valve` (the plant's own, or with a sagging supply).
-    #[inline]
+    #[inline(always)]
     fn derivative_with(&self, valve: &Valve, y: &Vector4<f64>, a_u: f64) -> Vector4<f64> {
         let p = &self.params;
         let (x, v, p_a, p_l) = (y[0], y[1], y[2], y[3]);
@@ -254,12 +254,12 @@ impl LumpedPlant {
     /// Largest stiff rate of the state, 1/s: chamber-line relaxation, friction near zero
     /// velocity, and the valve's pressure sensitivity.
     #[inline]
-    pub fn stiffness(&self, s: &PlantState, a_u: f64) -> f64 {
-        self.stiffness_with(&self.valve, s, a_u)
+    pub fn stiffness(&self, s: &PlantState, a_u: f64, dt: f64) -> f64 {
+        self.stiffness_with(&self.valve, s, a_u, dt)
     }
 
     #[inline]
-    fn stiffness_with(&self, valve: &Valve, s: &PlantState, a_u: f64) -> f64 {
+    fn stiffness_with(&self, valve: &Valve, s: &PlantState, a_u: f64, dt: f64) -> f64 {
         let p = &self.params;
         let v_a = p.chamber_volume(s.x).max(p.V_a0);
         let g = self.k_a * s.p_l.max(0.0);
@@ -271,7 +271,46 @@ impl LumpedPlant {
         } else {
             0.0
         };
-        chamber.max(self.friction_rate).max(valve_rate)
+        if let Integrator::Etd4Adaptive { .. } = self.integrator {
+            // The chamber's own relaxation is the exponential's linear part; what stays
+            // explicit is friction (at the speed the period can reach), the valve and the
+            // line's side of the exchange.
+            self.friction_rate(s, dt)
+                .max(valve_rate)
+                .max(self.rt * g / p.V_l)
+        } else {
+            // RK4: the zero-speed friction rate is kept as a floor. It costs a second
+            // substep mid-stroke, which is what keeps h lambda <= 1 on the chamber there:
+            // with the speed-dependent friction rate instead (one substep away from
+            // reversals), a valve closing mid-stroke leaves 45 Pa of p_a error against the
+            // Radau reference (the 10 Pa target fails; measured, benches/README.md).
+            chamber.max(self.friction_rate_zero).max(valve_rate)
+        }
+    }
+
+    /// Linear part of the chamber equation, `-d(dp_a/dt)/dp_a = (R T_s a(p_l) + A_a v)/V_a`
+    /// (the exponential scheme's `lambda`), at `y`.
+    #[inline]
+    fn chamber_rate(&self, y: &Vector4<f64>) -> f64 {
+        let p = &self.params;
+        let v_a = self.v_a_mid + p.A_a * y[0];
+        (self.rt * self.k_a * y[3] + p.A_a * y[1]) / v_a
+    }
+
+    /// Friction rate `(b + F_f S_f'(v))/m` at the smallest speed the piston can reach in
+    /// the period: `|v|` less twice the speed the start acceleration adds over `dt` (the
+    /// Coulomb slope is steep only within a few mm/s of zero, so away from a reversal the
+    /// period needs no friction-limited substeps; near one it gets the zero-speed rate).
+    #[inline]
+    fn friction_rate(&self, s: &PlantState, dt: f64) -> f64 {
+        let p = &self.params;
+        let acc = (s.p_a * p.A_a - self.load - p.b * s.v - p.F_f * coulomb_shape(s.v)) * self.inv_m;
+        let reach = s.v.abs() - 2.0 * acc.abs() * dt;
+        if reach <= 0.0 {
+            self.friction_rate_zero
+        } else {
+            (p.b + p.F_f * coulomb_shape_slope(reach)) * self.inv_m
+        }
     }
 
     /// Advances the state by one control period `dt` with valve voltage `u` held.
@@ -304,7 +343,7 @@ impl LumpedPlant {
         let a_u = valve.area_from_voltage(u);
         let n = self
             .integrator
-            .substeps(dt, self.stiffness_with(valve, s, a_u));
+            .substeps(dt, self.stiffness_with(valve, s, a_u, dt));
         let h = dt / n as f64;
         let mut y = s.vector();
         let f = |y: &Vector4<f64>| self.derivative_with(valve, y, a_u);
@@ -319,6 +358,11 @@ impl LumpedPlant {
                         value: f64::NAN,
                     });
                 }
+            }
+        } else if let Integrator::Etd4Adaptive { .. } = self.integrator {
+            for _ in 0..n {
+                let lambda = self.chamber_rate(&y);
+                etd4_step(&mut y, h, 2, lambda, &f, &project);
             }
         } else {
             for _ in 0..n {

@@ -283,13 +283,18 @@ impl PyDscGains {
 }
 
 /// Integrator settings from Python: `None` (the default scheme) or
-/// `("rk4-adaptive", h_lambda, n_min, n_max)` / `("rk4-fixed", _, n, _)`.
+/// `("etd4-adaptive" | "rk4-adaptive", h_lambda, n_min, n_max)` / `("rk4-fixed", _, n, _)`.
 type IntegratorArg<'a> = Option<(&'a str, f64, u32, u32)>;
 
 fn parse_integrator(py: Python<'_>, arg: IntegratorArg<'_>) -> PyResult<core::Integrator> {
     let integrator = match arg {
         None => core::Integrator::default(),
         Some(("rk4-adaptive", h_lambda, n_min, n_max)) => core::Integrator::Rk4Adaptive {
+            h_lambda,
+            n_min,
+            n_max,
+        },
+        Some(("etd4-adaptive", h_lambda, n_min, n_max)) => core::Integrator::Etd4Adaptive {
             h_lambda,
             n_min,
             n_max,
@@ -302,7 +307,7 @@ fn parse_integrator(py: Python<'_>, arg: IntegratorArg<'_>) -> PyResult<core::In
                 &core::ParameterError::other(
                     "integrator",
                     name,
-                    "one of rk4-adaptive, rk4-fixed, ros2",
+                    "one of etd4-adaptive, rk4-adaptive, rk4-fixed, ros2",
                 ),
             ))
         }
