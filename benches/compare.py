@@ -759,6 +759,28 @@ def timed(fn, repeats):
     return times, out
 
 
+def paired(base_fn, other_fn, repeats, base_runs=5):
+    """Side-by-side timing: each repeat times ``base_runs`` calls of ``base_fn`` (their
+    median) right before one call of ``other_fn``, so that both see the same machine load.
+    Returns ``(base times, other times, per-pair ratios other/base, last other result)``."""
+    base_t, other_t, ratios, out = [], [], [], None
+    for _ in range(repeats):
+        tb = statistics.median(timed(base_fn, base_runs)[0])
+        start = time.perf_counter()
+        out = other_fn()
+        to = time.perf_counter() - start
+        base_t.append(tb)
+        other_t.append(to)
+        ratios.append(to / tb)
+    return base_t, other_t, ratios, out
+
+
+def _ratio_note(ratios, ran):
+    """The paired ratios (scaled to 10 s) as ``median [min, max]``."""
+    r = [x * DURATION / ran for x in ratios]
+    return f"paired with pneumri: {statistics.median(r):.3g}x [{min(r):.3g}, {max(r):.3g}]"
+
+
 def _pneumri_result(res):
     x = res.x if res.trace is not None else None
     return {"metrics": {k: res.metrics[k] for k in METRIC_NAMES}, "x": x}
@@ -893,15 +915,20 @@ def main(argv=None):
         run_plain(0.002, N_SUB, record=True, model=model)
         open_loop_plain(u_ol[:2], N_SUB, model=model)
         compile_s = time.perf_counter() - start
-        times, _ = timed(lambda: run_plain(DURATION, N_SUB, record=False, model=model), rep_mid)
-        add(
+        _, times, ratios, _ = paired(
+            lambda: pneumri.simulate("sine", record=False),
+            lambda: run_plain(DURATION, N_SUB, record=False, model=model),
+            rep_mid,
+        )
+        row = add(
             f"numba RK4-{N_SUB}",
             times,
             DURATION,
             run_plain(DURATION, N_SUB, record=True, model=model),
             open_loop_plain(u_ol, N_SUB, model=model),
-            f"first call (compile) {compile_s:.1f} s, not timed",
+            f"first call (compile) {compile_s:.1f} s, not timed; " + _ratio_note(ratios, DURATION),
         )
+        row["paired_ratios"] = ratios
         agreement["numba_vs_pneumri_rk4_20"] = trace_agreement(DURATION, N_SUB, model=model)
 
     # 2. plain Python.
@@ -950,17 +977,20 @@ def main(argv=None):
         if control is not None:
             _log(f"python-control, {args.control_duration} s ...")
             advance = control_advance()
-            times, res = timed(
-                lambda: closed_loop_stepper(steps_of(args.control_duration), advance), 2
+            _, times, ratios, res = paired(
+                lambda: pneumri.simulate("sine", record=False),
+                lambda: closed_loop_stepper(steps_of(args.control_duration), advance),
+                2,
             )
-            add(
+            row = add(
                 "python-control nlsys per period",
                 times,
                 args.control_duration,
                 res,
                 open_loop_stepper(u_ol, advance),
-                "RK45 via input_output_response",
+                "RK45 via input_output_response; " + _ratio_note(ratios, args.control_duration),
             )
+            row["paired_ratios"] = [x * DURATION / args.control_duration for x in ratios]
 
     for r in rows:
         r["ratio"] = r["wall_10s"] / base["wall_10s"]
@@ -999,8 +1029,13 @@ def main(argv=None):
     by = {r["name"]: r for r in rows}
     nb = by.get(f"numba RK4-{N_SUB}")
     ctl = by.get("python-control nlsys per period")
-    targets["speedup_vs_numba"] = nb["ratio"] if nb else None
-    targets["speedup_vs_control"] = ctl["ratio"] if ctl else None
+    # The verdicts use the paired ratios (each timed right after its own pneumri runs);
+    # the table's 'x pneumri' column divides medians taken minutes apart.
+    def paired_ratio(row):
+        return statistics.median(row["paired_ratios"]) if row else None
+
+    targets["speedup_vs_numba"] = paired_ratio(nb)
+    targets["speedup_vs_control"] = paired_ratio(ctl)
     targets["ol_x_m"], targets["ol_p_pa"] = base["ol_dx"], base["ol_dp"]
     targets["ol_met"] = base["ol_dx"] <= TARGET_OL_X and base["ol_dp"] <= TARGET_OL_P
     worst = max(v for v in base["cl_rel"].values() if v is not None)
@@ -1013,15 +1048,17 @@ def main(argv=None):
     print("\ntargets:")
     if nb:
         print(
-            f"  pneumri vs numba RK4-{N_SUB}: {nb['ratio']:.2f}x faster "
-            f"(target >= {TARGET_VS_NUMBA:g}x: {verdict(nb['ratio'] >= TARGET_VS_NUMBA)})"
+            f"  pneumri vs numba RK4-{N_SUB}: {targets['speedup_vs_numba']:.2f}x faster, "
+            f"median of paired runs (target >= {TARGET_VS_NUMBA:g}x: "
+            f"{verdict(targets['speedup_vs_numba'] >= TARGET_VS_NUMBA)})"
         )
     else:
         print("  pneumri vs numba: not measured (numba missing)")
     if ctl:
         print(
-            f"  pneumri vs python-control: {ctl['ratio']:.0f}x faster "
-            f"(target >= {TARGET_VS_CONTROL:g}x: {verdict(ctl['ratio'] >= TARGET_VS_CONTROL)}; "
+            f"  pneumri vs python-control: {targets['speedup_vs_control']:.0f}x faster, paired "
+            f"(target >= {TARGET_VS_CONTROL:g}x: "
+            f"{verdict(targets['speedup_vs_control'] >= TARGET_VS_CONTROL)}; "
             f"python-control ran {ctl['ran_s']:g} s{', scaled' if ctl['scaled'] else ''})"
         )
     else:

@@ -105,3 +105,17 @@ def test_ivp_plants_follow_pneumri(bench, kind):
     mine = bench.closed_loop_stepper(bench.steps_of(0.1), advance)
     assert np.max(np.abs(mine["x"] - fine.x)) <= 1e-9
     assert np.max(np.abs(mine["u"] - fine.u)) <= 1e-3
+
+
+def test_python_api_benchmark_runs_and_checks_identity():
+    """``benches/python_api.py`` measures (never asserts) the step round trip and the
+    parallel efficiency; here it only has to run, on tiny sizes, and its serial and
+    parallel batches must agree (it raises otherwise)."""
+    path = BENCH.with_name("python_api.py")
+    spec = importlib.util.spec_from_file_location("bench_python_api", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rt = module.step_round_trip(blocks=1, block=2000)
+    assert rt["step_ns"] > 0 and rt["block"] == 2000
+    pe = module.parallel_efficiency(runs=4, repeats=1)
+    assert len(pe["serial_s"]) == len(pe["parallel_s"]) == 1

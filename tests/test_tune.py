@@ -98,3 +98,21 @@ def test_cli_writes_gains(tmp_path):
 
     g = DscGains(**json.loads(out.read_text()))
     assert isinstance(g, DscGains)
+
+
+def test_plant_cases_carry_their_own_run_options_and_factor():
+    """A ``PlantCase`` runs with its own ``simulate`` options (here the high-fidelity plant)
+    and is scored against the targets times its own factor."""
+    gains = DscGains()
+    hifi = tune.PlantCase(simulate={"plant": "high-fidelity"}, factor=2.0, name="hi-fi")
+    s, rows = tune.evaluate(gains, plants=[PlantParams(), hifi], references=("sine",),
+                            duration=2.0)  # fmt: skip
+    lumped = pneumri.simulate("sine", gains=gains, duration=2.0, record=False).metrics
+    hi = pneumri.simulate(
+        "sine", gains=gains, duration=2.0, record=False, plant="high-fidelity"
+    ).metrics
+    assert rows[0]["max_abs_error"] == lumped["max_abs_error"]
+    assert rows[1]["max_abs_error"] == hi["max_abs_error"]
+    assert rows[0]["max_abs_error"] != rows[1]["max_abs_error"]
+    # The worst case divided by its own factor (1 for the first plant).
+    assert s == pytest.approx(max(rows[0]["score"], rows[1]["score"] / 2.0))

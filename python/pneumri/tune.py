@@ -73,9 +73,35 @@ class TuneResult:
     seconds: float = 0.0
 
 
-def _cases(plants: Sequence[PlantParams] | None, references: Sequence[str]):
+@dataclass(frozen=True)
+class PlantCase:
+    """A training plant with its own run options: ``simulate`` holds extra ``simulate``
+    keyword arguments (e.g. ``{"plant": "high-fidelity"}``), ``factor`` how far it may miss
+    the targets (None: 1 for the first plant, ``robust_factor`` for the others)."""
+
+    params: PlantParams = field(default_factory=PlantParams)
+    simulate: Mapping[str, Any] = field(default_factory=dict)
+    factor: float | None = None
+    name: str = ""
+
+
+def _cases(plants, references: Sequence[str]):
+    """``(index, params, reference, simulate kwargs, factor)`` per case; ``plants`` holds
+    ``PlantParams`` or ``PlantCase`` entries."""
     plants = list(plants) if plants else [PlantParams()]
-    return [(i, p, r) for i, p in enumerate(plants) for r in references]
+    out = []
+    for i, p in enumerate(plants):
+        c = p if isinstance(p, PlantCase) else PlantCase(params=p)
+        for r in references:
+            out.append((i, c.params, r, dict(c.simulate), c.factor))
+    return out
+
+
+def _runs(gains, cases, simulate_kwargs):
+    return [
+        {"reference": r, "params": p, "gains": gains, "record": False, **simulate_kwargs, **extra}
+        for _, p, r, extra, _ in cases
+    ]
 
 
 def score_runs(
@@ -85,14 +111,18 @@ def score_runs(
     other than the first are divided by ``robust_factor`` (they may miss the targets by
     that factor)."""
     worst, rows = 0.0, []
-    for (plant_index, _, ref), res in zip(cases, results):
+    for case, res in zip(cases, results):
+        plant_index, ref = case[0], case[2]
+        factor = case[4] if len(case) > 4 else None
+        if factor is None:
+            factor = 1.0 if plant_index == 0 else robust_factor
         m = res.metrics
         tmax, tsteady = targets[ref]
         steady = m["steady_error"] if m["steady_error"] is not None else m["max_abs_error"]
         s = max(
             m["max_abs_error"] / tmax, steady / tsteady, m["valve_saturation"] / saturation_limit
         )
-        worst = max(worst, s if plant_index == 0 else s / robust_factor)
+        worst = max(worst, s / factor)
         rows.append(
             {
                 "plant": plant_index,
@@ -109,7 +139,7 @@ def score_runs(
 def evaluate(
     gains: DscGains,
     *,
-    plants: Sequence[PlantParams] | None = None,
+    plants: Sequence[PlantParams | PlantCase] | None = None,
     references: Sequence[str] = tuple(PAPER_TARGETS),
     targets: Mapping[str, tuple[float, float]] = PAPER_TARGETS,
     saturation_limit: float = 0.25,
@@ -119,11 +149,7 @@ def evaluate(
 ) -> tuple[float, list[dict[str, Any]]]:
     """Scores one gain set over every (plant, reference) case."""
     cases = _cases(plants, references)
-    runs = [
-        {"reference": r, "params": p, "gains": gains, "record": False, **simulate_kwargs}
-        for _, p, r in cases
-    ]
-    results = simulate_many(runs, workers=workers)
+    results = simulate_many(_runs(gains, cases, simulate_kwargs), workers=workers)
     return score_runs(results, cases, targets, saturation_limit, robust_factor)
 
 
@@ -140,7 +166,7 @@ def tune(
     *,
     base: DscGains | None = None,
     space: Mapping[str, tuple[float, float]] = DEFAULT_SPACE,
-    plants: Sequence[PlantParams] | None = None,
+    plants: Sequence[PlantParams | PlantCase] | None = None,
     references: Sequence[str] = tuple(PAPER_TARGETS),
     targets: Mapping[str, tuple[float, float]] = PAPER_TARGETS,
     saturation_limit: float = 0.25,
@@ -182,11 +208,7 @@ def tune(
 
     def score_many(zs: list[np.ndarray]) -> list[tuple[float, list, DscGains]]:
         gains = [to_gains(z) for z in zs]
-        runs = [
-            {"reference": r, "params": p, "gains": g, "record": False, **simulate_kwargs}
-            for g in gains
-            for _, p, r in cases
-        ]
+        runs = [run for g in gains for run in _runs(g, cases, simulate_kwargs)]
         results = simulate_many(runs, workers=workers)
         out = []
         for i, g in enumerate(gains):

@@ -10,7 +10,12 @@
 //! `--free` runs back to back without waiting for the period (no pacing: a quick way to get
 //! 10^6 samples); `--spin` paces by busy-waiting the whole period, as a host with an
 //! isolated core does (the default sleeps until 80 us before the deadline, then spins,
-//! which lets the caches go cold and the OS preempt). The loop itself never allocates.
+//! which lets the caches go cold and the OS preempt). `--rt` (Linux) also does what a
+//! real-time host does before its loop: locks the memory (`mlockall`), pins the thread to
+//! the last CPU and asks for `SCHED_FIFO` priority 80; it prints which of these the OS
+//! granted. `--warm` runs one step on a scratch copy of the controller state 20 us before
+//! each deadline (result discarded) so that the timed step finds code and data in the
+//! caches. The loop itself never allocates.
 
 use pneu_core::*;
 use std::time::{Duration, Instant};
@@ -63,18 +68,27 @@ fn main() -> Result<(), PneuError> {
     let mut rate = 1000.0;
     let mut free = false;
     let mut spin = false;
+    let mut rt = false;
+    let mut warm = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
+            "--rt" => rt = true,
+            "--warm" => warm = true,
             "--steps" => steps = args.next().and_then(|v| v.parse().ok()).unwrap_or(steps),
             "--rate" => rate = args.next().and_then(|v| v.parse().ok()).unwrap_or(rate),
             "--free" => free = true,
             "--spin" => spin = true,
             _ => {
-                eprintln!("usage: rt_loop [--steps N] [--rate HZ] [--free | --spin]");
+                eprintln!(
+                    "usage: rt_loop [--steps N] [--rate HZ] [--free | --spin] [--warm] [--rt]"
+                );
                 std::process::exit(2);
             }
         }
+    }
+    if rt {
+        println!("real-time setup: {}", realtime::setup());
     }
     let dt = 1e-3;
     let params = PlantParams::default();
@@ -88,6 +102,13 @@ fn main() -> Result<(), PneuError> {
     let period = Duration::from_secs_f64(1.0 / rate);
     let mut misses = 0u64;
     let mut worst_error = 0.0f64;
+    let mut last_input = ControllerInput {
+        x: ps.x,
+        p: ps.p_l,
+        x_d: reference.at(0, dt).x,
+        dx_d: 0.0,
+        ddx_d: 0.0,
+    };
     let start = Instant::now();
     for k in 0..steps {
         let deadline = start + period.mul_f64(k as f64);
@@ -97,6 +118,19 @@ fn main() -> Result<(), PneuError> {
             if !spin && deadline > now + Duration::from_micros(80) {
                 std::thread::sleep(deadline - now - Duration::from_micros(60));
             }
+            if warm {
+                // Cache warming: 20 us before the deadline, one step on a scratch copy of
+                // the state with the last input (result discarded), so that the real step
+                // finds its code and data in the caches. Costs nothing on the latency path.
+                let early = deadline
+                    .checked_sub(Duration::from_micros(20))
+                    .unwrap_or(deadline);
+                while Instant::now() < early {
+                    std::hint::spin_loop();
+                }
+                let mut scratch = cs;
+                std::hint::black_box(ctrl.step(&mut scratch, &last_input));
+            }
             while Instant::now() < deadline {
                 std::hint::spin_loop();
             }
@@ -105,16 +139,15 @@ fn main() -> Result<(), PneuError> {
         let r = reference.at((k % 10_000) as usize, dt);
         let m = plant.measure(&ps);
         let t0 = Instant::now();
-        let u = ctrl.step(
-            &mut cs,
-            &ControllerInput {
-                x: m.x,
-                p: m.p_v,
-                x_d: r.x,
-                dx_d: r.dx,
-                ddx_d: r.ddx,
-            },
-        );
+        let input = ControllerInput {
+            x: m.x,
+            p: m.p_v,
+            x_d: r.x,
+            dx_d: r.dx,
+            ddx_d: r.ddx,
+        };
+        let u = ctrl.step(&mut cs, &input);
+        last_input = input;
         let t1 = Instant::now();
         plant.step(&mut ps, u, dt)?;
         let t2 = Instant::now();
@@ -158,4 +191,49 @@ fn main() -> Result<(), PneuError> {
         worst_error * 1e3
     );
     Ok(())
+}
+
+/// The usual real-time host setup, through the C library (no extra crate).
+#[cfg(target_os = "linux")]
+mod realtime {
+    #[repr(C)]
+    struct SchedParam {
+        sched_priority: i32,
+    }
+    extern "C" {
+        fn mlockall(flags: i32) -> i32;
+        fn sched_setscheduler(pid: i32, policy: i32, param: *const SchedParam) -> i32;
+        fn sched_setaffinity(pid: i32, size: usize, mask: *const u64) -> i32;
+    }
+    const MCL_CURRENT: i32 = 1;
+    const MCL_FUTURE: i32 = 2;
+    const SCHED_FIFO: i32 = 1;
+
+    /// Locks memory, pins to the last CPU, asks for SCHED_FIFO 80; says what worked.
+    pub fn setup() -> String {
+        let cpu = std::thread::available_parallelism().map_or(1, |n| n.get()) - 1;
+        let mask: u64 = 1u64 << cpu.min(63);
+        // SAFETY: plain system calls on the calling thread with valid pointers.
+        let (lock, pin, fifo) = unsafe {
+            (
+                mlockall(MCL_CURRENT | MCL_FUTURE),
+                sched_setaffinity(0, std::mem::size_of::<u64>(), &mask),
+                sched_setscheduler(0, SCHED_FIFO, &SchedParam { sched_priority: 80 }),
+            )
+        };
+        let ok = |r: i32| if r == 0 { "yes" } else { "refused" };
+        format!(
+            "mlockall {}, pinned to CPU {cpu} {}, SCHED_FIFO 80 {}",
+            ok(lock),
+            ok(pin),
+            ok(fifo)
+        )
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+mod realtime {
+    pub fn setup() -> String {
+        "not available on this OS (Linux only)".to_string()
+    }
 }

@@ -440,8 +440,7 @@ impl Controller {
                 (1.0 - g.friction_ref) * v + g.friction_ref * (x2d + g.friction_lead * inp.ddx_d),
             )
         };
-        let sbar = ((self.load + st.b_hat * v + st.F_f_hat * s_f + st.d_f_hat) * self.inv_m
-            + dx2d
+        let sbar = ((self.load + st.b_hat * v + st.F_f_hat * s_f + st.d_f_hat) * self.inv_m + dx2d
             - (g.k2 + self.robust) * st.s1)
             * self.inv_a_bar;
         let rate = -st.s1 * self.inv_m;

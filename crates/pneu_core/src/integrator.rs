@@ -360,7 +360,11 @@ mod etd_tests {
             // Fourth order while h lambda is moderate; at h lambda = 20 the known order
             // reduction of ETDRK4 shows (ratio about 5.5), the error stays small.
             let want = if lam * 1e-3 <= 3.0 { 12.0 } else { 4.0 };
-            assert!(e1 / e2 > want && e1 / e2 < 20.0, "lambda {lam}: ratio {}", e1 / e2);
+            assert!(
+                e1 / e2 > want && e1 / e2 < 20.0,
+                "lambda {lam}: ratio {}",
+                e1 / e2
+            );
         }
     }
 
@@ -373,7 +377,10 @@ mod etd_tests {
             assert!((a - b).abs() <= 1e-15 * b.abs(), "{a} vs {b}");
         }
         // Both branches of the phi functions meet at |z| = 0.02.
-        let (lo, hi) = (etd4_coefficients(199.999_999, h), etd4_coefficients(200.000_001, h));
+        let (lo, hi) = (
+            etd4_coefficients(199.999_999, h),
+            etd4_coefficients(200.000_001, h),
+        );
         for (a, b) in lo.iter().zip(hi) {
             assert!((a - b).abs() <= 1e-9 * b.abs(), "{a} vs {b}");
         }

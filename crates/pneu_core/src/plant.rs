@@ -1,7 +1,7 @@
 //! The lumped plant of MODEL.md section 2 (Eq. 1-6 with errata), with end stops.
 
 use crate::error::{ParameterError, SimulationError};
-use crate::integrator::{etd4_step, rk4_step, ros2_step, Integrator};
+use crate::integrator::{etd4_step, ros2_step, Integrator};
 use crate::params::{coulomb_shape, coulomb_shape_slope, PlantParams};
 use crate::valve::Valve;
 use nalgebra::{Matrix4, Vector4};
@@ -200,6 +200,31 @@ impl LumpedPlant {
         Vector4::new(v, acc, dp_a, dp_l)
     }
 
+    /// `derivative_with` on scalars (the same arithmetic).
+    #[inline(always)]
+    fn derivative_scalar(
+        &self,
+        valve: &Valve,
+        x: f64,
+        v: f64,
+        p_a: f64,
+        p_l: f64,
+        a_u: f64,
+    ) -> (f64, f64, f64, f64) {
+        let p = &self.params;
+        let half = 0.5 * p.L_c;
+        let force = p_a * p.A_a - self.load - p.b * v - p.F_f * coulomb_shape(v);
+        let mut acc = force * self.inv_m;
+        if (x <= -half && v <= 0.0 && acc < 0.0) || (x >= half && v >= 0.0 && acc > 0.0) {
+            acc = 0.0;
+        }
+        let v_a = self.v_a_mid + p.A_a * x;
+        let mdot_a = self.k_a * p_l * (p_l - p_a);
+        let dp_a = (self.rt * mdot_a - p.A_a * p_a * v) / v_a;
+        let dp_l = self.rt_vl * (valve.flow(a_u, p_l) - mdot_a);
+        (v, acc, dp_a, dp_l)
+    }
+
     /// Jacobian of `derivative_with` (for the Rosenbrock scheme), end-stop logic ignored.
     fn jacobian_with(&self, valve: &Valve, y: &Vector4<f64>, a_u: f64) -> Matrix4<f64> {
         let p = &self.params;
@@ -365,8 +390,27 @@ impl LumpedPlant {
                 etd4_step(&mut y, h, 2, lambda, &f, &project);
             }
         } else {
+            // Classical RK4 on four scalars: the same operations, in the same order, as
+            // `integrator::rk4_step` on a Vector4 (bit-identical), without packing the
+            // stages into SIMD registers between the derivative evaluations (the stage
+            // chain is latency-bound: about 20 % faster measured).
+            let (hh, h6) = (0.5 * h, h / 6.0);
             for _ in 0..n {
-                rk4_step(&mut y, h, &f, &project);
+                let d = |x: f64, v: f64, pa: f64, pl: f64| {
+                    self.derivative_scalar(valve, x, v, pa, pl, a_u)
+                };
+                let (x, v, pa, pl) = (y.x, y.y, y.z, y.w);
+                let k1 = d(x, v, pa, pl);
+                let k2 = d(x + k1.0 * hh, v + k1.1 * hh, pa + k1.2 * hh, pl + k1.3 * hh);
+                let k3 = d(x + k2.0 * hh, v + k2.1 * hh, pa + k2.2 * hh, pl + k2.3 * hh);
+                let k4 = d(x + k3.0 * h, v + k3.1 * h, pa + k3.2 * h, pl + k3.3 * h);
+                y = Vector4::new(
+                    x + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * h6,
+                    v + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * h6,
+                    pa + (k1.2 + (k2.2 + k3.2) * 2.0 + k4.2) * h6,
+                    pl + (k1.3 + (k2.3 + k3.3) * 2.0 + k4.3) * h6,
+                );
+                project(&mut y);
             }
         }
         s.set_vector(&y);
