@@ -73,7 +73,13 @@ TARGET_OL_P = 10.0
 TARGET_CL_REL = 0.01
 METRIC_NAMES = ("max_abs_error", "steady_error", "rms_error")
 #: Extension gains set off their defaults for one agreement check.
-EXTENSION_GAINS = {"obs_injection": 50.0, "friction_ref": 0.5, "friction_lead": 0.02}
+EXTENSION_GAINS = {
+    "obs_injection": 50.0,
+    "friction_ref": 0.5,
+    "friction_lead": 0.02,
+    "ref_lead": 0.03,
+    "notch_freq": 8.0,
+}
 
 #: Rust's ``std::f64::consts::FRAC_2_PI``.
 FRAC_2_PI = 0.636619772367581343075535053490057448
@@ -296,27 +302,37 @@ def filter_step(y, ybar, factor, rate, first):
 def controller_init(G, observer_init):
     """Fresh controller state (controller.rs ``initial_state``) as a tuple:
     ``(started, x_prev, p_prev, x_hat, v_hat, p_a_hat, p_l_hat, x2d, sd, zd, b_hat, F_hat,
-    d_hat, a_u)``; the filters start on the first step."""
+    d_hat, a_u, notch0..3)``; the filters start on the first step."""
     z, p = 0.0, observer_init
-    return (z, z, z, z, z, p, p, z, z, z, G[19], G[20], G[21], z)
+    return (z, z, z, z, z, p, p, z, z, z, G[19], G[20], G[21], z, z, z, z, z)
 
 
 def controller_step(cs, x_meas, p_meas, x_d, dx_d, ddx_d, P, V, G):
     """One DSC step (controller.rs ``Controller::step``, kind ``Dsc``, faults omitted):
     velocity estimator, observer over the last period, DSC steps 1-5. Returns the new state,
     the valve voltage and whether the command saturated."""
-    (started, x_prev, p_prev, x_hat, v_hat, pa_h, pl_h, x2d_s, sd_s, zd_s, b_h, F_h, d_h, a_u) = cs
+    (started, x_prev, p_prev, x_hat, v_hat, pa_h, pl_h, x2d_s, sd_s, zd_s, b_h, F_h, d_h, a_u,
+     n0, n1, n2, n3) = cs  # fmt: skip
     m, A_a, p_0, V_a0, L_c, V_l, rt, k_a = P[0], P[1], P[5], P[6], P[7], P[8], P[12], P[13]
     p_s, A_max = V[0], V[7]
     k1, tau1, k2, tau2, k3, tau3, k4, gamma1, gamma2, gamma3 = G[0:10]
     b_min, b_max, F_min, F_max, d_min, d_max, fric_ref, fric_lead, injection = G[10:19]
     f1, f2, f3, alpha, beta, load, a_bar, robust, dt = G[22:31]
     x = clamp(x_meas, -0.5 * L_c, 0.5 * L_c)
+    # Feedback position: raw, or through the notch extension (restarts on its input).
+    nb0, nb1, na2, notch_on = G[32:36]
+    if notch_on > 0.5:
+        if started < 0.5:
+            n0 = n1 = n2 = n3 = x
+        x_fb = nb0 * x + nb1 * n0 + nb0 * n1 - nb1 * n2 - na2 * n3
+        n0, n1, n2, n3 = x, n0, x_fb, n2
+    else:
+        x_fb = x
 
     if started > 0.5:
         # Alpha-beta velocity estimator on the sampled position.
         x_pred = x_hat + dt * v_hat
-        r = x - x_pred
+        r = x_fb - x_pred
         x_hat = x_pred + alpha * r
         v_hat = v_hat + beta / dt * r
         # Observer over the last period: chord velocity, midpoint volume, mean p_v.
@@ -333,7 +349,7 @@ def controller_step(cs, x_meas, p_meas, x_d, dx_d, ddx_d, P, V, G):
             V,
         )
     else:
-        x_hat = x
+        x_hat = x_fb
         v_hat = 0.0
     x_prev = x
     p_prev = p_meas
@@ -341,8 +357,9 @@ def controller_step(cs, x_meas, p_meas, x_d, dx_d, ddx_d, P, V, G):
     first = started < 0.5
 
     # Step 1 (Eq. 12-13).
-    e1 = x - x_d
-    x2bar = dx_d - k1 * e1
+    e1 = x_fb - x_d
+    ref_lead = G[31]
+    x2bar = (dx_d if ref_lead == 0.0 else dx_d + ref_lead * ddx_d) - k1 * e1
     x2d, dx2d, x2d_s = filter_step(x2d_s, x2bar, f1, 1.0 / tau1, first)
     # Step 2 (Eq. 15-20), friction regressor with the friction_ref/friction_lead extension.
     s1 = v - x2d
@@ -377,7 +394,8 @@ def controller_step(cs, x_meas, p_meas, x_d, dx_d, ddx_d, P, V, G):
     saturated = nan or abs(wanted) >= A_max
     a_u = 0.0 if nan else clamp(wanted, -A_max, A_max)
     u = clamp(5.0 + (10.0 - 5.0) * a_u / A_max, 0.0, 10.0)
-    cs = (1.0, x_prev, p_prev, x_hat, v_hat, pa_h, pl_h, x2d_s, sd_s, zd_s, b_h, F_h, d_h, a_u)
+    cs = (1.0, x_prev, p_prev, x_hat, v_hat, pa_h, pl_h, x2d_s, sd_s, zd_s, b_h, F_h, d_h, a_u,
+          n0, n1, n2, n3)  # fmt: skip
     return cs, u, saturated
 
 
@@ -467,6 +485,15 @@ MODEL_FUNCTIONS = (
 # ---------------------------------------------------------------------------------------
 
 
+def _notch(freq, q, dt):
+    """``[b0, b1, a2, on]`` of the position notch (controller.rs ``notch_coefficients``)."""
+    if not (freq > 0.0 and freq * dt < 0.45):
+        return [0.0, 0.0, 0.0, 0.0]
+    k = math.tan(math.pi * freq * dt)
+    norm = 1.0 / (1.0 + k / q + k * k)
+    return [(1.0 + k * k) * norm, 2.0 * (k * k - 1.0) * norm, (1.0 - k / q + k * k) * norm, 1.0]
+
+
 def model_tuples(params=None, gains=None, dt=DT):
     """``(P, V, G, y0)`` from ``pneumri.PlantParams``/``DscGains`` (defaults: the shipped
     ones, read now) and the ``sine`` start: at rest at ``x_d(0)`` in force balance."""
@@ -503,6 +530,7 @@ def model_tuples(params=None, gains=None, dt=DT):
     rho = math.exp(-g["omega_v"] * dt)
     # Older builds of pneumri lack the extension gains; their absence means 0 (the paper).
     ext = [float(g.get(name, 0.0)) for name in ("friction_ref", "friction_lead", "obs_injection")]
+    ref_lead = float(g.get("ref_lead", 0.0))
     gain = (
         [g[name] for name in ("k1", "tau1", "k2", "tau2", "k3", "tau3", "k4")]
         + [g[name] for name in ("gamma1", "gamma2", "gamma3")]
@@ -517,7 +545,9 @@ def model_tuples(params=None, gains=None, dt=DT):
             p["A_a"] / p["m"],
             g["h1"] * g["h1"] / (4.0 * g["eta1"]),
             dt,
+            ref_lead,
         ]
+        + _notch(float(g.get("notch_freq", 0.0)), float(g.get("notch_q", 0.7)), dt)
     )
     rest = (p["p_b"] * p["A_b"] + p["p_0"] * p["A_r"] + p["d_f"]) / p["A_a"]
     x0 = sine_reference(0, dt, SINE_AMPLITUDE, SINE_FREQ)[0]

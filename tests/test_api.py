@@ -1105,3 +1105,26 @@ def test_controller_fault_handling():
     # Out-of-range pressure and non-finite reference are faults too.
     assert ctrl.step(0.0, -1.0, 0.0, 0.0) == 5.0 and ctrl.fault != 0
     assert ctrl.step(0.0, p_eq, float("inf"), 0.0) == 5.0 and ctrl.fault != 0
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("ref_lead", 0.5), ("ref_lead", -0.01), ("notch_freq", -1.0), ("notch_freq", 300.0),
+     ("notch_q", 0.0), ("notch_q", float("nan"))],  # fmt: skip
+)
+def test_extension_gains_out_of_range_name_the_field(field, value):
+    with pytest.raises(pneumri.ParameterError) as info:
+        DscGains(**{field: value})
+    assert info.value.field == field
+    assert "[" in info.value.allowed
+
+
+def test_two_plant_preset_uses_the_line_extensions():
+    """The two-plant preset (tuned on both plants) uses the reference preview and the
+    observer injection; the paper's presets leave every extension off."""
+    g = DscGains.preset("two-plant")
+    assert "two-plant" in DscGains.presets
+    assert g.ref_lead > 0.0 and g.obs_injection > 0.0 and g.notch_freq == 0.0
+    for name in ("paper-table1", "tuned-paper-law"):
+        p = DscGains.preset(name)
+        assert p.ref_lead == p.notch_freq == p.obs_injection == p.friction_ref == 0.0

@@ -66,9 +66,11 @@ def test_plain_python_reproduces_pneumri(bench, pneumri_run):
 
 
 def test_plain_python_reproduces_pneumri_with_extension_gains(bench):
-    """Observer injection and the friction regressor extension off their defaults."""
+    """Every extension off its default: observer injection, the friction regressor and its
+    preview, the reference preview (ref_lead) and the position notch."""
     gains = pneumri.DscGains().replace(
-        obs_injection=50.0, friction_ref=0.5, friction_lead=0.02, omega_v=3000.0
+        obs_injection=50.0, friction_ref=0.5, friction_lead=0.02, ref_lead=0.03, notch_freq=8.0,
+        omega_v=3000.0,
     )
     res = pneumri.simulate("sine", duration=DURATION, integrator=("rk4-fixed", N_SUB), gains=gains)
     _assert_same_run(bench.run_plain(DURATION, N_SUB, gains=gains), res)

@@ -33,6 +33,7 @@ FIGURES = (
     "fig_robustness.png",
     "fig_hifi.png",
     "fig_line_response.png",
+    "fig_tradeoff.png",
 )
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SCALE = 0.25
@@ -220,12 +221,34 @@ def test_report_has_robustness_and_presets(result, report):
     assert rob["plants"] >= 1 and rob["spread"]
     refs = {r["reference"] for r in rob["runs"]}
     assert {"sine", "smooth-square", "periodic-4s"} <= refs
-    assert {p["preset"] for p in doc["presets"]} == {"default", "paper-table1", "tuned-paper-law"}
+    presets = {"default", "two-plant", "paper-table1", "tuned-paper-law"}
+    assert {p["preset"] for p in doc["presets"]} == presets
+    assert {(p["preset"], p["plant"]) for p in doc["presets"]} == {
+        (n, plant) for n in presets for plant in ("lumped", "high-fidelity")
+    }
     hifi = doc["high_fidelity"]
     assert {(r["reference"], r["controller"]) for r in hifi} == {
         (ref, c) for ref in ("sine", "smooth-square", "periodic-4s")
-        for c in ("dsc", "no-line-compensation")
+        for c in ("dsc", "no-line-compensation", "dsc, two-plant preset")
     }  # fmt: skip
+    # Closed-loop responses: shipped and two-plant gains on both plants; on the lumped plant
+    # the gain is near 1 at the lowest frequency (the loop tracks slow references; on the
+    # high-fidelity plant the shipped gains chatter, which pollutes the first harmonic).
+    closed = doc["closed_loop_response"]
+    assert {(c["name"], c["plant"]) for c in closed} == {
+        (n, plant) for n in ("shipped gains", "two-plant") for plant in ("lumped", "high-fidelity")
+    }
+    for c in closed:
+        assert all(g >= 0.0 for g in c["gain"]) and len(c["gain"]) == len(c["freqs"])
+        if c["plant"] == "lumped":
+            assert 0.85 < c["gain"][0] < 1.15, (c["name"], c["gain"][0])
+    lumped = next(c for c in closed if c["name"] == "shipped gains" and c["plant"] == "lumped")
+    assert lumped["bandwidth_hz"] is not None and 0.5 < lumped["bandwidth_hz"] < 16.0
+    # The trade-off: the blend starts at the shipped defaults and ends at the preset.
+    trade = doc["tradeoff"]
+    assert trade["blend"][0]["variant"].endswith("w=0.00")
+    assert trade["ablation"][0]["variant"] == "two-plant"
+    assert all(r["lumped_x_target"] > 0 and r["hifi_x_target"] > 0 for r in trade["blend"])
     # The line resonates near c/(4 L) = 7.3 Hz on the high-fidelity plant, not on the lumped.
     resp = doc["line_response"]
     f = resp["freqs"]
@@ -235,3 +258,4 @@ def test_report_has_robustness_and_presets(result, report):
     md = (out / "report.md").read_text(encoding="utf-8")
     assert "## High-fidelity plant" in md
     assert "## Robustness of the default gains" in md and "## Gain presets" in md
+    assert "## Trade-off between the lumped and the high-fidelity plant" in md

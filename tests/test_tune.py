@@ -116,3 +116,21 @@ def test_plant_cases_carry_their_own_run_options_and_factor():
     assert rows[0]["max_abs_error"] != rows[1]["max_abs_error"]
     # The worst case divided by its own factor (1 for the first plant).
     assert s == pytest.approx(max(rows[0]["score"], rows[1]["score"] / 2.0))
+
+
+def test_cli_tunes_on_both_plants(tmp_path, capsys):
+    """``--hifi-factor`` adds the high-fidelity plant as a case (printed with its figures),
+    ``--line-extensions`` searches the line extensions too."""
+    out = tmp_path / "g.json"
+    rc = tune.main(
+        ["--budget", "3", "--nominal-only", "--hifi-factor", "2", "--line-extensions",
+         "--seed", "2", "--out", str(out), "--workers", "2"]  # fmt: skip
+    )
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "hi-fi   sine" in text and "nominal sine" in text
+    import json
+
+    written = json.loads(out.read_text())
+    assert {"ref_lead", "obs_injection"} <= set(written)
+    DscGains(**written)  # valid gains

@@ -86,6 +86,9 @@ class DscGains:
     friction_ref: float
     friction_lead: float
     obs_injection: float
+    ref_lead: float
+    notch_freq: float
+    notch_q: float
     stale_time: float
     def __init__(self, **overrides: float) -> None: ...
     @staticmethod

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from ._api import DEFAULT_DURATIONS, DISTURBANCE_STEP, simulate_many
+from ._api import DEFAULT_DURATIONS, DISTURBANCE_STEP, Reference, simulate_many
 from ._core import DscGains, PlantParams
 
 #: The scenarios, in report order; the first three are the paper's Fig. 5-8 references.
@@ -98,9 +98,24 @@ FIGURES = (
     "fig_robustness.png",
     "fig_hifi.png",
     "fig_line_response.png",
+    "fig_tradeoff.png",
 )
 
-COLORS = {"ref": "0.2", "dsc": "tab:blue", "no-line-compensation": "tab:orange"}
+COLORS = {
+    "ref": "0.2",
+    "dsc": "tab:blue",
+    "no-line-compensation": "tab:orange",
+    "dsc, two-plant preset": "tab:green",
+}
+#: Labels of the high-fidelity runs (the two controllers, and the DSC with the two-plant
+#: preset instead of the shipped gains).
+HIFI_LABELS = {
+    **CONTROLLER_LABELS,
+    "dsc, two-plant preset": "DSC, two-plant preset",
+    "dsc, isothermal chamber": "DSC, isothermal chamber (alpha = 1)",
+    "dsc, no gas inertance": "DSC, line without gas inertance",
+    "dsc, two-plant, no gas inertance": "DSC, two-plant preset, line without gas inertance",
+}
 
 
 def resolve_gains(gains: DscGains | Mapping[str, float] | str | None) -> DscGains:
@@ -554,42 +569,213 @@ def _findings(metrics, runs, extra, params: PlantParams) -> list[str]:
 # --------------------------------------------------------------------------- robustness
 
 
+#: Gain presets compared on both plants (reproduce's trade-off table).
+PRESET_NAMES = ("default", "two-plant", "paper-table1", "tuned-paper-law")
+
+
 def _presets(duration_scale: float) -> list[dict[str, Any]]:
-    """The paper's Table 1 gains and the paper's law tuned by the project's tool, on the
-    three tracking references (lumped plant), beside the defaults."""
-    names = ("default", "paper-table1", "tuned-paper-law")
+    """Every preset on the three tracking references, on the lumped plant (the
+    reproduction) and on the high-fidelity plant (the trade-off of issue 6)."""
     kwargs = [
         {
             "reference": ref,
             "gains": DscGains.preset(name),
             "duration": durations(duration_scale)[ref],
             "record": False,
+            "plant": plant,
         }
-        for name in names
+        for plant in ("lumped", "high-fidelity")
+        for name in PRESET_NAMES
         for ref in TRACKING
     ]
     rows = []
     for kw, res in zip(kwargs, simulate_many(kwargs)):
-        name = next(n for n in names if DscGains.preset(n) == kw["gains"])
-        rows.append({"preset": name, "reference": kw["reference"], **res.metrics})
+        name = next(n for n in PRESET_NAMES if DscGains.preset(n) == kw["gains"])
+        rows.append(
+            {"preset": name, "plant": kw["plant"], "reference": kw["reference"], **res.metrics}
+        )
     return rows
+
+
+def _score(rows: list[dict[str, Any]], factor: float) -> float:
+    """Worst figure over the rows as a multiple of the paper's (times ``factor``)."""
+    worst = 0.0
+    for r in rows:
+        p = PAPER[r["reference"]]
+        steady = r["steady_error"] if r["steady_error"] is not None else r["max_abs_error"]
+        worst = max(worst, r["max_abs_error"] / (factor * p["max_abs_error"]),
+                    steady / (factor * p["steady_error"]))  # fmt: skip
+    return worst
+
+
+def _both_plants(variants: list[tuple[str, DscGains]], duration_scale: float):
+    """Each ``(name, gains)`` on the three tracking references on both plants: rows of
+    metrics and, per variant, the worst figure relative to its target (paper on the lumped
+    plant, 2x paper on the high-fidelity plant)."""
+    kwargs = [
+        {"reference": ref, "gains": g, "duration": durations(duration_scale)[ref],
+         "record": False, "plant": plant}  # fmt: skip
+        for _, g in variants
+        for plant in ("lumped", "high-fidelity")
+        for ref in TRACKING
+    ]
+    names = [(n, plant) for n, _ in variants for plant in ("lumped", "high-fidelity")
+             for _ in TRACKING]  # fmt: skip
+    rows = [
+        {"variant": n, "plant": plant, "reference": kw["reference"], **res.metrics}
+        for (n, plant), kw, res in zip(names, kwargs, simulate_many(kwargs))
+    ]
+    summary = []
+    for n, _ in variants:
+        mine = [r for r in rows if r["variant"] == n]
+        summary.append(
+            {
+                "variant": n,
+                "lumped_x_target": _score([r for r in mine if r["plant"] == "lumped"], 1.0),
+                "hifi_x_target": _score([r for r in mine if r["plant"] != "lumped"], 2.0),
+                "lumped_saturation": max(r["valve_saturation"] for r in mine
+                                         if r["plant"] == "lumped"),  # fmt: skip
+                "hifi_saturation": max(r["valve_saturation"] for r in mine
+                                       if r["plant"] != "lumped"),  # fmt: skip
+            }
+        )
+    return rows, summary
+
+
+def _blend(a: DscGains, b: DscGains, w: float) -> DscGains:
+    """Gains a fraction ``w`` of the way from ``a`` to ``b``: geometric for positive
+    fields, linear where either is 0."""
+    da, db = a.to_dict(), b.to_dict()
+    out = {}
+    for k, va in da.items():
+        vb = db[k]
+        if va > 0 and vb > 0 and math.isfinite(va) and math.isfinite(vb):
+            out[k] = math.exp((1 - w) * math.log(va) + w * math.log(vb))
+        else:
+            out[k] = (1 - w) * va + w * vb
+    return a.replace(**out)
+
+
+def tradeoff(duration_scale: float = 1.0, steps: int = 5):
+    """The trade-off between the plants: gains blended from the shipped defaults (w = 0)
+    to the two-plant preset (w = 1), and the two-plant preset with each extension switched
+    off in turn (its ablation)."""
+    d, t = DscGains(), DscGains.preset("two-plant")
+    blends = [(f"blend w={w:.2f}", _blend(d, t, w)) for w in np.linspace(0.0, 1.0, steps)]
+    ablation = [
+        ("two-plant", t),
+        ("two-plant, ref_lead = 0", t.replace(ref_lead=0.0)),
+        ("two-plant, obs_injection = 0", t.replace(obs_injection=0.0)),
+        ("two-plant, friction_ref = 0 (paper regressor)",
+         t.replace(friction_ref=0.0, friction_lead=0.0)),  # fmt: skip
+        ("two-plant + notch 7 Hz, q 1", t.replace(notch_freq=7.0, notch_q=1.0)),
+    ]
+    _, blend_summary = _both_plants(blends, duration_scale)
+    _, ablation_summary = _both_plants(ablation, duration_scale)
+    return {"blend": blend_summary, "ablation": ablation_summary}
+
+
+def _fig_tradeoff(plt, trade, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(7, 5))
+    b = trade["blend"]
+    ax.plot([r["lumped_x_target"] for r in b], [r["hifi_x_target"] for r in b], "-o",
+            label="shipped defaults (w=0) -> two-plant preset (w=1)")  # fmt: skip
+    for r in b:
+        ax.annotate(r["variant"].split("=")[1], (r["lumped_x_target"], r["hifi_x_target"]),
+                    fontsize=7, xytext=(3, 3), textcoords="offset points")  # fmt: skip
+    for r in trade["ablation"][1:]:
+        ax.plot(r["lumped_x_target"], r["hifi_x_target"], "s", ms=5, label=r["variant"])
+    ax.axvline(1.0, color="r", ls="--", lw=1)
+    ax.axhline(1.0, color="r", ls="--", lw=1)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("lumped plant: worst figure / paper's (target <= 1)")
+    ax.set_ylabel("high-fidelity plant: worst figure / (2 x paper's) (target <= 1)")
+    ax.set_title("Trade-off between the two plants (three references)", fontsize=10)
+    ax.legend(fontsize=7)
+    ax.grid(True, which="both", alpha=0.3)
+    _save(plt, fig, path)
+
+
+def _tradeoff_md(trade) -> list[str]:
+    lines = [
+        "## Trade-off between the lumped and the high-fidelity plant",
+        "",
+        (
+            "Worst of max_abs_error and steady_error over the three references, as a multiple "
+            "of its target (the paper's figures on the lumped plant, twice them on the "
+            "high-fidelity plant; <= 1 meets it), and the worst valve saturation. "
+            "`fig_tradeoff.png` plots the first two columns."
+        ),
+        "",
+        "| gains | lumped / target | high-fidelity / target | saturation lumped / hi-fi (%) |",
+        "|---|---|---|---|",
+    ]
+    for r in trade["blend"] + trade["ablation"]:
+        lines.append(
+            f"| {r['variant']} | {r['lumped_x_target']:.2f} | {r['hifi_x_target']:.2f} | "
+            f"{r['lumped_saturation'] * 100:.0f} / {r['hifi_saturation'] * 100:.0f} |"
+        )
+    lines.append("")
+    return lines
+
+
+#: High-fidelity plant variants that isolate what breaks the lumped-tuned gains.
+HIFI_VARIANTS = (
+    ("full high-fidelity plant", {}),
+    ("no sensor noise or quantization", {"x_noise": 0.0, "p_noise": 0.0, "x_quantum": 0.0}),
+    ("quiet, isothermal, no spool lag",
+     {"x_noise": 0.0, "p_noise": 0.0, "x_quantum": 0.0, "alpha_in": 1.0, "alpha_work": 1.0,
+      "spool_tau": 0.0}),
+    ("quiet, 20 segments without gas inertance (no waves)",
+     {"x_noise": 0.0, "p_noise": 0.0, "x_quantum": 0.0, "inertance": 0.0}),
+    ("quiet, 1 segment without inertance (the lumped line)",
+     {"x_noise": 0.0, "p_noise": 0.0, "x_quantum": 0.0, "inertance": 0.0, "n_segments": 1.0}),
+)  # fmt: skip
+
+
+def _hifi_causes(gains: DscGains, duration_scale: float) -> list[dict[str, Any]]:
+    """The shipped gains on each of ``HIFI_VARIANTS``: worst figure over the three
+    references relative to twice the paper's, and the worst valve saturation."""
+    kwargs = [
+        {"reference": ref, "gains": gains, "plant": "high-fidelity", "hifi": opts,
+         "duration": durations(duration_scale)[ref], "record": False}  # fmt: skip
+        for _, opts in HIFI_VARIANTS
+        for ref in TRACKING
+    ]
+    results = simulate_many(kwargs)
+    out = []
+    for i, (name, _) in enumerate(HIFI_VARIANTS):
+        chunk = results[i * len(TRACKING) : (i + 1) * len(TRACKING)]
+        rows = [{"reference": ref, **r.metrics} for ref, r in zip(TRACKING, chunk)]
+        out.append({
+            "variant": name,
+            "x_2x_paper": _score(rows, 2.0),
+            "sine_max_mm": rows[0]["max_abs_error"] * 1e3,
+            "saturation": max(r["valve_saturation"] for r in rows),
+        })  # fmt: skip
+    return out
 
 
 def _hifi_runs(gains: DscGains, duration_scale: float):
     """Both controllers, unchanged, on the high-fidelity plant (MODEL.md section 8)."""
+    cases = [(ctrl, ctrl, gains) for ctrl in CONTROLLERS]
+    cases.append(("dsc, two-plant preset", "dsc", DscGains.preset("two-plant")))
     kwargs = [
         {
             "reference": ref,
             "controller": ctrl,
             "plant": "high-fidelity",
-            "gains": gains,
+            "gains": g,
             "duration": durations(duration_scale)[ref],
         }
         for ref in TRACKING
-        for ctrl in CONTROLLERS
+        for _, ctrl, g in cases
     ]
+    labels = [label for _ in TRACKING for label, _, _ in cases]
     return [
-        (kw["reference"], kw["controller"], res) for kw, res in zip(kwargs, simulate_many(kwargs))
+        (kw["reference"], label, res)
+        for kw, label, res in zip(kwargs, labels, simulate_many(kwargs))
     ]
 
 
@@ -599,7 +785,7 @@ def _fig_hifi(plt, hifi, path: Path) -> None:
         for r, ctrl, res in hifi:
             if r == ref:
                 ax.plot(res.t, _mm(res.x - res.x_d), lw=0.9, color=COLORS[ctrl],
-                        label=CONTROLLER_LABELS[ctrl])  # fmt: skip
+                        label=HIFI_LABELS[ctrl])  # fmt: skip
         lim = 2 * PAPER[ref]["max_abs_error"] * 1e3
         ax.axhline(lim, color="r", ls="--", lw=1, label="2x paper max")
         ax.axhline(-lim, color="r", ls="--", lw=1)
@@ -632,7 +818,53 @@ def _line_response() -> dict[str, Any]:
     return out
 
 
-def _fig_line_response(plt, resp, gains: DscGains, path: Path) -> None:
+#: Frequencies (Hz) of the closed-loop response, and the test sine's amplitude (m).
+CL_FREQS = np.round(np.geomspace(0.25, 16.0, 13), 3)
+CL_AMPLITUDE = 0.005
+
+
+def closed_loop_response(
+    gains: DscGains, plant: str = "lumped", freqs=CL_FREQS, amplitude: float = CL_AMPLITUDE
+) -> dict[str, Any]:
+    """Measured closed-loop response ``x / x_d`` of the DSC: a sine of ``amplitude`` about
+    mid-stroke at each frequency (after a 1 s ramp-in), gain and phase from a least-squares
+    fit of the first harmonic over the last 2 s; and the -3 dB bandwidth (Hz) by linear
+    interpolation of the gain in log frequency (None if the gain never falls below
+    1/sqrt(2) in the range)."""
+    dt = 1e-3
+    runs = []
+    for f in freqs:
+        dur = 4.0 + max(2.0, 4.0 / f)
+        t = np.arange(round(dur / dt)) * dt
+        w = 2 * np.pi * f
+        ramp = np.clip(t, 0.0, 1.0)
+        x_d = amplitude * ramp * np.sin(w * t)
+        dx_d = amplitude * (ramp * w * np.cos(w * t) + (t < 1.0) * np.sin(w * t))
+        ddx_d = amplitude * (-ramp * w * w * np.sin(w * t) + 2 * (t < 1.0) * w * np.cos(w * t))
+        ref = Reference.from_arrays(t, x_d, dx_d, ddx_d)
+        runs.append({"reference": ref, "gains": gains, "plant": plant, "duration": dur})
+    gain, phase = [], []
+    for f, res in zip(freqs, simulate_many(runs)):
+        sel = res.t >= res.t[-1] - 2.0
+        w = 2 * np.pi * f
+        basis = np.column_stack([np.sin(w * res.t[sel]), np.cos(w * res.t[sel]),
+                                 np.ones(sel.sum())])  # fmt: skip
+        (a, b, _), *_ = np.linalg.lstsq(basis, res.x[sel], rcond=None)
+        gain.append(float(np.hypot(a, b) / amplitude))
+        phase.append(float(np.arctan2(b, a)))
+    bandwidth = None
+    g = np.array(gain)
+    below = np.nonzero(g < 1 / np.sqrt(2))[0]
+    if below.size and below[0] > 0:
+        i = below[0]
+        lf = np.log(np.asarray(freqs, dtype=float))
+        frac = (g[i - 1] - 1 / np.sqrt(2)) / (g[i - 1] - g[i])
+        bandwidth = float(np.exp(lf[i - 1] + frac * (lf[i] - lf[i - 1])))
+    return {"freqs": [float(f) for f in freqs], "gain": gain, "phase": phase,
+            "bandwidth_hz": bandwidth, "plant": plant, "amplitude": amplitude}  # fmt: skip
+
+
+def _fig_line_response(plt, resp, gains: DscGains, path: Path, closed=()) -> None:
     f = np.array(resp["freqs"])
     fig, (ax, axp) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     for name, style in (
@@ -653,12 +885,17 @@ def _fig_line_response(plt, resp, gains: DscGains, path: Path) -> None:
             a.axvline(fk, color=color, ls=":", lw=1.2)
         ax.text(fk, y, f"{label} {fk:.1f} Hz ", color=color, fontsize=7, ha="right",
                 transform=ax.get_xaxis_transform())  # fmt: skip
+    for cl, style in zip(closed, ("-^", "-v", "-d", "-x")):
+        label = f"closed loop |x/x_d|, {cl['name']} ({cl['plant']})"
+        if cl["bandwidth_hz"]:
+            label += f", -3 dB at {cl['bandwidth_hz']:.2f} Hz"
+        ax.plot(cl["freqs"], cl["gain"], style, ms=3, lw=0.9, label=label)
     c = np.sqrt(287.0 * 300.0)
     ax.axvline(c / (4 * 10.0), color="k", lw=0.8, alpha=0.5)
     ax.set_xscale("log")
-    ax.set_ylabel("|p_a / p_v|")
-    ax.set_title("Line response (small valve excitation at mid-stroke) and the DSC loop gains",
-                 fontsize=10)  # fmt: skip
+    ax.set_ylabel("|p_a / p_v|, |x / x_d|")
+    ax.set_title("Line response |p_a/p_v| (small valve excitation at mid-stroke), the DSC loop "
+                 "gains and the measured closed-loop response", fontsize=10)  # fmt: skip
     ax.legend(fontsize=8, loc="center left")
     ax.grid(True, which="both", alpha=0.3)
     axp.set_ylabel("phase of p_a vs p_v (deg)")
@@ -672,11 +909,11 @@ def _observer_split(hifi) -> list[dict[str, Any]]:
     discharging (A_u < 0), t >= 1 s: the paper's Fig. 8 remark."""
     rows = []
     for ref, ctrl, res in hifi:
-        if ctrl != "dsc":
+        if not ctrl.startswith("dsc"):
             continue
         late = res.t >= 1.0
         err = np.abs(res.p_a - res.p_a_hat)
-        row = {"reference": ref}
+        row = {"reference": ref, "run": ctrl}
         for name, sel in (("charging", res.A_u > 0), ("discharging", res.A_u < 0)):
             m = late & sel
             row[name] = float(np.sqrt(np.mean(err[m] ** 2))) if m.any() else None
@@ -684,7 +921,7 @@ def _observer_split(hifi) -> list[dict[str, Any]]:
     return rows
 
 
-def _hifi_md(hifi, split=()) -> list[str]:
+def _hifi_md(hifi, split=(), closed=(), causes=()) -> list[str]:
     lines = [
         "## High-fidelity plant (MODEL.md section 8)",
         "",
@@ -706,13 +943,52 @@ def _hifi_md(hifi, split=()) -> list[str]:
             f"{2 * PAPER[ref]['max_abs_error'] * 1e3:.2f} / {2 * PAPER[ref]['steady_error'] * 1e3:.2f} | "
             f"{m['valve_saturation'] * 100:.1f} |"
         )
+    tp = DscGains.preset("two-plant")
+    lumped_bw = [c["bandwidth_hz"] for c in closed
+                 if c["plant"] == "lumped" and c["name"] == "shipped gains"]  # fmt: skip
+    bw = f"{lumped_bw[0]:.1f}" if lumped_bw and lumped_bw[0] else "n/a"
     lines += [
         "",
         (
             "On this plant the gains tuned on the lumped model chatter (the valve saturates on "
-            "most steps) and miss the 2x target: the line's delay and resonance, absent from "
-            "the controller's model, are the cause (the polytropic chamber and the spool lag "
-            "alone change little). See the issue notes for the retuning status."
+            "most steps) and miss the 2x target. The cause is the gas inertance of the line, "
+            "i.e. its waves: delay and quarter-wave resonance, absent from the controller's "
+            "model. The shipped gains on variants of the plant (worst figure over the three "
+            "references / twice the paper's):"
+        ),
+        "",
+        "| plant variant | worst / (2x paper) | sine max (mm) | worst saturation (%) |",
+        "|---|---|---|---|",
+    ]
+    for c in causes:
+        lines.append(
+            f"| {c['variant']} | {c['x_2x_paper']:.2f} | {c['sine_max_mm']:.2f} | "
+            f"{c['saturation'] * 100:.0f} |"
+        )
+    lines += [
+        "",
+        (
+            "Noise, the polytropic chamber and the spool lag change little; the same 20-segment "
+            "line without inertance (diffusive, no waves) is tracked within the target; with "
+            "inertance the loop limit-cycles. The shipped loop's velocity surface gain "
+            f"(k2 = {DscGains().k2:g} 1/s) and pressure loops act through the observer's lumped "
+            "line, which answers at once, while the real line answers after ~34 ms and rings "
+            f"at ~7 Hz: the measured closed-loop bandwidth ({bw} Hz on the lumped plant, "
+            "table below) sits just under the resonance, where the line's phase has already "
+            "turned by 40-90 degrees (`fig_line_response.png`). The `two-plant` preset "
+            f"(k2 = {tp.k2:g}, a {tp.ref_lead * 1e3:.0f} ms reference preview `ref_lead`, "
+            "the observer fed by the measured p_v through "
+            f"`obs_injection` = {tp.obs_injection:g} 1/s) is the best compromise the tuner "
+            "found; the trade-off section says how far from its targets it is on each plant."
+        ),
+        "",
+        (
+            "The comparison controller (no line compensation, measured p_a) is poor here, as "
+            "the paper found on its rig, but not on the lumped plant, where it tracks as well "
+            "as the DSC: on the lumped plant the line is almost a pure dead volume (about "
+            "2 kPa across it), which is exactly that controller's assumption; on the "
+            "distributed line its pressure loop (k3) is closed around a 34 ms delay and it "
+            "chatters."
         ),
         "",
         (
@@ -721,15 +997,25 @@ def _hifi_md(hifi, split=()) -> list[str]:
             "larger):"
         ),
         "",
-        "| reference | charging (A_u > 0) | discharging (A_u < 0) |",
-        "|---|---|---|",
+        "| reference | run | charging (A_u > 0) | discharging (A_u < 0) |",
+        "|---|---|---|---|",
     ]
     for r in split:
         ch, dis = (
             "n/a" if r[k] is None else f"{r[k] / 1e3:.1f}" for k in ("charging", "discharging")
         )
-        lines.append(f"| {r['reference']} | {ch} | {dis} |")
+        lines.append(f"| {r['reference']} | {HIFI_LABELS[r.get('run', 'dsc')]} | {ch} | {dis} |")
     lines += [
+        "",
+        (
+            "The simulation does not show the paper's asymmetry: with the shipped gains the "
+            "discharging error is the larger. The polytropic chamber does shift the split "
+            "(compare the isothermal row), but the errors are dominated by the line: its waves "
+            "swing p_a by about a bar at the resonance, and without gas inertance the "
+            "observer (no injection) drifts by over 100 kPa on this plant's valve and "
+            "thermodynamics while tracking stays good (the adaptation absorbs the bias); "
+            "the two-plant preset's injection from the measured p_v removes that drift."
+        ),
         "",
         (
             "`fig_line_response.png`: the 10 m line's |p_a/p_v| peaks near c/(4 L_l) = 7.3 Hz "
@@ -738,6 +1024,24 @@ def _hifi_md(hifi, split=()) -> list[str]:
         ),
         "",
     ]
+    if closed:
+        lines += [
+            (
+                "Measured closed-loop response |x/x_d| (5 mm sines about mid-stroke, first "
+                "harmonic over the last 2 s):"
+            ),
+            "",
+            "| gains | plant | -3 dB bandwidth (Hz) | peak gain | at (Hz) |",
+            "|---|---|---|---|---|",
+        ]
+        for cl in closed:
+            i = int(np.argmax(cl["gain"]))
+            bw = "n/a" if cl["bandwidth_hz"] is None else f"{cl['bandwidth_hz']:.2f}"
+            lines.append(
+                f"| {cl['name']} | {cl['plant']} | {bw} | {cl['gain'][i]:.2f} | "
+                f"{cl['freqs'][i]:.2f} |"
+            )
+        lines.append("")
     return lines
 
 
@@ -791,16 +1095,21 @@ def _robustness_md(spread_rows, ranges, n_plants, preset_rows) -> list[str]:
         )
     lines += [
         "",
-        "## Gain presets on the lumped plant",
+        "## Gain presets on both plants",
         "",
-        "| preset | reference | max_abs_error (mm) | steady_error (mm) | valve_saturation (%) |",
-        "|---|---|---|---|---|",
+        (
+            "Targets: the paper's figures on the lumped plant (max / steady 2.51 / 0.96, "
+            "2.68 / 1.05, 1.81 / 1.39 mm), twice them on the high-fidelity plant."
+        ),
+        "",
+        "| preset | plant | reference | max_abs_error (mm) | steady_error (mm) | valve_saturation (%) |",
+        "|---|---|---|---|---|---|",
     ]
     for r in preset_rows:
         steady = "n/a" if r["steady_error"] is None else f"{r['steady_error'] * 1e3:.3f}"
         lines.append(
-            f"| {r['preset']} | {r['reference']} | {r['max_abs_error'] * 1e3:.3f} | {steady} | "
-            f"{r['valve_saturation'] * 100:.1f} |"
+            f"| {r['preset']} | {r.get('plant', 'lumped')} | {r['reference']} | "
+            f"{r['max_abs_error'] * 1e3:.3f} | {steady} | {r['valve_saturation'] * 100:.1f} |"
         )
     lines += [
         "",
@@ -810,7 +1119,11 @@ def _robustness_md(spread_rows, ranges, n_plants, preset_rows) -> list[str]:
             "the paper's law (Coulomb regressor on the estimated velocity, no preview) tuned "
             "by `pneumri.tune` on the same cases as the defaults: it does not reach the "
             "paper's figures, which is why the defaults use the desired-compensation "
-            "extension (`friction_ref`, `friction_lead`)."
+            "extension (`friction_ref`, `friction_lead`). `two-plant` was tuned on the "
+            "lumped and the high-fidelity plant together (and the corner plants): no gain "
+            "set found meets both, so the defaults keep the paper's figures on the lumped "
+            "plant (the reproduction is the contract) and `two-plant` is offered for rigs "
+            "with a long line (see the high-fidelity section)."
         ),
         "",
     ]
@@ -956,7 +1269,27 @@ def run(
     _log(progress, "high-fidelity plant: 3 references x 2 controllers, line response...")
     hifi = _hifi_runs(gains, duration_scale)
     split = _observer_split(hifi)
+    # The paper blames its charging errors on near-adiabatic charging: the same run with an
+    # isothermal chamber (and with no gas inertance) tells the thermodynamics' share.
+    iso = simulate_many([
+        {"reference": "sine", "gains": g, "plant": "high-fidelity", "hifi": opts,
+         "duration": durations(duration_scale)["sine"]}
+        for g, opts in ((gains, {"alpha_in": 1.0, "alpha_out": 1.0, "alpha_work": 1.0}),
+                        (gains, {"inertance": 0.0}),
+                        (DscGains.preset("two-plant"), {"inertance": 0.0}))
+    ])  # fmt: skip
+    split += _observer_split([("sine", "dsc, isothermal chamber", iso[0]),
+                              ("sine", "dsc, no gas inertance", iso[1]),
+                              ("sine", "dsc, two-plant, no gas inertance", iso[2])])  # fmt: skip
+    causes = _hifi_causes(gains, duration_scale)
     line_resp = _line_response()
+    _log(progress, "trade-off between the plants: blends and extension ablation...")
+    trade = tradeoff(duration_scale)
+    closed = [
+        {"name": name, **closed_loop_response(g, plant)}
+        for name, g in (("shipped gains", gains), ("two-plant", DscGains.preset("two-plant")))
+        for plant in ("lumped", "high-fidelity")
+    ]
 
     plt = _plt()
     writers = {
@@ -969,7 +1302,8 @@ def run(
         "fig_comparison_errors.png": lambda p: _fig_comparison(plt, runs, p),
         "fig_robustness.png": lambda p: _fig_robustness(plt, rob_rows, p),
         "fig_hifi.png": lambda p: _fig_hifi(plt, hifi, p),
-        "fig_line_response.png": lambda p: _fig_line_response(plt, line_resp, gains, p),
+        "fig_line_response.png": lambda p: _fig_line_response(plt, line_resp, gains, p, closed),
+        "fig_tradeoff.png": lambda p: _fig_tradeoff(plt, trade, p),
     }
     figures: dict[str, str] = {}
     t0 = time.perf_counter()
@@ -1025,6 +1359,9 @@ def run(
         },
         "presets": preset_rows,
         "line_response": line_resp,
+        "closed_loop_response": closed,
+        "high_fidelity_causes": causes,
+        "tradeoff": trade,
         "observer_error_by_direction": split,
         "high_fidelity": [
             {
@@ -1039,7 +1376,8 @@ def run(
     }
     report_json.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     extra_lines = _robustness_md(rob_spread, tune.ROBUSTNESS_RANGES, n_plants, preset_rows)
-    extra_lines += _hifi_md(hifi, split)
+    extra_lines += _hifi_md(hifi, split, closed, causes)
+    extra_lines += _tradeoff_md(trade)
     report_md.write_text(
         _markdown(settings, rows, findings, FIGURES, elapsed, extra_lines), encoding="utf-8"
     )

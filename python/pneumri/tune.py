@@ -412,6 +412,16 @@ DEFAULTS_SPACE: dict[str, tuple[float, float]] = {
 }
 
 
+#: The line extensions' ranges (searched with ``--line-extensions``; the two-plant preset
+#: was found with these, k2 down to 5 and friction_lead up to 0.2 s).
+LINE_SPACE: dict[str, tuple[float, float]] = {
+    "k2": (5.0, 1000.0),
+    "friction_lead": (0.0, 0.2),
+    "ref_lead": (0.0, 0.1),
+    "obs_injection": (0.0, 2000.0),
+}
+
+
 def training_plants(params: PlantParams | None = None) -> list[PlantParams]:
     """The nominal plant and its robustness corners. For a plant other than the default,
     the corners' b, F_f and p_b are scaled by the plant's own values relative to the
@@ -447,6 +457,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--robust-factor", type=float, default=10.0)
     ap.add_argument("--nominal-only", action="store_true", help="no robustness corners")
     ap.add_argument("--paper-law", action="store_true", help="search without the extension")
+    ap.add_argument("--hifi-factor", type=float, default=None, metavar="F",
+                    help="also tune on the high-fidelity plant, allowed F times the targets "
+                    "(the two-plant preset: 2)")  # fmt: skip
+    ap.add_argument("--line-extensions", action="store_true",
+                    help="also search ref_lead and obs_injection (the line extensions)")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default="gains.json")
     args = ap.parse_args(argv)
@@ -455,8 +470,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         name, _, value = item.partition("=")
         overrides[name] = float(value)
     params = PlantParams(**overrides)
-    plants = [params] if args.nominal_only else training_plants(params)
-    space = DEFAULT_SPACE if args.paper_law else DEFAULTS_SPACE
+    plants: list = [params] if args.nominal_only else training_plants(params)
+    if args.hifi_factor is not None:
+        hifi = PlantCase(params, {"plant": "high-fidelity"}, args.hifi_factor, "high-fidelity")
+        plants.insert(1, hifi)
+    space = dict(DEFAULT_SPACE if args.paper_law else DEFAULTS_SPACE)
+    if args.line_extensions:
+        space.update(LINE_SPACE)
     base = DscGains.preset(args.start)
     if args.paper_law:
         base = base.replace(friction_ref=0.0, friction_lead=0.0)
@@ -473,6 +493,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         json.dump(result.gains.to_dict(), f, indent=2)
     print(f"score {result.score:.3f} after {result.evaluations} gain sets ({result.seconds:.0f} s)")
     for c in result.cases:
+        if c["plant"] == 1 and args.hifi_factor is not None:
+            steady = "n/a" if c["steady_error"] is None else f"{c['steady_error'] * 1e3:.3f}"
+            print(
+                f"  hi-fi   {c['reference']:14} max {c['max_abs_error'] * 1e3:.3f} mm"
+                f"  steady {steady} mm  saturation {c['valve_saturation'] * 100:.1f} %"
+            )
         if c["plant"] == 0:
             steady = "n/a" if c["steady_error"] is None else f"{c['steady_error'] * 1e3:.3f}"
             print(

@@ -12,12 +12,12 @@ use crate::observer::ObserverState;
 use crate::plant::PlantState;
 
 /// Tag and version of a controller checkpoint.
-pub const CONTROLLER_MAGIC: [u8; 8] = *b"PNEUCS01";
+pub const CONTROLLER_MAGIC: [u8; 8] = *b"PNEUCS02";
 /// Tag and version of a plant checkpoint.
 pub const PLANT_MAGIC: [u8; 8] = *b"PNEUPS01";
 
 /// Length of a controller checkpoint, bytes.
-pub const CONTROLLER_BYTES: usize = 8 + 8 * 26;
+pub const CONTROLLER_BYTES: usize = 8 + 8 * 30;
 /// Length of a plant checkpoint, bytes.
 pub const PLANT_BYTES: usize = 8 + 8 * 5;
 
@@ -107,6 +107,10 @@ impl ControllerState {
             self.x_prev,
             self.p_prev,
             self.x_hat,
+            self.notch[0],
+            self.notch[1],
+            self.notch[2],
+            self.notch[3],
             self.v_hat,
             self.observer.p_a,
             self.observer.p_l,
@@ -141,11 +145,11 @@ impl ControllerState {
         let mut r = Reader { buf: bytes, at: 8 };
         let steps = r.u64();
         let started = r.u64() != 0;
-        let mut f = [0.0f64; 19];
+        let mut f = [0.0f64; 23];
         for v in f.iter_mut() {
             *v = r.f64();
         }
-        let [x_prev, p_prev, x_hat, v_hat, p_a, p_l, x2d, sd, zd, b_hat, F_f_hat, d_f_hat, e1, s1, s2, s3, q_d, a_u, u] =
+        let [x_prev, p_prev, x_hat, n0, n1, n2, n3, v_hat, p_a, p_l, x2d, sd, zd, b_hat, F_f_hat, d_f_hat, e1, s1, s2, s3, q_d, a_u, u] =
             f;
         let saturated = r.u64() != 0;
         let fault = r.u64() as u32;
@@ -158,6 +162,7 @@ impl ControllerState {
             x_prev,
             p_prev,
             x_hat,
+            notch: [n0, n1, n2, n3],
             v_hat,
             observer: ObserverState { p_a, p_l },
             x2d,
@@ -216,12 +221,23 @@ mod tests {
     use crate::*;
 
     /// A loop checkpointed at step k and resumed from the bytes equals the uninterrupted
-    /// loop bit for bit.
+    /// loop bit for bit, with the default gains and with every stateful extension on (the
+    /// notch's history is part of the checkpoint).
     #[test]
     fn resume_is_bit_identical() {
+        resume_is_bit_identical_with(DscGains::default());
+        resume_is_bit_identical_with(DscGains {
+            notch_freq: 8.0,
+            ref_lead: 0.03,
+            obs_injection: 100.0,
+            ..DscGains::default()
+        });
+    }
+
+    fn resume_is_bit_identical_with(gains: DscGains) {
         let params = PlantParams::default();
         let plant = LumpedPlant::new(params, Integrator::default()).unwrap();
-        let ctrl = Controller::new(params, DscGains::default(), ControllerKind::Dsc, 1e-3).unwrap();
+        let ctrl = Controller::new(params, gains, ControllerKind::Dsc, 1e-3).unwrap();
         let r = Reference::sine();
         let run = |cs: &mut ControllerState,
                    ps: &mut PlantState,

@@ -100,6 +100,8 @@ pub struct ControllerState {
     pub p_prev: f64,
     /// Velocity estimator: filtered position, m.
     pub x_hat: f64,
+    /// Position notch (extension `notch_freq`): last two inputs and outputs, m.
+    pub notch: [f64; 4],
     /// Velocity estimator: velocity estimate `v^`, m/s.
     pub v_hat: f64,
     /// Observer estimates `p^_a`, `p^_l` (Eq. 7), Pa.
@@ -174,6 +176,8 @@ pub struct Controller {
     inv_a_bar: f64,
     /// `V_l / (R T_s)`.
     vl_rt: f64,
+    /// Notch coefficients `(b0, b1, a2)` (`b2 = b0`, `a1 = b1`), when on.
+    notch: Option<(f64, f64, f64)>,
     /// Robust gain `h_1^2 / (4 eta_1)` (Eq. 15).
     robust: f64,
 }
@@ -215,6 +219,7 @@ impl Controller {
             inv_m: 1.0 / params.m,
             inv_a_bar: params.m / params.A_a,
             vl_rt: params.V_l / (params.R * params.T_s),
+            notch: notch_coefficients(gains.notch_freq, gains.notch_q, dt),
             robust: gains.h1 * gains.h1 / (4.0 * gains.eta1),
             params,
             gains,
@@ -259,6 +264,7 @@ impl Controller {
             x_prev: 0.0,
             p_prev: 0.0,
             x_hat: 0.0,
+            notch: [0.0; 4],
             v_hat: 0.0,
             observer: ObserverState {
                 p_a: observer_init,
@@ -373,14 +379,28 @@ impl Controller {
         // would otherwise turn the jump of the inputs into a derivative spike.
         let elapsed = dt * (st.gap + 1) as f64;
         let restart = !st.started || st.gap > 0;
+        // The feedback position: the measurement, or (extension) its notch-filtered value;
+        // the notch restarts on its input with the other filters.
+        let x_fb = match self.notch {
+            None => x,
+            Some((b0, b1, a2)) => {
+                let n = &mut st.notch;
+                if restart {
+                    *n = [x; 4];
+                }
+                let y = b0 * x + b1 * n[0] + b0 * n[1] - b1 * n[2] - a2 * n[3];
+                *n = [x, n[0], y, n[2]];
+                y
+            }
+        };
         if st.started && st.gap > 0 {
             // Back from a fault: restart the velocity estimate on the chord over the gap.
             st.v_hat = (x - st.x_prev) / elapsed;
-            st.x_hat = x;
+            st.x_hat = x_fb;
         } else if st.started {
-            // Velocity: alpha-beta filter on the sampled position.
+            // Velocity: alpha-beta filter on the sampled (feedback) position.
             let x_pred = st.x_hat + dt * st.v_hat;
-            let r = x - x_pred;
+            let r = x_fb - x_pred;
             st.x_hat = x_pred + self.alpha * r;
             st.v_hat += self.beta_dt * r;
         }
@@ -408,7 +428,7 @@ impl Controller {
                 );
             }
         } else {
-            st.x_hat = x;
+            st.x_hat = x_fb;
             st.v_hat = 0.0;
         }
         st.x_prev = x;
@@ -421,8 +441,13 @@ impl Controller {
         st.started = true;
 
         // Step 1 (Eq. 12-13): virtual velocity through its filter.
-        st.e1 = x - inp.x_d;
-        let x2bar = inp.dx_d - g.k1 * st.e1;
+        st.e1 = x_fb - inp.x_d;
+        // (Extension `ref_lead`: the velocity feedforward previewed by a transport delay.)
+        let x2bar = if g.ref_lead == 0.0 {
+            inp.dx_d
+        } else {
+            inp.dx_d + g.ref_lead * inp.ddx_d
+        } - g.k1 * st.e1;
         let (x2d, dx2d) = filter_step(&mut st.x2d, x2bar, self.f1, self.r1, first);
 
         // Step 2 (Eq. 15-20): virtual chamber pressure, adaptation with projection, filter.
@@ -501,6 +526,22 @@ impl Controller {
     }
 }
 
+/// Coefficients `(b0, b1, a2)` of a second-order notch at `freq` Hz with quality factor
+/// `q` for the period `dt` (bilinear transform prewarped at `freq`, unit gain at DC and at
+/// Nyquist, zero gain at `freq`); `None` when `freq` is 0 or not below Nyquist.
+fn notch_coefficients(freq: f64, q: f64, dt: f64) -> Option<(f64, f64, f64)> {
+    if !(freq > 0.0 && freq * dt < 0.45) {
+        return None;
+    }
+    let k = (std::f64::consts::PI * freq * dt).tan();
+    let norm = 1.0 / (1.0 + k / q + k * k);
+    Some((
+        (1.0 + k * k) * norm,
+        2.0 * (k * k - 1.0) * norm,
+        (1.0 - k / q + k * k) * norm,
+    ))
+}
+
 /// One step of the first-order filter `tau y' + y = ybar` discretised exactly for a held
 /// input (MODEL.md section 6): returns the output at this sample and its derivative
 /// `(ybar - y)/tau` (`rate = 1/tau`), both before the update; `first` sets `y(0) = ybar(0)`.
@@ -541,6 +582,123 @@ mod tests {
 
     fn controller(kind: ControllerKind) -> Controller {
         Controller::new(PlantParams::default(), DscGains::default(), kind, 1e-3).unwrap()
+    }
+
+    /// The notch's frequency response from its coefficients: unit gain at DC and at
+    /// Nyquist, zero at the centre, -3 dB at `f0 (sqrt(1 + 1/(4 q^2)) -+ 1/(2 q))`.
+    #[test]
+    fn notch_has_its_designed_response() {
+        let (f0, q, dt) = (7.0, 0.7, 1e-3);
+        let (b0, b1, a2) = notch_coefficients(f0, q, dt).unwrap();
+        let gain = |f: f64| {
+            let w = 2.0 * std::f64::consts::PI * f * dt;
+            // H(z) = (b0 + b1 z^-1 + b0 z^-2) / (1 + b1 z^-1 + a2 z^-2) on the unit circle.
+            let (c1, s1, c2, s2) = (w.cos(), w.sin(), (2.0 * w).cos(), (2.0 * w).sin());
+            let num = ((b0 + b1 * c1 + b0 * c2).powi(2) + (b1 * s1 + b0 * s2).powi(2)).sqrt();
+            let den = ((1.0 + b1 * c1 + a2 * c2).powi(2) + (b1 * s1 + a2 * s2).powi(2)).sqrt();
+            num / den
+        };
+        assert!((gain(0.0) - 1.0).abs() < 1e-12);
+        assert!((gain(500.0) - 1.0).abs() < 1e-9);
+        assert!(gain(f0) < 1e-9, "gain at f0 {}", gain(f0));
+        let half = 1.0 / (2.0 * q);
+        let root = (1.0 + half * half).sqrt();
+        for edge in [f0 * (root - half), f0 * (root + half)] {
+            // The analogue edges; the bilinear map moves them by under 1 % at these rates.
+            assert!(
+                (gain(edge) - std::f64::consts::FRAC_1_SQRT_2).abs() < 0.01,
+                "{edge}"
+            );
+        }
+        assert!(notch_coefficients(0.0, q, dt).is_none());
+        assert!(notch_coefficients(600.0, q, dt).is_none());
+    }
+
+    /// With the notch on, a position oscillating at the notch frequency about the
+    /// reference leaves (after the transient) almost no tracking error; without it the
+    /// error is the oscillation. The observer still sees the raw position (its volume).
+    #[test]
+    fn notch_removes_its_frequency_from_the_feedback_only() {
+        let f0 = 8.0;
+        let run = |notch_freq: f64| {
+            let gains = DscGains {
+                notch_freq,
+                notch_q: 1.0,
+                ..DscGains::default()
+            };
+            let c =
+                Controller::new(PlantParams::default(), gains, ControllerKind::Dsc, 1e-3).unwrap();
+            let mut st = c.initial_state(2.8e5).unwrap();
+            let mut worst = 0.0f64;
+            for k in 0..3000 {
+                let t = k as f64 * 1e-3;
+                let x = 0.01 + 0.002 * (2.0 * std::f64::consts::PI * f0 * t).sin();
+                let inp = ControllerInput {
+                    x,
+                    p: 2.8e5,
+                    x_d: 0.01,
+                    dx_d: 0.0,
+                    ddx_d: 0.0,
+                };
+                c.step(&mut st, &inp);
+                assert_eq!(st.x_prev, x, "the observer's position is the raw one");
+                if k > 2000 {
+                    worst = worst.max(st.e1.abs());
+                }
+            }
+            worst
+        };
+        let (off, on) = (run(0.0), run(f0));
+        assert!(off > 0.0019, "without the notch: {off}");
+        assert!(on < 0.02 * off, "with the notch: {on} vs {off}");
+    }
+
+    /// `ref_lead` is exactly the velocity feedforward previewed by `ref_lead ddx_d`: a
+    /// controller with the lead equals one without it fed `dx_d + ref_lead ddx_d`, bit for
+    /// bit (the acceleration is otherwise unused with `friction_ref = 0`).
+    #[test]
+    fn ref_lead_previews_the_velocity_feedforward() {
+        let lead = 0.03;
+        let base = DscGains {
+            friction_ref: 0.0,
+            friction_lead: 0.0,
+            ..DscGains::default()
+        };
+        let make = |g: DscGains| {
+            Controller::new(PlantParams::default(), g, ControllerKind::Dsc, 1e-3).unwrap()
+        };
+        let (with, without) = (
+            make(DscGains {
+                ref_lead: lead,
+                ..base
+            }),
+            make(base),
+        );
+        let (mut a, mut b) = (
+            with.initial_state(2e5).unwrap(),
+            without.initial_state(2e5).unwrap(),
+        );
+        for k in 0..500 {
+            let t = k as f64 * 1e-3;
+            let (x_d, dx_d, ddx_d) = (0.03 * t.sin(), 0.03 * t.cos(), -0.03 * t.sin());
+            let inp = ControllerInput {
+                x: 0.9 * x_d,
+                p: 2.5e5,
+                x_d,
+                dx_d,
+                ddx_d,
+            };
+            let ua = with.step(&mut a, &inp);
+            let ub = without.step(
+                &mut b,
+                &ControllerInput {
+                    dx_d: dx_d + lead * ddx_d,
+                    ..inp
+                },
+            );
+            assert_eq!(ua.to_bits(), ub.to_bits(), "step {k}");
+        }
+        assert_eq!(a, b);
     }
 
     #[test]

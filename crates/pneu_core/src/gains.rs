@@ -75,6 +75,21 @@ named_fields! {
         /// Observer output injection from the measured valve pressure, 1/s (extension,
         /// MODEL.md section 5: not in the paper; 0, the default, is the paper's Eq. 7).
         obs_injection = 0.0;
+        /// Reference preview of the velocity feedforward, s (extension, not in the paper):
+        /// the virtual velocity of Eq. 12 uses `dx_d + ref_lead ddx_d`, the reference
+        /// velocity `ref_lead` ahead, while the position error stays the present one. It
+        /// offsets a transport delay between the valve and the piston (the distributed
+        /// line's ~34 ms, which the lumped model does not have); 0 is the paper's law.
+        ref_lead = 0.0;
+        /// Centre frequency of a notch filter on the position feedback, Hz (extension, not
+        /// in the paper; 0, the default, is off): the position used for the tracking error
+        /// and the velocity estimate (not the observer's volume) passes a second-order
+        /// notch, so that the loop does not feed back, and so does not pump, a lightly
+        /// damped resonance the controller's model lacks (the piston on the distributed
+        /// line's gas column, 5-10 Hz on a 10 m line).
+        notch_freq = 0.0;
+        /// Quality factor of the notch (`notch_freq / bandwidth`); lower is wider.
+        notch_q = 0.7;
         /// Time an unchanged position reading may last while the reference moves before
         /// the sensor is taken as frozen (fault `X_STALE`: neutral valve until the reading
         /// changes), s; 0 disables the check.
@@ -83,14 +98,18 @@ named_fields! {
 }
 
 /// Names accepted by `DscGains::preset`.
-pub const PRESETS: &[&str] = &["default", "paper-table1", "tuned-paper-law"];
+pub const PRESETS: &[&str] = &["default", "two-plant", "paper-table1", "tuned-paper-law"];
 
 impl DscGains {
     /// A named set of gains: `"default"` (the project's tuned defaults),
     /// `"paper-table1"` (Table 1 of the paper as printed, filter constants read as seconds;
     /// erratum E7: in simulation that loop fails to track), or `"tuned-paper-law"` (the
     /// paper's law, friction regressor on the estimated velocity and no preview, tuned by
-    /// the same tool on five corner plants with a 3x allowance; it misses the targets).
+    /// the same tool on five corner plants with a 3x allowance; it misses the targets), or
+    /// `"two-plant"` (tuned by the same tool on the lumped AND the high-fidelity plant at
+    /// once, with the `ref_lead` and `obs_injection` extensions: about twice the paper's
+    /// figures on both plants, for rigs with a long line; it gives up the paper's figures
+    /// on the lumped plant, which is why it is not the default).
     pub fn preset(name: &str) -> Result<Self, ParameterError> {
         match name {
             "default" => Ok(Self::default()),
@@ -111,6 +130,29 @@ impl DscGains {
                 friction_ref: 0.0,
                 friction_lead: 0.0,
                 obs_injection: 0.0,
+                ref_lead: 0.0,
+                notch_freq: 0.0,
+                ..Self::default()
+            }),
+            "two-plant" => Ok(Self {
+                k1: 10.6,
+                tau1: 0.0152,
+                k2: 92.8,
+                h1: 12.85,
+                eta1: 0.4,
+                tau2: 0.0004468,
+                k3: 403.7,
+                tau3: 0.003214,
+                k4: 263.6,
+                gamma1: 1294.0,
+                gamma2: 53.33,
+                gamma3: 51.16,
+                omega_v: 6160.0,
+                friction_ref: 0.1126,
+                friction_lead: 0.04036,
+                obs_injection: 481.9,
+                ref_lead: 0.0409,
+                notch_freq: 0.0,
                 ..Self::default()
             }),
             "tuned-paper-law" => Ok(Self {
@@ -130,6 +172,8 @@ impl DscGains {
                 friction_ref: 0.0,
                 friction_lead: 0.0,
                 obs_injection: 0.0,
+                ref_lead: 0.0,
+                notch_freq: 0.0,
                 ..Self::default()
             }),
             _ => Err(ParameterError::other(
@@ -173,6 +217,27 @@ impl DscGains {
                 "friction_lead",
                 self.friction_lead,
                 "a preview time in [0, 0.5] s",
+            ));
+        }
+        if !(self.ref_lead.is_finite() && (0.0..=0.2).contains(&self.ref_lead)) {
+            return Err(ParameterError::new(
+                "ref_lead",
+                self.ref_lead,
+                "a preview time in [0, 0.2] s",
+            ));
+        }
+        if !(self.notch_freq.is_finite() && (0.0..=200.0).contains(&self.notch_freq)) {
+            return Err(ParameterError::new(
+                "notch_freq",
+                self.notch_freq,
+                "a frequency in [0, 200] Hz (0: no notch), below the Nyquist frequency",
+            ));
+        }
+        if !(self.notch_q.is_finite() && (0.1..=20.0).contains(&self.notch_q)) {
+            return Err(ParameterError::new(
+                "notch_q",
+                self.notch_q,
+                "a quality factor in [0.1, 20]",
             ));
         }
         if !(0.0..=1.0).contains(&self.friction_ref) {
