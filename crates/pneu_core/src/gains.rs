@@ -107,9 +107,10 @@ impl DscGains {
     /// paper's law, friction regressor on the estimated velocity and no preview, tuned by
     /// the same tool on five corner plants with a 3x allowance; it misses the targets), or
     /// `"two-plant"` (tuned by the same tool on the lumped AND the high-fidelity plant at
-    /// once, with the `ref_lead` and `obs_injection` extensions: about twice the paper's
-    /// figures on both plants, for rigs with a long line; it gives up the paper's figures
-    /// on the lumped plant, which is why it is not the default).
+    /// once, with the `ref_lead` and `obs_injection` extensions: about 1.6x its targets on
+    /// both plants (the paper's figures on the lumped plant, twice them on the
+    /// high-fidelity one), for rigs with a long line; it gives up the paper's figures on
+    /// the lumped plant, which is why it is not the default).
     pub fn preset(name: &str) -> Result<Self, ParameterError> {
         match name {
             "default" => Ok(Self::default()),
@@ -135,23 +136,23 @@ impl DscGains {
                 ..Self::default()
             }),
             "two-plant" => Ok(Self {
-                k1: 10.6,
-                tau1: 0.0152,
-                k2: 92.8,
-                h1: 12.85,
+                k1: 17.99,
+                tau1: 0.01228,
+                k2: 59.4,
+                h1: 15.99,
                 eta1: 0.4,
-                tau2: 0.0004468,
-                k3: 403.7,
-                tau3: 0.003214,
-                k4: 263.6,
-                gamma1: 1294.0,
-                gamma2: 53.33,
-                gamma3: 51.16,
-                omega_v: 6160.0,
-                friction_ref: 0.1126,
-                friction_lead: 0.04036,
-                obs_injection: 481.9,
-                ref_lead: 0.0409,
+                tau2: 0.0003259,
+                k3: 388.0,
+                tau3: 0.003733,
+                k4: 239.4,
+                gamma1: 1599.0,
+                gamma2: 42.99,
+                gamma3: 22.05,
+                omega_v: 4971.0,
+                friction_ref: 0.3001,
+                friction_lead: 0.1141,
+                obs_injection: 358.4,
+                ref_lead: 0.052,
                 notch_freq: 0.0,
                 ..Self::default()
             }),
