@@ -344,11 +344,13 @@ def test_resume_after_interruption(tmp_path, monkeypatch):
 
 
 def test_ctrl_c_on_the_cli_then_resume(tmp_path):
-    """A real SIGINT to ``pneumri sweep``: finished chunks stay, the rerun completes."""
+    """A real SIGINT to ``pneumri sweep``: finished chunks stay, the rerun completes. The
+    sweep (256 runs in 64 chunks, about a second on one worker) must outlast the signal,
+    which is sent as soon as the first chunk is on disk."""
     cfg = tmp_path / "cfg.toml"
     cfg.write_text(
         '[simulate]\nreference = "sine"\nduration = 10.0\n'
-        "[grid]\nb = [" + ", ".join(str(0.2 * i) for i in range(64)) + "]\n"
+        "[grid]\nb = [" + ", ".join(str(0.05 * i) for i in range(256)) + "]\n"
         '[sweep]\nout = "res"\nchunk_size = 4\nworkers = 1\nprogress = false\n'
     )
     out = tmp_path / "res"
@@ -366,7 +368,7 @@ def test_ctrl_c_on_the_cli_then_resume(tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted" in err and "resume" in err
     done = len(chunk_files(out))
-    assert 1 <= done < 16
+    assert 1 <= done < 64
     rerun = subprocess.run(
         [sys.executable, "-m", "pneumri.cli", "sweep", str(cfg)],
         check=False,
@@ -375,7 +377,7 @@ def test_ctrl_c_on_the_cli_then_resume(tmp_path):
         timeout=120,
     )
     assert rerun.returncode == 0, rerun.stderr
-    assert len(chunk_files(out)) == 16
+    assert len(chunk_files(out)) == 64
     space, kwargs, _ = sweep_mod.load_config(cfg)
     resumed = sweep(space, out=out, **kwargs)
     assert_same(resumed, sweep(space, **kwargs))
