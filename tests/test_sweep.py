@@ -359,6 +359,9 @@ def test_ctrl_c_on_the_cli_then_resume(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # A foreground CLI's SIGINT: a test runner started in the background (as `cmd &`
+        # in a script) ignores SIGINT and its children inherit that; undo it in the child.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 60
     while not chunk_files(out) and time.monotonic() < deadline and proc.poll() is None:
