@@ -201,6 +201,13 @@ impl Controller {
                 "a control period in (0, 0.01] s",
             ));
         }
+        if gains.notch_freq * dt >= 0.45 {
+            return Err(ParameterError::new(
+                "notch_freq",
+                gains.notch_freq,
+                format!("a notch below 0.45/dt = {} Hz for dt = {dt} s", 0.45 / dt),
+            ));
+        }
         let rho = (-gains.omega_v * dt).exp();
         Ok(Self {
             valve: Valve::new(&params),
@@ -528,7 +535,8 @@ impl Controller {
 
 /// Coefficients `(b0, b1, a2)` of a second-order notch at `freq` Hz with quality factor
 /// `q` for the period `dt` (bilinear transform prewarped at `freq`, unit gain at DC and at
-/// Nyquist, zero gain at `freq`); `None` when `freq` is 0 or not below Nyquist.
+/// Nyquist, zero gain at `freq`); `None` when `freq` is 0 (`Controller::new` refuses a
+/// notch at or above 0.45/dt).
 fn notch_coefficients(freq: f64, q: f64, dt: f64) -> Option<(f64, f64, f64)> {
     if !(freq > 0.0 && freq * dt < 0.45) {
         return None;
@@ -611,7 +619,15 @@ mod tests {
             );
         }
         assert!(notch_coefficients(0.0, q, dt).is_none());
-        assert!(notch_coefficients(600.0, q, dt).is_none());
+        // A notch the sampling cannot represent is refused, naming the field.
+        let gains = DscGains {
+            notch_freq: 100.0,
+            ..DscGains::default()
+        };
+        let err = Controller::new(PlantParams::default(), gains, ControllerKind::Dsc, 0.005)
+            .unwrap_err();
+        assert_eq!(err.field, "notch_freq");
+        assert!(Controller::new(PlantParams::default(), gains, ControllerKind::Dsc, 1e-3).is_ok());
     }
 
     /// With the notch on, a position oscillating at the notch frequency about the

@@ -213,33 +213,39 @@ impl DscGains {
         ] {
             positive(name, value)?;
         }
-        if !(self.friction_lead.is_finite() && (0.0..=0.5).contains(&self.friction_lead)) {
-            return Err(ParameterError::new(
+        for (name, value, lo, hi, allowed) in [
+            (
                 "friction_lead",
                 self.friction_lead,
+                0.0,
+                0.5,
                 "a preview time in [0, 0.5] s",
-            ));
-        }
-        if !(self.ref_lead.is_finite() && (0.0..=0.2).contains(&self.ref_lead)) {
-            return Err(ParameterError::new(
+            ),
+            (
                 "ref_lead",
                 self.ref_lead,
+                0.0,
+                0.2,
                 "a preview time in [0, 0.2] s",
-            ));
-        }
-        if !(self.notch_freq.is_finite() && (0.0..=200.0).contains(&self.notch_freq)) {
-            return Err(ParameterError::new(
+            ),
+            (
                 "notch_freq",
                 self.notch_freq,
-                "a frequency in [0, 200] Hz (0: no notch), below the Nyquist frequency",
-            ));
-        }
-        if !(self.notch_q.is_finite() && (0.1..=20.0).contains(&self.notch_q)) {
-            return Err(ParameterError::new(
+                0.0,
+                200.0,
+                "a frequency in [0, 200] Hz (0: no notch), below 0.45/dt",
+            ),
+            (
                 "notch_q",
                 self.notch_q,
+                0.1,
+                20.0,
                 "a quality factor in [0.1, 20]",
-            ));
+            ),
+        ] {
+            if !(value.is_finite() && (lo..=hi).contains(&value)) {
+                return Err(ParameterError::new(name, value, allowed));
+            }
         }
         if !(0.0..=1.0).contains(&self.friction_ref) {
             return Err(ParameterError::new(

@@ -184,23 +184,11 @@ impl LumpedPlant {
     /// `derivative` with the valve `valve` (the plant's own, or with a sagging supply).
     #[inline(always)]
     fn derivative_with(&self, valve: &Valve, y: &Vector4<f64>, a_u: f64) -> Vector4<f64> {
-        let p = &self.params;
-        let (x, v, p_a, p_l) = (y[0], y[1], y[2], y[3]);
-        let half = 0.5 * p.L_c;
-        let force = p_a * p.A_a - self.load - p.b * v - p.F_f * coulomb_shape(v);
-        let mut acc = force * self.inv_m;
-        // End stops: a piston resting on a stop and pushed into it stays there.
-        if (x <= -half && v <= 0.0 && acc < 0.0) || (x >= half && v >= 0.0 && acc > 0.0) {
-            acc = 0.0;
-        }
-        let v_a = self.v_a_mid + p.A_a * x;
-        let mdot_a = self.k_a * p_l * (p_l - p_a);
-        let dp_a = (self.rt * mdot_a - p.A_a * p_a * v) / v_a;
-        let dp_l = self.rt_vl * (valve.flow(a_u, p_l) - mdot_a);
-        Vector4::new(v, acc, dp_a, dp_l)
+        let (dx, dv, dp_a, dp_l) = self.derivative_scalar(valve, y.x, y.y, y.z, y.w, a_u);
+        Vector4::new(dx, dv, dp_a, dp_l)
     }
 
-    /// `derivative_with` on scalars (the same arithmetic).
+    /// Time derivative of `(x, v, p_a, p_l)` on scalars (the RK4 stages' form).
     #[inline(always)]
     fn derivative_scalar(
         &self,
@@ -215,6 +203,7 @@ impl LumpedPlant {
         let half = 0.5 * p.L_c;
         let force = p_a * p.A_a - self.load - p.b * v - p.F_f * coulomb_shape(v);
         let mut acc = force * self.inv_m;
+        // End stops: a piston resting on a stop and pushed into it stays there.
         if (x <= -half && v <= 0.0 && acc < 0.0) || (x >= half && v >= 0.0 && acc > 0.0) {
             acc = 0.0;
         }
