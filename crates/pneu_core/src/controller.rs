@@ -624,8 +624,8 @@ mod tests {
             notch_freq: 100.0,
             ..DscGains::default()
         };
-        let err = Controller::new(PlantParams::default(), gains, ControllerKind::Dsc, 0.005)
-            .unwrap_err();
+        let err =
+            Controller::new(PlantParams::default(), gains, ControllerKind::Dsc, 0.005).unwrap_err();
         assert_eq!(err.field, "notch_freq");
         assert!(Controller::new(PlantParams::default(), gains, ControllerKind::Dsc, 1e-3).is_ok());
     }

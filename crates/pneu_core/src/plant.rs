@@ -85,6 +85,8 @@ pub struct LumpedPlant {
     inv_m: f64,
     /// `R T_s / V_l`.
     rt_vl: f64,
+    /// `1 / V_l`.
+    inv_vl: f64,
     /// `V_a0 + A_a L_c / 2`, so that `V_a(x) = v_a_mid + A_a x`.
     v_a_mid: f64,
     /// Friction rate at zero velocity, `(b + F_f (2/pi) 900)/m`, 1/s.
@@ -103,6 +105,7 @@ impl LumpedPlant {
             load: params.p_b * params.A_b + params.p_0 * params.A_r + params.d_f,
             inv_m: 1.0 / params.m,
             rt_vl: params.R * params.T_s / params.V_l,
+            inv_vl: 1.0 / params.V_l,
             v_a_mid: params.V_a0 + 0.5 * params.A_a * params.L_c,
             friction_rate_zero: (params.b + params.F_f * coulomb_shape_slope(0.0)) / params.m,
             params,
@@ -277,7 +280,8 @@ impl LumpedPlant {
         let p = &self.params;
         let v_a = p.chamber_volume(s.x).max(p.V_a0);
         let g = self.k_a * s.p_l.max(0.0);
-        let chamber = self.rt * g * (1.0 / v_a + 1.0 / p.V_l) + (p.A_a * s.v).abs() / v_a;
+        let inv_va = 1.0 / v_a;
+        let chamber = self.rt * g * (inv_va + self.inv_vl) + (p.A_a * s.v).abs() * inv_va;
         // The valve's slope is large only near equal pressures (it is infinite at p_d = p_u).
         let near = |a: f64, b: f64| (a - b).abs() < 0.05 * a.max(b);
         let valve_rate = if a_u != 0.0 && (near(valve.p_s, s.p_l) || near(s.p_l, valve.p_0)) {
