@@ -1265,9 +1265,9 @@ def run(
     _log(progress, f"robustness: {n_plants} random plants x 7 references...")
     rob_rows = tune.robustness(gains, n_plants=n_plants)
     rob_spread = tune.spread(rob_rows)
-    _log(progress, "gain presets: default, paper-table1, tuned-paper-law...")
+    _log(progress, f"gain presets {', '.join(PRESET_NAMES)} on both plants...")
     preset_rows = _presets(duration_scale)
-    _log(progress, "high-fidelity plant: 3 references x 2 controllers, line response...")
+    _log(progress, "high-fidelity plant: 3 references x (2 controllers + two-plant), line response...")
     hifi = _hifi_runs(gains, duration_scale)
     split = _observer_split(hifi)
     # The paper blames its charging errors on near-adiabatic charging: the same run with an
