@@ -1267,7 +1267,7 @@ def run(
     rob_spread = tune.spread(rob_rows)
     _log(progress, f"gain presets {', '.join(PRESET_NAMES)} on both plants...")
     preset_rows = _presets(duration_scale)
-    _log(progress, "high-fidelity plant: 3 references x (2 controllers + two-plant), line response...")
+    _log(progress, "high-fidelity plant: 3 references, 2 controllers + two-plant, line response...")
     hifi = _hifi_runs(gains, duration_scale)
     split = _observer_split(hifi)
     # The paper blames its charging errors on near-adiabatic charging: the same run with an
