@@ -576,25 +576,21 @@ PRESET_NAMES = ("default", "two-plant", "paper-table1", "tuned-paper-law")
 def _presets(duration_scale: float) -> list[dict[str, Any]]:
     """Every preset on the three tracking references, on the lumped plant (the
     reproduction) and on the high-fidelity plant (the trade-off of issue 6)."""
-    kwargs = [
-        {
-            "reference": ref,
-            "gains": DscGains.preset(name),
-            "duration": durations(duration_scale)[ref],
-            "record": False,
-            "plant": plant,
-        }
+    cases = [
+        (name, plant, ref)
         for plant in ("lumped", "high-fidelity")
         for name in PRESET_NAMES
         for ref in TRACKING
     ]
-    rows = []
-    for kw, res in zip(kwargs, simulate_many(kwargs)):
-        name = next(n for n in PRESET_NAMES if DscGains.preset(n) == kw["gains"])
-        rows.append(
-            {"preset": name, "plant": kw["plant"], "reference": kw["reference"], **res.metrics}
-        )
-    return rows
+    kwargs = [
+        {"reference": ref, "gains": DscGains.preset(name), "record": False, "plant": plant,
+         "duration": durations(duration_scale)[ref]}  # fmt: skip
+        for name, plant, ref in cases
+    ]
+    return [
+        {"preset": name, "plant": plant, "reference": ref, **res.metrics}
+        for (name, plant, ref), res in zip(cases, simulate_many(kwargs))
+    ]
 
 
 def _score(rows: list[dict[str, Any]], factor: float) -> float:
@@ -612,18 +608,20 @@ def _both_plants(variants: list[tuple[str, DscGains]], duration_scale: float):
     """Each ``(name, gains)`` on the three tracking references on both plants: rows of
     metrics and, per variant, the worst figure relative to its target (paper on the lumped
     plant, 2x paper on the high-fidelity plant)."""
-    kwargs = [
-        {"reference": ref, "gains": g, "duration": durations(duration_scale)[ref],
-         "record": False, "plant": plant}  # fmt: skip
-        for _, g in variants
+    cases = [
+        (n, g, plant, ref)
+        for n, g in variants
         for plant in ("lumped", "high-fidelity")
         for ref in TRACKING
     ]
-    names = [(n, plant) for n, _ in variants for plant in ("lumped", "high-fidelity")
-             for _ in TRACKING]  # fmt: skip
+    kwargs = [
+        {"reference": ref, "gains": g, "duration": durations(duration_scale)[ref],
+         "record": False, "plant": plant}  # fmt: skip
+        for _, g, plant, ref in cases
+    ]
     rows = [
-        {"variant": n, "plant": plant, "reference": kw["reference"], **res.metrics}
-        for (n, plant), kw, res in zip(names, kwargs, simulate_many(kwargs))
+        {"variant": n, "plant": plant, "reference": ref, **res.metrics}
+        for (n, _, plant, ref), res in zip(cases, simulate_many(kwargs))
     ]
     summary = []
     for n, _ in variants:

@@ -9,7 +9,7 @@
 //! and its error against a tight Radau solution is far below 1 um and 10 Pa).
 
 use crate::error::ParameterError;
-use nalgebra::SVector;
+use nalgebra::{SVector, Vector4};
 
 /// How the plant is advanced over one control period (command held).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -132,19 +132,32 @@ impl Integrator {
     }
 }
 
-/// One classical RK4 step of size `h` for `y' = f(y)`, then `project` (end stops).
-#[inline]
-pub fn rk4_step<const N: usize>(
-    y: &mut SVector<f64, N>,
+/// Derivative of a 4-state system on scalars: `(x0, x1, x2, x3) -> dx/dt`.
+pub type Rhs4 = (f64, f64, f64, f64);
+
+/// One classical RK4 step of size `h` for the 4-state `y' = f(y)`, then `project` (end
+/// stops). The stages stay scalars: the stage chain is latency-bound (each derivative
+/// waits for the last), and packing the stages into SIMD registers between derivative
+/// evaluations, as `Vector4` arithmetic does, added latency (about 20 % on the plant).
+#[inline(always)]
+pub fn rk4_step(
+    y: &mut Vector4<f64>,
     h: f64,
-    f: &impl Fn(&SVector<f64, N>) -> SVector<f64, N>,
-    project: &impl Fn(&mut SVector<f64, N>),
+    f: &impl Fn(f64, f64, f64, f64) -> Rhs4,
+    project: &impl Fn(&mut Vector4<f64>),
 ) {
-    let k1 = f(y);
-    let k2 = f(&(*y + k1 * (0.5 * h)));
-    let k3 = f(&(*y + k2 * (0.5 * h)));
-    let k4 = f(&(*y + k3 * h));
-    *y += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+    let (hh, h6) = (0.5 * h, h / 6.0);
+    let (a, b, c, d) = (y.x, y.y, y.z, y.w);
+    let k1 = f(a, b, c, d);
+    let k2 = f(a + k1.0 * hh, b + k1.1 * hh, c + k1.2 * hh, d + k1.3 * hh);
+    let k3 = f(a + k2.0 * hh, b + k2.1 * hh, c + k2.2 * hh, d + k2.3 * hh);
+    let k4 = f(a + k3.0 * h, b + k3.1 * h, c + k3.2 * h, d + k3.3 * h);
+    *y = Vector4::new(
+        a + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * h6,
+        b + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * h6,
+        c + (k1.2 + (k2.2 + k3.2) * 2.0 + k4.2) * h6,
+        d + (k1.3 + (k2.3 + k3.3) * 2.0 + k4.3) * h6,
+    );
     project(y);
 }
 
@@ -229,25 +242,17 @@ pub fn etd4_step<const N: usize>(
     project: &impl Fn(&mut SVector<f64, N>),
 ) {
     let [e_half, e, q, w1, w2, w3] = etd4_coefficients(lambda, h);
-    let rk = etd4_coefficients(0.0, h);
-    let mut ev_half = SVector::<f64, N>::repeat(rk[0]);
-    let mut ev = SVector::<f64, N>::repeat(rk[1]);
-    let mut qv = SVector::<f64, N>::repeat(rk[2]);
-    let mut w1v = SVector::<f64, N>::repeat(rk[3]);
-    let mut w2v = SVector::<f64, N>::repeat(rk[4]);
-    let mut w3v = SVector::<f64, N>::repeat(rk[5]);
-    let mut lin = SVector::<f64, N>::zeros();
-    if let (Some(a), Some(b), Some(c), Some(d), Some(g), Some(k), Some(l)) = (
-        ev_half.get_mut(stiff),
-        ev.get_mut(stiff),
-        qv.get_mut(stiff),
-        w1v.get_mut(stiff),
-        w2v.get_mut(stiff),
-        w3v.get_mut(stiff),
-        lin.get_mut(stiff),
-    ) {
-        (*a, *b, *c, *d, *g, *k, *l) = (e_half, e, q, w1, w2, w3, lambda);
-    }
+    // The exponential coefficients on the stiff component, RK4's weights elsewhere.
+    let on_stiff = |stiff_value: f64, rk: f64| {
+        SVector::<f64, N>::from_fn(|r, _| if r == stiff { stiff_value } else { rk })
+    };
+    let (ev_half, ev, qv) = (
+        on_stiff(e_half, 1.0),
+        on_stiff(e, 1.0),
+        on_stiff(q, 0.5 * h),
+    );
+    let (w1v, w2v) = (on_stiff(w1, h / 6.0), on_stiff(w2, h / 3.0));
+    let (w3v, lin) = (on_stiff(w3, h / 6.0), on_stiff(lambda, 0.0));
     // Nonlinear remainder N(y) = f(y) + lambda y on the stiff component.
     let n = |y: &SVector<f64, N>| f(y) + lin.component_mul(y);
     let nu = n(y);
@@ -294,19 +299,22 @@ pub fn ros2_step(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Vector2;
 
-    /// Harmonic oscillator: RK4 global error falls as h^4.
+    /// Two harmonic oscillators (1 and 2 rad/s): RK4 global error falls as h^4.
     #[test]
     fn rk4_is_fourth_order() {
-        let f = |y: &Vector2<f64>| Vector2::new(y[1], -y[0]);
+        let f = |a: f64, b: f64, c: f64, d: f64| (b, -a, d, -4.0 * c);
         let err = |n: u32| {
-            let mut y = Vector2::new(1.0, 0.0);
+            let mut y = Vector4::new(1.0, 0.0, 1.0, 0.0);
             let h = 1.0 / n as f64;
             for _ in 0..n {
                 rk4_step(&mut y, h, &f, &|_| {});
             }
-            ((y[0] - 1f64.cos()).powi(2) + (y[1] + 1f64.sin()).powi(2)).sqrt()
+            ((y[0] - 1f64.cos()).powi(2)
+                + (y[1] + 1f64.sin()).powi(2)
+                + (y[2] - 2f64.cos()).powi(2)
+                + (y[3] + 2.0 * 2f64.sin()).powi(2))
+            .sqrt()
         };
         let ratio = err(10) / err(20);
         assert!((ratio - 16.0).abs() < 1.5, "ratio {ratio}");

@@ -1,7 +1,7 @@
 //! The lumped plant of MODEL.md section 2 (Eq. 1-6 with errata), with end stops.
 
 use crate::error::{ParameterError, SimulationError};
-use crate::integrator::{etd4_step, ros2_step, Integrator};
+use crate::integrator::{etd4_step, rk4_step, ros2_step, Integrator, Rhs4};
 use crate::params::{coulomb_shape, coulomb_shape_slope, PlantParams};
 use crate::valve::Valve;
 use nalgebra::{Matrix4, Vector4};
@@ -201,7 +201,7 @@ impl LumpedPlant {
         p_a: f64,
         p_l: f64,
         a_u: f64,
-    ) -> (f64, f64, f64, f64) {
+    ) -> Rhs4 {
         let p = &self.params;
         let half = 0.5 * p.L_c;
         let force = p_a * p.A_a - self.load - p.b * v - p.F_f * coulomb_shape(v);
@@ -383,27 +383,9 @@ impl LumpedPlant {
                 etd4_step(&mut y, h, 2, lambda, &f, &project);
             }
         } else {
-            // Classical RK4 on four scalars: the same operations, in the same order, as
-            // `integrator::rk4_step` on a Vector4 (bit-identical), without packing the
-            // stages into SIMD registers between the derivative evaluations (the stage
-            // chain is latency-bound: about 20 % faster measured).
-            let (hh, h6) = (0.5 * h, h / 6.0);
+            let d = |x, v, p_a, p_l| self.derivative_scalar(valve, x, v, p_a, p_l, a_u);
             for _ in 0..n {
-                let d = |x: f64, v: f64, pa: f64, pl: f64| {
-                    self.derivative_scalar(valve, x, v, pa, pl, a_u)
-                };
-                let (x, v, pa, pl) = (y.x, y.y, y.z, y.w);
-                let k1 = d(x, v, pa, pl);
-                let k2 = d(x + k1.0 * hh, v + k1.1 * hh, pa + k1.2 * hh, pl + k1.3 * hh);
-                let k3 = d(x + k2.0 * hh, v + k2.1 * hh, pa + k2.2 * hh, pl + k2.3 * hh);
-                let k4 = d(x + k3.0 * h, v + k3.1 * h, pa + k3.2 * h, pl + k3.3 * h);
-                y = Vector4::new(
-                    x + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * h6,
-                    v + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * h6,
-                    pa + (k1.2 + (k2.2 + k3.2) * 2.0 + k4.2) * h6,
-                    pl + (k1.3 + (k2.3 + k3.3) * 2.0 + k4.3) * h6,
-                );
-                project(&mut y);
+                rk4_step(&mut y, h, &d, &project);
             }
         }
         s.set_vector(&y);
