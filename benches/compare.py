@@ -163,6 +163,34 @@ def valve_flow(a_u, p_v, V):
     return -(-area * k_q(p_0, p_v, V))
 
 
+def _phi(r, p_r, inv_span):
+    """Flow function ``phi(r)`` (1 while choked)."""
+    if r <= p_r:
+        return 1.0
+    y = min((r - p_r) * inv_span, 1.0)
+    return math.sqrt(1.0 - y * y)
+
+
+def valve_flow_fast(a_u, p_v, V):
+    """``valve_flow`` in the latency-arranged form of the plant's stages (valve.rs
+    ``Valve::flow_fast``: the supply-side ratio as a multiplication, factors folded)."""
+    p_s, p_0 = V[0], V[1]
+    C_1, C_d0, C_d1, p_r, sqrt_t = V[2], V[3], V[4], V[5], V[6]
+    c = C_1 / sqrt_t
+    inv_span = 1.0 / (1.0 - p_r)
+    if a_u >= 0.0:
+        if p_v <= p_s:
+            phi = _phi(p_v * (1.0 / p_s), p_r, inv_span)
+            cd = max(C_d0 - (C_d1 * p_s) / p_v, 0.0)
+            return a_u * c * p_s * cd * phi
+        return -a_u * k_q(p_v, p_s, V)
+    if p_v >= p_0:
+        phi = _phi(p_0 / p_v, p_r, inv_span)
+        cd = max(C_d0 - (C_d1 / p_0) * p_v, 0.0)
+        return a_u * c * p_v * cd * phi
+    return -a_u * k_q(p_0, p_v, V)
+
+
 def valve_flow_with_slope(a_u, p_v, V):
     """``(mdot_v, d mdot_v / d p_v)`` (valve.rs ``valve_flow_with_slope``)."""
     p_s, p_0 = V[0], V[1]
@@ -185,20 +213,21 @@ def area_from_voltage(u, a_max):
     return a_max * clamp((u - 5.0) / (10.0 - 5.0), -1.0, 1.0)
 
 
-def plant_derivative(x, v, p_a, p_l, a_u, P, V):
-    """Time derivative of ``(x, v, p_a, p_l)`` with ``A_u`` held (plant.rs ``derivative``)."""
+def plant_derivative(x, v, p_a, p_l, a_u, P, V, z):
+    """Time derivative of ``(x, v, p_a, p_l)`` with ``A_u`` held and ``z = 900 v`` the
+    friction argument (plant.rs ``derivative_scalar``)."""
     m, A_a, A_b, A_r, p_b, p_0, V_a0, L_c, V_l, b, F_f, d_f, rt, k_a = P
     half = 0.5 * L_c
     load = p_b * A_b + p_0 * A_r + d_f
-    force = p_a * A_a - load - b * v - F_f * coulomb_shape(v)
-    acc = force * (1.0 / m)
+    # (2/pi) F_f atan(900 v) / m with the constant factors folded (same equation).
+    acc = (p_a * A_a - load - b * v) * (1.0 / m) - (F_f * FRAC_2_PI / m) * math.atan(z)
     # End stops: a piston resting on a stop and pushed into it stays there.
     if (x <= -half and v <= 0.0 and acc < 0.0) or (x >= half and v >= 0.0 and acc > 0.0):
         acc = 0.0
     v_a = (V_a0 + 0.5 * A_a * L_c) + A_a * x
     mdot_a = k_a * p_l * (p_l - p_a)
     dp_a = (rt * mdot_a - A_a * p_a * v) / v_a
-    dp_l = (rt / V_l) * (valve_flow(a_u, p_l, V) - mdot_a)
+    dp_l = (rt / V_l) * (valve_flow_fast(a_u, p_l, V) - mdot_a)
     return v, acc, dp_a, dp_l
 
 
@@ -224,16 +253,20 @@ def plant_period(x, v, p_a, p_l, u, n_sub, dt, P, V):
     h = dt / n_sub
     hh = 0.5 * h
     h6 = h / 6.0
+    # The stage's friction argument 900 (v + c k_v) as 900 v + (900 c) k_v (plant.rs
+    # ``Stages``).
+    zh, z1 = 900.0 * hh, 900.0 * h
     for _ in range(n_sub):
-        k1x, k1v, k1a, k1l = plant_derivative(x, v, p_a, p_l, a_u, P, V)
+        z0 = 900.0 * v
+        k1x, k1v, k1a, k1l = plant_derivative(x, v, p_a, p_l, a_u, P, V, z0)
         k2x, k2v, k2a, k2l = plant_derivative(
-            x + k1x * hh, v + k1v * hh, p_a + k1a * hh, p_l + k1l * hh, a_u, P, V
+            x + k1x * hh, v + k1v * hh, p_a + k1a * hh, p_l + k1l * hh, a_u, P, V, z0 + k1v * zh
         )
         k3x, k3v, k3a, k3l = plant_derivative(
-            x + k2x * hh, v + k2v * hh, p_a + k2a * hh, p_l + k2l * hh, a_u, P, V
+            x + k2x * hh, v + k2v * hh, p_a + k2a * hh, p_l + k2l * hh, a_u, P, V, z0 + k2v * zh
         )
         k4x, k4v, k4a, k4l = plant_derivative(
-            x + k3x * h, v + k3v * h, p_a + k3a * h, p_l + k3l * h, a_u, P, V
+            x + k3x * h, v + k3v * h, p_a + k3a * h, p_l + k3l * h, a_u, P, V, z0 + k3v * z1
         )
         x = x + (k1x + (k2x + k3x) * 2.0 + k4x) * h6
         v = v + (k1v + (k2v + k3v) * 2.0 + k4v) * h6
@@ -464,6 +497,8 @@ MODEL_FUNCTIONS = (
     k_q,
     k_q_with_slopes,
     valve_flow,
+    _phi,
+    valve_flow_fast,
     valve_flow_with_slope,
     area_from_voltage,
     plant_derivative,
@@ -651,7 +686,7 @@ def ivp_advance(method):
 
     def rhs(_t, y, a_u):
         x, v, p_a, p_l = y.tolist()
-        return plant_derivative(x, v, p_a, p_l, a_u, P, V)
+        return plant_derivative(x, v, p_a, p_l, a_u, P, V, 900.0 * v)
 
     def advance(k, y, u):
         sol = solve_ivp(
@@ -681,7 +716,7 @@ def control_advance():
     def updfcn(_t, y, u, _params):
         x, v, p_a, p_l = y.tolist()
         a_u = area_from_voltage(float(u[0]), V[7])
-        return np.array(plant_derivative(x, v, p_a, p_l, a_u, P, V))
+        return np.array(plant_derivative(x, v, p_a, p_l, a_u, P, V, 900.0 * v))
 
     plant = control.nlsys(updfcn, None, inputs=["u"], states=4, name="lumped_plant")
     kwargs = {"rtol": IVP_RTOL, "atol": IVP_ATOL}

@@ -341,25 +341,30 @@ impl Controller {
         if faults != 0 {
             return Self::fault_step(st, faults);
         }
-        let before = *st;
-        let u = self.healthy_step(st, inp);
-        let o = &st.observer;
-        if !(u.is_finite()
-            && st.q_d.is_finite()
+        // The step runs on a local copy, committed only when every output is finite (an
+        // unusable result leaves the state as it was). On a local the compiler keeps the
+        // state in registers; a saved copy for a rollback cost a fifth of the step
+        // (measured: 144 vs 112 ns).
+        let mut next = *st;
+        let u = self.healthy_step(&mut next, inp);
+        let o = &next.observer;
+        if u.is_finite()
+            && next.q_d.is_finite()
             && o.p_a.is_finite()
             && o.p_l.is_finite()
-            && st.x2d.is_finite()
-            && st.sd.is_finite()
-            && st.zd.is_finite()
-            && st.v_hat.is_finite()
-            && st.b_hat.is_finite()
-            && st.F_f_hat.is_finite()
-            && st.d_f_hat.is_finite())
+            && next.x2d.is_finite()
+            && next.sd.is_finite()
+            && next.zd.is_finite()
+            && next.v_hat.is_finite()
+            && next.b_hat.is_finite()
+            && next.F_f_hat.is_finite()
+            && next.d_f_hat.is_finite()
         {
-            *st = before;
-            return Self::fault_step(st, fault::NUMERIC);
+            *st = next;
+            u
+        } else {
+            Self::fault_step(st, fault::NUMERIC)
         }
-        u
     }
 
     /// A step that cannot use its input: neutral valve, flags set, nothing else touched.
@@ -374,6 +379,7 @@ impl Controller {
         U_NEUTRAL
     }
 
+    #[inline(always)]
     fn healthy_step(&self, st: &mut ControllerState, inp: &ControllerInput) -> f64 {
         st.steps += 1;
         st.fault = 0;
@@ -667,6 +673,52 @@ mod tests {
         let (off, on) = (run(0.0), run(f0));
         assert!(off > 0.0019, "without the notch: {off}");
         assert!(on < 0.02 * off, "with the notch: {on} vs {off}");
+    }
+
+    /// A step whose result is not finite is undone: the state is the one before the step
+    /// but for the fault bookkeeping and the neutral command, and the next usable step
+    /// continues from it exactly as if the faulty one had been an input fault.
+    #[test]
+    fn a_non_finite_step_is_undone() {
+        let c = controller(ControllerKind::Dsc);
+        let inp = |k: usize| ControllerInput {
+            x: 0.01 + 1e-5 * k as f64,
+            p: 3.0e5,
+            x_d: 0.012,
+            dx_d: 0.01,
+            ddx_d: 0.0,
+        };
+        let mut st = c.initial_state(2.8e5).unwrap();
+        for k in 0..20 {
+            c.step(&mut st, &inp(k));
+        }
+        assert_eq!(st.fault, 0);
+        // An estimate at the edge of the f64 range overflows in the observer's update.
+        st.observer.p_a = f64::MAX;
+        let before = st;
+        let u = c.step(&mut st, &inp(20));
+        assert_eq!(u, U_NEUTRAL);
+        assert_eq!(st.fault, fault::NUMERIC);
+        let expected = ControllerState {
+            steps: before.steps + 1,
+            gap: before.gap + 1,
+            fault: fault::NUMERIC,
+            fault_count: before.fault_count + 1,
+            a_u: 0.0,
+            u: U_NEUTRAL,
+            saturated: false,
+            ..before
+        };
+        assert_eq!(st, expected);
+        // The same state after an input fault instead: the continuations are identical.
+        let mut other = before;
+        let bad = ControllerInput {
+            x: f64::NAN,
+            ..inp(20)
+        };
+        c.step(&mut other, &bad);
+        other.fault = fault::NUMERIC;
+        assert_eq!(other, st);
     }
 
     /// `ref_lead` is exactly the velocity feedforward previewed by `ref_lead ddx_d`: a

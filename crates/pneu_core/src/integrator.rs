@@ -135,28 +135,70 @@ impl Integrator {
 /// Derivative of a 4-state system on scalars: `(x0, x1, x2, x3) -> dx/dt`.
 pub type Rhs4 = (f64, f64, f64, f64);
 
+/// The RK4 stage `y0 + c k` on scalars (the form most right-hand sides want).
+#[inline(always)]
+pub fn stage(y0: Rhs4, k: Rhs4, c: f64) -> Rhs4 {
+    (
+        y0.0 + k.0 * c,
+        y0.1 + k.1 * c,
+        y0.2 + k.2 * c,
+        y0.3 + k.3 * c,
+    )
+}
+
+/// A right-hand side evaluated at RK4 stages: `at(y0, k, c)` is the derivative at
+/// `y0 + c k`. A trait rather than a closure so that the four stage evaluations are always
+/// inlined into the step (a closure is inlined by heuristic, and an outlined stage costs
+/// a call and the stage state through memory on the latency-bound chain).
+pub trait StageRhs {
+    /// Derivative at the stage `y0 + c k`.
+    fn at(&self, y0: Rhs4, k: Rhs4, c: f64) -> Rhs4;
+
+    /// Derivative at `y0` itself (the first stage).
+    fn first(&self, y0: Rhs4) -> Rhs4;
+}
+
+/// Any `Fn(y) -> dy/dt` on scalars is a stage right-hand side (stage formed by `stage`).
+pub struct Plain<F>(pub F);
+
+impl<F: Fn(Rhs4) -> Rhs4> StageRhs for Plain<F> {
+    #[inline(always)]
+    fn at(&self, y0: Rhs4, k: Rhs4, c: f64) -> Rhs4 {
+        (self.0)(stage(y0, k, c))
+    }
+
+    #[inline(always)]
+    fn first(&self, y0: Rhs4) -> Rhs4 {
+        (self.0)(y0)
+    }
+}
+
 /// One classical RK4 step of size `h` for the 4-state `y' = f(y)`, then `project` (end
-/// stops). The stages stay scalars: the stage chain is latency-bound (each derivative
-/// waits for the last), and packing the stages into SIMD registers between derivative
-/// evaluations, as `Vector4` arithmetic does, added latency (about 20 % on the plant).
+/// stops). `f.at(y0, k, c)` is the derivative at the stage `y0 + c k` (`f.first(y0)` at
+/// `y0`): the right-hand side forms the stage itself, so that it can form a
+/// function of the stage on the shortest path (the plant's friction argument
+/// `900 v0 + (900 c) k_v`, one multiply-add after `k`). The stages stay scalars: the
+/// stage chain is latency-bound (each derivative waits for the last), and packing the
+/// stages into SIMD registers between derivative evaluations, as `Vector4` arithmetic
+/// does, added latency (about 20 % on the plant).
 #[inline(always)]
 pub fn rk4_step(
     y: &mut Vector4<f64>,
     h: f64,
-    f: &impl Fn(f64, f64, f64, f64) -> Rhs4,
+    f: &impl StageRhs,
     project: &impl Fn(&mut Vector4<f64>),
 ) {
     let (hh, h6) = (0.5 * h, h / 6.0);
-    let (a, b, c, d) = (y.x, y.y, y.z, y.w);
-    let k1 = f(a, b, c, d);
-    let k2 = f(a + k1.0 * hh, b + k1.1 * hh, c + k1.2 * hh, d + k1.3 * hh);
-    let k3 = f(a + k2.0 * hh, b + k2.1 * hh, c + k2.2 * hh, d + k2.3 * hh);
-    let k4 = f(a + k3.0 * h, b + k3.1 * h, c + k3.2 * h, d + k3.3 * h);
+    let y0 = (y.x, y.y, y.z, y.w);
+    let k1 = f.first(y0);
+    let k2 = f.at(y0, k1, hh);
+    let k3 = f.at(y0, k2, hh);
+    let k4 = f.at(y0, k3, h);
     *y = Vector4::new(
-        a + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * h6,
-        b + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * h6,
-        c + (k1.2 + (k2.2 + k3.2) * 2.0 + k4.2) * h6,
-        d + (k1.3 + (k2.3 + k3.3) * 2.0 + k4.3) * h6,
+        y0.0 + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * h6,
+        y0.1 + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * h6,
+        y0.2 + (k1.2 + (k2.2 + k3.2) * 2.0 + k4.2) * h6,
+        y0.3 + (k1.3 + (k2.3 + k3.3) * 2.0 + k4.3) * h6,
     );
     project(y);
 }
@@ -303,7 +345,7 @@ mod tests {
     /// Two harmonic oscillators (1 and 2 rad/s): RK4 global error falls as h^4.
     #[test]
     fn rk4_is_fourth_order() {
-        let f = |a: f64, b: f64, c: f64, d: f64| (b, -a, d, -4.0 * c);
+        let f = Plain(|(a, b, c, d): Rhs4| (b, -a, d, -4.0 * c));
         let err = |n: u32| {
             let mut y = Vector4::new(1.0, 0.0, 1.0, 0.0);
             let h = 1.0 / n as f64;

@@ -60,7 +60,7 @@ fn phi1_slope(z: f64) -> f64 {
 
 /// Time derivative of the estimates (Eq. 7) and the Jacobian entries of the linearised
 /// system, `J = [[j11, j12], [j21, j22]]`.
-#[inline]
+#[inline(always)]
 fn rhs_and_jacobian(
     params: &PlantParams,
     valve: &Valve,
@@ -89,7 +89,7 @@ fn rhs_and_jacobian(
 }
 
 /// Advances the estimates over a period `dt` with `inp` held.
-#[inline]
+#[inline(always)]
 pub fn observer_step(
     params: &PlantParams,
     valve: &Valve,

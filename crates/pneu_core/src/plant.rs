@@ -1,7 +1,7 @@
 //! The lumped plant of MODEL.md section 2 (Eq. 1-6 with errata), with end stops.
 
 use crate::error::{ParameterError, SimulationError};
-use crate::integrator::{etd4_step, rk4_step, ros2_step, Integrator, Rhs4};
+use crate::integrator::{etd4_step, rk4_step, ros2_step, stage, Integrator, Rhs4, StageRhs};
 use crate::params::{coulomb_shape, coulomb_shape_slope, PlantParams};
 use crate::valve::Valve;
 use nalgebra::{Matrix4, Vector4};
@@ -91,6 +91,7 @@ pub struct LumpedPlant {
     v_a_mid: f64,
     /// Friction rate at zero velocity, `(b + F_f (2/pi) 900)/m`, 1/s.
     friction_rate_zero: f64,
+    friction_acc: f64,
 }
 
 impl LumpedPlant {
@@ -108,6 +109,7 @@ impl LumpedPlant {
             inv_vl: 1.0 / params.V_l,
             v_a_mid: params.V_a0 + 0.5 * params.A_a * params.L_c,
             friction_rate_zero: (params.b + params.F_f * coulomb_shape_slope(0.0)) / params.m,
+            friction_acc: params.F_f * std::f64::consts::FRAC_2_PI / params.m,
             params,
             integrator,
         })
@@ -187,25 +189,20 @@ impl LumpedPlant {
     /// `derivative` with the valve `valve` (the plant's own, or with a sagging supply).
     #[inline(always)]
     fn derivative_with(&self, valve: &Valve, y: &Vector4<f64>, a_u: f64) -> Vector4<f64> {
-        let (dx, dv, dp_a, dp_l) = self.derivative_scalar(valve, y.x, y.y, y.z, y.w, a_u);
+        let (dx, dv, dp_a, dp_l) =
+            self.derivative_scalar(valve, (y.x, y.y, y.z, y.w), 900.0 * y.y, a_u);
         Vector4::new(dx, dv, dp_a, dp_l)
     }
 
-    /// Time derivative of `(x, v, p_a, p_l)` on scalars (the RK4 stages' form).
+    /// Time derivative of `y = (x, v, p_a, p_l)` on scalars, with `z = 900 v` the friction
+    /// shape's argument (the RK4 stages form it on a shorter path than `900 v`).
     #[inline(always)]
-    fn derivative_scalar(
-        &self,
-        valve: &Valve,
-        x: f64,
-        v: f64,
-        p_a: f64,
-        p_l: f64,
-        a_u: f64,
-    ) -> Rhs4 {
+    fn derivative_scalar(&self, valve: &Valve, y: Rhs4, z: f64, a_u: f64) -> Rhs4 {
         let p = &self.params;
+        let (x, v, p_a, p_l) = y;
         let half = 0.5 * p.L_c;
-        let force = p_a * p.A_a - self.load - p.b * v - p.F_f * coulomb_shape(v);
-        let mut acc = force * self.inv_m;
+        let mut acc =
+            (p_a * p.A_a - self.load - p.b * v) * self.inv_m - self.friction_acc * z.atan();
         // End stops: a piston resting on a stop and pushed into it stays there.
         if (x <= -half && v <= 0.0 && acc < 0.0) || (x >= half && v >= 0.0 && acc > 0.0) {
             acc = 0.0;
@@ -213,7 +210,7 @@ impl LumpedPlant {
         let v_a = self.v_a_mid + p.A_a * x;
         let mdot_a = self.k_a * p_l * (p_l - p_a);
         let dp_a = (self.rt * mdot_a - p.A_a * p_a * v) / v_a;
-        let dp_l = self.rt_vl * (valve.flow(a_u, p_l) - mdot_a);
+        let dp_l = self.rt_vl * (valve.flow_fast(a_u, p_l) - mdot_a);
         (v, acc, dp_a, dp_l)
     }
 
@@ -383,7 +380,11 @@ impl LumpedPlant {
                 etd4_step(&mut y, h, 2, lambda, &f, &project);
             }
         } else {
-            let d = |x, v, p_a, p_l| self.derivative_scalar(valve, x, v, p_a, p_l, a_u);
+            let d = Stages {
+                plant: self,
+                valve,
+                a_u,
+            };
             for _ in 0..n {
                 rk4_step(&mut y, h, &d, &project);
             }
@@ -391,6 +392,30 @@ impl LumpedPlant {
         s.set_vector(&y);
         s.t += dt;
         s.check()
+    }
+}
+
+/// The plant's right-hand side at the RK4 stages, with the friction argument of the
+/// stage `900 (v0 + c k_v)` formed as `900 v0 + (900 c) k_v` (one multiply-add after
+/// `k_v` on the stage chain instead of two operations and a multiplication).
+struct Stages<'a> {
+    plant: &'a LumpedPlant,
+    valve: &'a Valve,
+    a_u: f64,
+}
+
+impl StageRhs for Stages<'_> {
+    #[inline(always)]
+    fn at(&self, y0: Rhs4, k: Rhs4, c: f64) -> Rhs4 {
+        let z = 900.0 * y0.1 + k.1 * (900.0 * c);
+        self.plant
+            .derivative_scalar(self.valve, stage(y0, k, c), z, self.a_u)
+    }
+
+    #[inline(always)]
+    fn first(&self, y0: Rhs4) -> Rhs4 {
+        self.plant
+            .derivative_scalar(self.valve, y0, 900.0 * y0.1, self.a_u)
     }
 }
 

@@ -488,9 +488,12 @@ pub fn run_loop<P: SimPlant>(spec: &RunSpec, plant: &P) -> Result<RunResult, Pne
     let mut u_held = crate::valve::U_NEUTRAL;
     let mut fault_steps = 0usize;
 
+    // The reference of the next step is computed before the plant's (latency-bound) step,
+    // so that the CPU overlaps the two.
+    let mut r_next = spec.reference.at(0, dt);
     for k in 0..n {
         let t = k as f64 * dt;
-        let r = spec.reference.at(k, dt);
+        let r = r_next;
         let (x_sensor, p_v_sensor) = plant.sense(&mut ps);
         let (x, v, p_a, p_l) = plant.truth(&ps);
         let offset = match step {
@@ -555,6 +558,7 @@ pub fn run_loop<P: SimPlant>(spec: &RunSpec, plant: &P) -> Result<RunResult, Pne
             Some((w, p_s)) if w.contains(t, eps) => Some(p_s),
             _ => None,
         };
+        r_next = spec.reference.at(k + 1, dt);
         plant.advance(&mut ps, u, dt, sag)?;
     }
     let mut metrics = acc.finish(step);

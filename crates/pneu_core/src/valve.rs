@@ -30,6 +30,10 @@ pub struct Valve {
     cd1: f64,
     p_r: f64,
     inv_span: f64,
+    /// `1/p_s`, `C_d1 p_s` and `C_d1/p_0` (for `flow_fast`).
+    inv_ps: f64,
+    cd1_ps: f64,
+    cd1_p0: f64,
 }
 
 impl Valve {
@@ -44,12 +48,20 @@ impl Valve {
             cd1: p.C_d1,
             p_r: p.p_r,
             inv_span: 1.0 / (1.0 - p.p_r),
+            inv_ps: 1.0 / p.p_s,
+            cd1_ps: p.C_d1 * p.p_s,
+            cd1_p0: p.C_d1 / p.p_0,
         }
     }
 
     /// The same valve fed from a supply at `p_s`.
     pub fn with_supply(self, p_s: f64) -> Self {
-        Self { p_s, ..self }
+        Self {
+            p_s,
+            inv_ps: 1.0 / p_s,
+            cd1_ps: self.cd1 * p_s,
+            ..self
+        }
     }
 
     /// Discharge coefficient `C_d = C_d0 - C_d1 p_u/p_d` (Table 1) at the ratio
@@ -78,18 +90,23 @@ impl Valve {
         }
     }
 
-    /// Mass flow per unit orifice area `K_q(p_u, p_d)`, kg/(s m^2), for `p_u >= p_d > 0`.
-    #[inline]
-    pub fn k_q(&self, p_u: f64, p_d: f64) -> f64 {
-        let r = p_d / p_u;
-        let phi = if r <= self.p_r {
+    /// `phi(r)` alone (without its slope).
+    #[inline(always)]
+    fn phi(&self, r: f64) -> f64 {
+        if r <= self.p_r {
             1.0
         } else {
             let y = ((r - self.p_r) * self.inv_span).min(1.0);
             (1.0 - y * y).sqrt()
-        };
+        }
+    }
+
+    /// Mass flow per unit orifice area `K_q(p_u, p_d)`, kg/(s m^2), for `p_u >= p_d > 0`.
+    #[inline]
+    pub fn k_q(&self, p_u: f64, p_d: f64) -> f64 {
+        let r = p_d / p_u;
         let cd = (self.cd0 - self.cd1 / r).max(0.0);
-        cd * self.c * p_u * phi
+        cd * self.c * p_u * self.phi(r)
     }
 
     /// `K_q` with its partial derivatives `(K_q, dK_q/dp_u, dK_q/dp_d)`.
@@ -124,6 +141,29 @@ impl Valve {
             self.orifice_flow(a_u, self.p_s, p_v)
         } else {
             -self.orifice_flow(-a_u, p_v, self.p_0)
+        }
+    }
+
+    /// `flow`, arranged for latency (the plant's RK4 stages, where it lies on the stage
+    /// chain). The same function with the operations in another order, so it agrees with
+    /// `flow` to a few ulp: on the supply side the ratio `p_v/p_s` is a multiplication by
+    /// `1/p_s` and `C_d1 p_u/p_d` one division by `p_v` (instead of a division for the
+    /// ratio followed by a second one for `C_d1/r`); on the exhaust side `C_d1/r` is a
+    /// multiplication. Flow against the valve's direction takes the general `k_q`.
+    #[inline(always)]
+    pub fn flow_fast(&self, a_u: f64, p_v: f64) -> f64 {
+        if a_u >= 0.0 {
+            if p_v <= self.p_s {
+                let cd = (self.cd0 - self.cd1_ps / p_v).max(0.0);
+                a_u * self.c * self.p_s * cd * self.phi(p_v * self.inv_ps)
+            } else {
+                -a_u * self.k_q(p_v, self.p_s)
+            }
+        } else if p_v >= self.p_0 {
+            let cd = (self.cd0 - self.cd1_p0 * p_v).max(0.0);
+            a_u * self.c * p_v * cd * self.phi(self.p_0 / p_v)
+        } else {
+            -a_u * self.k_q(self.p_0, p_v)
         }
     }
 
@@ -204,6 +244,44 @@ mod tests {
 
     fn params() -> PlantParams {
         PlantParams::default()
+    }
+
+    /// `flow_fast` is `flow` with the operations reordered: they agree to a few ulp in
+    /// both directions, choked and subsonic, against the valve's direction, at the area
+    /// limits and with a sagging supply (whose folded constants must follow `p_s`).
+    #[test]
+    fn fast_flow_agrees_with_flow() {
+        let p = params();
+        let nominal = Valve::new(&p);
+        let mut checked = 0;
+        for valve in [
+            nominal,
+            nominal.with_supply(4.2e5),
+            nominal.with_supply(6.9e5),
+        ] {
+            for i in 0..=40 {
+                let a_u = p.A_max * (i as f64 / 20.0 - 1.0);
+                for j in 0..=400 {
+                    let p_v = 0.4e5 + 7.0e5 * j as f64 / 400.0;
+                    let (slow, fast) = (valve.flow(a_u, p_v), valve.flow_fast(a_u, p_v));
+                    // Rounding of C_d = C_d0 - C_d1/r is relative to its terms (C_d
+                    // cancels near small ratios), so the bound is a_u c p_u C_d0 eps-scale.
+                    let scale = a_u.abs() * valve.c * p_v.max(valve.p_s) * valve.cd0;
+                    assert!(
+                        (fast - slow).abs() <= 4e-16 * (slow.abs() + 8.0 * scale),
+                        "a_u {a_u} p_v {p_v}: fast {fast} slow {slow}"
+                    );
+                    checked += (slow != 0.0) as usize;
+                }
+            }
+        }
+        assert!(
+            checked > 30_000,
+            "too few non-zero flows compared: {checked}"
+        );
+        // With the supply and exhaust as the port pressure both are exactly zero.
+        assert_eq!(nominal.flow_fast(p.A_max, p.p_s), 0.0);
+        assert_eq!(nominal.flow_fast(-p.A_max, p.p_0), 0.0);
     }
 
     #[test]
