@@ -158,7 +158,8 @@ pub trait StageRhs {
     fn first(&self, y0: Rhs4) -> Rhs4;
 }
 
-/// Any `Fn(y) -> dy/dt` on scalars is a stage right-hand side (stage formed by `stage`).
+/// `Plain(f)` makes any `Fn(y) -> dy/dt` on scalars a stage right-hand side (the stage
+/// formed by `stage`).
 pub struct Plain<F>(pub F);
 
 impl<F: Fn(Rhs4) -> Rhs4> StageRhs for Plain<F> {
@@ -177,7 +178,7 @@ impl<F: Fn(Rhs4) -> Rhs4> StageRhs for Plain<F> {
 /// stops). `f.at(y0, k, c)` is the derivative at the stage `y0 + c k` (`f.first(y0)` at
 /// `y0`): the right-hand side forms the stage itself, so that it can form a
 /// function of the stage on the shortest path (the plant's friction argument
-/// `900 v0 + (900 c) k_v`, one multiply-add after `k`). The stages stay scalars: the
+/// `900 v0 + (900 c) k_v`, one multiplication and one addition after `k`). The stages stay scalars: the
 /// stage chain is latency-bound (each derivative waits for the last), and packing the
 /// stages into SIMD registers between derivative evaluations, as `Vector4` arithmetic
 /// does, added latency (about 20 % on the plant).

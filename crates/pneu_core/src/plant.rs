@@ -396,8 +396,8 @@ impl LumpedPlant {
 }
 
 /// The plant's right-hand side at the RK4 stages, with the friction argument of the
-/// stage `900 (v0 + c k_v)` formed as `900 v0 + (900 c) k_v` (one multiply-add after
-/// `k_v` on the stage chain instead of two operations and a multiplication).
+/// stage `900 (v0 + c k_v)` formed as `900 v0 + (900 c) k_v`: one multiplication and one
+/// addition after `k_v` on the stage chain, where `900 (v0 + c k_v)` needs a third.
 struct Stages<'a> {
     plant: &'a LumpedPlant,
     valve: &'a Valve,
