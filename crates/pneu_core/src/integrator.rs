@@ -176,12 +176,12 @@ impl<F: Fn(Rhs4) -> Rhs4> StageRhs for Plain<F> {
 
 /// One classical RK4 step of size `h` for the 4-state `y' = f(y)`, then `project` (end
 /// stops). `f.at(y0, k, c)` is the derivative at the stage `y0 + c k` (`f.first(y0)` at
-/// `y0`): the right-hand side forms the stage itself, so that it can form a
-/// function of the stage on the shortest path (the plant's friction argument
-/// `900 v0 + (900 c) k_v`, one multiplication and one addition after `k`). The stages stay scalars: the
-/// stage chain is latency-bound (each derivative waits for the last), and packing the
-/// stages into SIMD registers between derivative evaluations, as `Vector4` arithmetic
-/// does, added latency (about 20 % on the plant).
+/// `y0`): the right-hand side forms the stage itself, so that it can form a function of
+/// the stage on the shortest path (the plant's friction argument `900 v0 + (900 c) k_v`,
+/// one multiplication and one addition after `k`). The stages stay scalars: the stage
+/// chain is latency-bound (each derivative waits for the last), and packing the stages
+/// into SIMD registers between derivative evaluations, as `Vector4` arithmetic does,
+/// added latency (about 20 % on the plant).
 #[inline(always)]
 pub fn rk4_step(
     y: &mut Vector4<f64>,
