@@ -109,18 +109,21 @@ def coulomb_shape(v):
     return FRAC_2_PI * math.atan(900.0 * v)
 
 
+def _phi(r, p_r, inv_span):
+    """Flow function ``phi(r)`` (1 while choked)."""
+    if r <= p_r:
+        return 1.0
+    y = min((r - p_r) * inv_span, 1.0)
+    return math.sqrt(1.0 - y * y)
+
+
 def k_q(p_u, p_d, V):
     """Mass flux ``K_q(p_u, p_d)``, kg/(s m^2), ISO 6358 with E3 (valve.rs ``Valve::k_q``)."""
     C_1, C_d0, C_d1, p_r, sqrt_t = V[2], V[3], V[4], V[5], V[6]
     inv_span = 1.0 / (1.0 - p_r)
     r = p_d / p_u
-    if r <= p_r:
-        phi = 1.0
-    else:
-        y = min((r - p_r) * inv_span, 1.0)
-        phi = math.sqrt(1.0 - y * y)
     cd = max(C_d0 - C_d1 / r, 0.0)
-    return cd * (C_1 / sqrt_t) * p_u * phi
+    return cd * (C_1 / sqrt_t) * p_u * _phi(r, p_r, inv_span)
 
 
 def k_q_with_slopes(p_u, p_d, V):
@@ -151,29 +154,9 @@ def k_q_with_slopes(p_u, p_d, V):
 
 
 def valve_flow(a_u, p_v, V):
-    """Valve mass flow into the line, kg/s (Eq. 5; reverses with swapped arguments)."""
-    p_s, p_0 = V[0], V[1]
-    if a_u >= 0.0:
-        if p_s >= p_v:
-            return a_u * k_q(p_s, p_v, V)
-        return -a_u * k_q(p_v, p_s, V)
-    area = -a_u
-    if p_v >= p_0:
-        return -(area * k_q(p_v, p_0, V))
-    return -(-area * k_q(p_0, p_v, V))
-
-
-def _phi(r, p_r, inv_span):
-    """Flow function ``phi(r)`` (1 while choked)."""
-    if r <= p_r:
-        return 1.0
-    y = min((r - p_r) * inv_span, 1.0)
-    return math.sqrt(1.0 - y * y)
-
-
-def valve_flow_fast(a_u, p_v, V):
-    """``valve_flow`` in the latency-arranged form of the plant's stages (valve.rs
-    ``Valve::flow_fast``: the supply-side ratio as a multiplication, factors folded)."""
+    """Valve mass flow into the line, kg/s (Eq. 5), in valve.rs ``Valve::flow``'s
+    operation order (the supply-side ratio as a multiplication, factors folded; against
+    the valve's direction ``k_q`` with swapped arguments)."""
     p_s, p_0 = V[0], V[1]
     C_1, C_d0, C_d1, p_r, sqrt_t = V[2], V[3], V[4], V[5], V[6]
     c = C_1 / sqrt_t
@@ -227,7 +210,7 @@ def plant_derivative(x, v, p_a, p_l, a_u, P, V, z):
     v_a = (V_a0 + 0.5 * A_a * L_c) + A_a * x
     mdot_a = k_a * p_l * (p_l - p_a)
     dp_a = (rt * mdot_a - A_a * p_a * v) / v_a
-    dp_l = (rt / V_l) * (valve_flow_fast(a_u, p_l, V) - mdot_a)
+    dp_l = (rt / V_l) * (valve_flow(a_u, p_l, V) - mdot_a)
     return v, acc, dp_a, dp_l
 
 
@@ -496,9 +479,8 @@ MODEL_FUNCTIONS = (
     coulomb_shape,
     k_q,
     k_q_with_slopes,
-    valve_flow,
     _phi,
-    valve_flow_fast,
+    valve_flow,
     valve_flow_with_slope,
     area_from_voltage,
     plant_derivative,

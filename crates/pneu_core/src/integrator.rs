@@ -158,22 +158,6 @@ pub trait StageRhs {
     fn first(&self, y0: Rhs4) -> Rhs4;
 }
 
-/// `Plain(f)` makes any `Fn(y) -> dy/dt` on scalars a stage right-hand side (the stage
-/// formed by `stage`).
-pub struct Plain<F>(pub F);
-
-impl<F: Fn(Rhs4) -> Rhs4> StageRhs for Plain<F> {
-    #[inline(always)]
-    fn at(&self, y0: Rhs4, k: Rhs4, c: f64) -> Rhs4 {
-        (self.0)(stage(y0, k, c))
-    }
-
-    #[inline(always)]
-    fn first(&self, y0: Rhs4) -> Rhs4 {
-        (self.0)(y0)
-    }
-}
-
 /// One classical RK4 step of size `h` for the 4-state `y' = f(y)`, then `project` (end
 /// stops). `f.at(y0, k, c)` is the derivative at the stage `y0 + c k` (`f.first(y0)` at
 /// `y0`): the right-hand side forms the stage itself, so that it can form a function of
@@ -342,6 +326,22 @@ pub fn ros2_step(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `Plain(f)` makes any `Fn(y) -> dy/dt` on scalars a stage right-hand side (the stage
+    /// formed by `stage`).
+    pub struct Plain<F>(pub F);
+
+    impl<F: Fn(Rhs4) -> Rhs4> StageRhs for Plain<F> {
+        #[inline(always)]
+        fn at(&self, y0: Rhs4, k: Rhs4, c: f64) -> Rhs4 {
+            (self.0)(stage(y0, k, c))
+        }
+
+        #[inline(always)]
+        fn first(&self, y0: Rhs4) -> Rhs4 {
+            (self.0)(y0)
+        }
+    }
 
     /// Two harmonic oscillators (1 and 2 rad/s): RK4 global error falls as h^4.
     #[test]

@@ -91,6 +91,7 @@ pub struct LumpedPlant {
     v_a_mid: f64,
     /// Friction rate at zero velocity, `(b + F_f (2/pi) 900)/m`, 1/s.
     friction_rate_zero: f64,
+    /// Coulomb factor of the acceleration, `F_f (2/pi) / m`, m/s^2.
     friction_acc: f64,
 }
 
@@ -210,7 +211,7 @@ impl LumpedPlant {
         let v_a = self.v_a_mid + p.A_a * x;
         let mdot_a = self.k_a * p_l * (p_l - p_a);
         let dp_a = (self.rt * mdot_a - p.A_a * p_a * v) / v_a;
-        let dp_l = self.rt_vl * (valve.flow_fast(a_u, p_l) - mdot_a);
+        let dp_l = self.rt_vl * (valve.flow(a_u, p_l) - mdot_a);
         (v, acc, dp_a, dp_l)
     }
 

@@ -30,7 +30,7 @@ pub struct Valve {
     cd1: f64,
     p_r: f64,
     inv_span: f64,
-    /// `1/p_s`, `C_d1 p_s` and `C_d1/p_0` (for `flow_fast`).
+    /// `1/p_s`, `C_d1 p_s` and `C_d1/p_0` (for `flow`).
     inv_ps: f64,
     cd1_ps: f64,
     cd1_p0: f64,
@@ -134,24 +134,14 @@ impl Valve {
     }
 
     /// Valve mass flow into the line `mdot_v(A_u, p_v)`, kg/s (Eq. 5): from the supply when
-    /// `A_u > 0`, to the exhaust (negative) when `A_u < 0`.
-    #[inline]
-    pub fn flow(&self, a_u: f64, p_v: f64) -> f64 {
-        if a_u >= 0.0 {
-            self.orifice_flow(a_u, self.p_s, p_v)
-        } else {
-            -self.orifice_flow(-a_u, p_v, self.p_0)
-        }
-    }
-
-    /// `flow`, arranged for latency (the plant's RK4 stages, where it lies on the stage
-    /// chain). The same function with the operations in another order, so it agrees with
-    /// `flow` to a few ulp: on the supply side the ratio `p_v/p_s` is a multiplication by
-    /// `1/p_s` and `C_d1 p_u/p_d` one division by `p_v` (instead of a division for the
-    /// ratio followed by a second one for `C_d1/r`); on the exhaust side `C_d1/r` is a
-    /// multiplication. Flow against the valve's direction takes the general `k_q`.
+    /// `A_u > 0`, to the exhaust (negative) when `A_u < 0`. It is `orifice_flow` from the
+    /// supply or to the exhaust, arranged for latency (it lies on the plants' RK4 stage
+    /// chains), so the two agree to a few ulp: on the supply side the ratio `p_v/p_s` is a
+    /// multiplication by `1/p_s` and `C_d1 p_u/p_d` one division by `p_v` (instead of a
+    /// division for the ratio followed by a second one for `C_d1/r`); on the exhaust side
+    /// `C_d1/r` is a multiplication. Flow against the valve's direction takes `k_q`.
     #[inline(always)]
-    pub fn flow_fast(&self, a_u: f64, p_v: f64) -> f64 {
+    pub fn flow(&self, a_u: f64, p_v: f64) -> f64 {
         if a_u >= 0.0 {
             if p_v <= self.p_s {
                 let cd = (self.cd0 - self.cd1_ps / p_v).max(0.0);
@@ -246,13 +236,21 @@ mod tests {
         PlantParams::default()
     }
 
-    /// `flow_fast` is `flow` with the operations reordered: they agree to a few ulp in
-    /// both directions, choked and subsonic, against the valve's direction, at the area
-    /// limits and with a sagging supply (whose folded constants must follow `p_s`).
+    /// `flow` is `orifice_flow` from the supply or to the exhaust with the operations
+    /// reordered: they agree to a few ulp in both directions, choked and subsonic, against
+    /// the valve's direction, at the area limits and with a sagging supply (whose folded
+    /// constants must follow `p_s`).
     #[test]
-    fn fast_flow_agrees_with_flow() {
+    fn flow_agrees_with_the_orifice_form() {
         let p = params();
         let nominal = Valve::new(&p);
+        let orifice = |valve: &Valve, a_u: f64, p_v: f64| {
+            if a_u >= 0.0 {
+                valve.orifice_flow(a_u, valve.p_s, p_v)
+            } else {
+                -valve.orifice_flow(-a_u, p_v, valve.p_0)
+            }
+        };
         let mut checked = 0;
         for valve in [
             nominal,
@@ -263,7 +261,7 @@ mod tests {
                 let a_u = p.A_max * (i as f64 / 20.0 - 1.0);
                 for j in 0..=400 {
                     let p_v = 0.4e5 + 7.0e5 * j as f64 / 400.0;
-                    let (slow, fast) = (valve.flow(a_u, p_v), valve.flow_fast(a_u, p_v));
+                    let (slow, fast) = (orifice(&valve, a_u, p_v), valve.flow(a_u, p_v));
                     // Rounding of C_d = C_d0 - C_d1/r is relative to its terms (C_d
                     // cancels near small ratios), so the bound is a_u c p_u C_d0 eps-scale.
                     let scale = a_u.abs() * valve.c * p_v.max(valve.p_s) * valve.cd0;
@@ -280,8 +278,8 @@ mod tests {
             "too few non-zero flows compared: {checked}"
         );
         // With the supply and exhaust as the port pressure both are exactly zero.
-        assert_eq!(nominal.flow_fast(p.A_max, p.p_s), 0.0);
-        assert_eq!(nominal.flow_fast(-p.A_max, p.p_0), 0.0);
+        assert_eq!(nominal.flow(p.A_max, p.p_s), 0.0);
+        assert_eq!(nominal.flow(-p.A_max, p.p_0), 0.0);
     }
 
     #[test]
