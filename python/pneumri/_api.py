@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -11,11 +12,8 @@ import numpy as np
 
 from . import _core
 from ._core import DscGains, ParameterError, PlantParams
-
-#: Run length of each named reference, s (SCENARIOS.md).
-DEFAULT_DURATIONS = {"sine": 10.0, "smooth-square": 10.0, "periodic-4s": 10.0, "disturbance": 40.0}
-#: The paper's Fig. 9 sensor step: +10 mm on the position sensor over [22, 32) s.
-DISTURBANCE_STEP = (22.0, 32.0, 0.010)
+from .scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT
+from .scenarios import DURATIONS as DEFAULT_DURATIONS
 
 
 def _error(field_name: str, value: Any, allowed: str) -> ParameterError:
@@ -105,7 +103,7 @@ class Reference:
         """``(start, end, offset)`` of the position-sensor step of this scenario, if any."""
         return DISTURBANCE_STEP if self.name == "disturbance" else None
 
-    def sample(self, duration: float | None = None, dt: float = 1e-3):
+    def sample(self, duration: float | None = None, dt: float = DT):
         """``(t, x_d, dx_d, ddx_d)`` at the control instants of a run."""
         n = round((self.default_duration if duration is None else duration) / dt)
         if self._arrays is not None:
@@ -133,6 +131,10 @@ class SimulationResult:
     reference: str
     controller: str
     plant: str
+    #: Counters of numerical trouble: ``substep_cap`` (plant periods whose substep count hit
+    #: the integrator's cap ``n_max``: integrated with fewer substeps than its stability
+    #: rule asked for), ``max_substeps`` and ``total_substeps`` (the plant's cost).
+    warnings: dict[str, int] = field(default_factory=dict)
     signals: tuple[str, ...] = field(default=tuple(_core.SIGNALS), repr=False)
 
     def __getattr__(self, name: str) -> np.ndarray:
@@ -159,22 +161,10 @@ class OpenLoopResult:
     v: np.ndarray
     p_a: np.ndarray
     p_l: np.ndarray
+    #: Counters of numerical trouble, as in :attr:`SimulationResult.warnings`.
+    warnings: dict[str, int] = field(default_factory=dict)
 
 
-_SIM_KEYS = (
-    "reference",
-    "controller",
-    "plant",
-    "params",
-    "gains",
-    "duration",
-    "observer_init",
-    "dt",
-    "record",
-    "integrator",
-    "faults",
-    "hifi",
-)
 
 #: Fault options of ``simulate(faults=...)``: name -> the tuple it takes.
 FAULTS = {
@@ -220,29 +210,76 @@ def _faults(faults, reference: Reference) -> dict[str, tuple | None]:
     return out
 
 
+_INTEGRATOR_FORMS = (
+    "None (the plant's default: RK4 with the substep rule h lambda <= 2, at most 200 "
+    "substeps per period on the lumped plant and 100000 on the high-fidelity one), "
+    "('rk4-fixed', n), ('ros2', n), ('rk4-adaptive', h_lambda, n_min, n_max) or "
+    "('etd4-adaptive', h_lambda, n_min, n_max); trailing adaptive values may be left out "
+    "(the plant's defaults)"
+)
+
+
+def _count(integrator, value) -> int:
+    """A substep count: an integral number >= 1 (2.7 is refused, not truncated)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise _error("integrator", integrator, _INTEGRATOR_FORMS)
+    if not (math.isfinite(value) and float(value).is_integer() and 1 <= value <= 100_000):
+        raise _error("integrator", integrator, "substep counts that are integers in [1, 100000]")
+    return int(value)
+
+
 def _integrator(integrator):
-    """``None`` (default: exponential RK4 with the substep rule, as
-    ``("etd4-adaptive", 2.0, 1, 200)``), ``("rk4-fixed", n)``, ``("ros2", n)`` or
-    ``("rk4-adaptive" | "etd4-adaptive", h_lambda, n_min, n_max)``."""
+    """The integrator argument as the core takes it: ``(kind, h_lambda, n_min, n_max)`` with
+    ``None`` for every value left to the plant's default (see ``_INTEGRATOR_FORMS``)."""
     if integrator is None:
         return None
     if isinstance(integrator, str):
         integrator = (integrator,)
-    kind, *rest = integrator
+    try:
+        kind, *rest = integrator
+    except (TypeError, ValueError):
+        raise _error("integrator", integrator, _INTEGRATOR_FORMS) from None
     if kind in ("rk4-fixed", "ros2") and len(rest) == 1:
-        return (kind, 0.0, int(rest[0]), 0)
-    if kind == "rk4-adaptive" and len(rest) <= 3:
-        h, n_min, n_max = (list(rest) + [1.0, 2, 200][len(rest) :])[:3]
-        return ("rk4-adaptive", float(h), int(n_min), int(n_max))
-    if kind == "etd4-adaptive" and len(rest) <= 3:
-        h, n_min, n_max = (list(rest) + [2.0, 1, 200][len(rest) :])[:3]
-        return ("etd4-adaptive", float(h), int(n_min), int(n_max))
-    raise _error(
-        "integrator",
-        integrator,
-        "None, ('rk4-fixed', n), ('ros2', n), ('rk4-adaptive', h_lambda, n_min, n_max) or "
-        "('etd4-adaptive', h_lambda, n_min, n_max)",
-    )
+        return (kind, None, _count(integrator, rest[0]), None)
+    if kind in ("rk4-adaptive", "etd4-adaptive") and len(rest) <= 3:
+        h, n_min, n_max = (list(rest) + [None, None, None])[:3]
+        if h is not None:
+            if isinstance(h, bool) or not isinstance(h, (int, float, np.integer, np.floating)):
+                raise _error("integrator", integrator, _INTEGRATOR_FORMS)
+            h = float(h)
+        n_min = None if n_min is None else _count(integrator, n_min)
+        n_max = None if n_max is None else _count(integrator, n_max)
+        return (kind, h, n_min, n_max)
+    raise _error("integrator", integrator, _INTEGRATOR_FORMS)
+
+
+def _plant_params(name: str, value) -> PlantParams | None:
+    """``PlantParams``, a dict of overrides of the defaults, or None."""
+    if isinstance(value, Mapping):
+        return PlantParams(**value)
+    if value is not None and not isinstance(value, PlantParams):
+        raise _error(name, type(value).__name__, "a pneumri.PlantParams, a dict of fields, or None")
+    return value
+
+
+def _model(model, params: PlantParams | None) -> PlantParams | None:
+    """The controller's model: ``None`` (the truth), a ``PlantParams``, or a dict of fields
+    that differ from the truth (overrides applied to ``params``)."""
+    if isinstance(model, Mapping):
+        base = params if params is not None else PlantParams()
+        try:
+            return base.replace(**model)
+        except ParameterError as exc:
+            exc.field = f"model.{exc.field}"
+            exc.args = (f"model.{exc.args[0]}" if exc.args else str(exc),)
+            raise
+    if model is not None and not isinstance(model, PlantParams):
+        raise _error(
+            "model",
+            type(model).__name__,
+            "a pneumri.PlantParams, a dict of fields that differ from params, or None",
+        )
+    return model
 
 
 def _spec(
@@ -251,10 +288,11 @@ def _spec(
     controller: str = "dsc",
     plant: str = "lumped",
     params: PlantParams | Mapping[str, float] | None = None,
+    model: PlantParams | Mapping[str, float] | None = None,
     gains: DscGains | Mapping[str, float] | None = None,
     duration: float | None = None,
-    observer_init: float = 2.0e5,
-    dt: float = 1e-3,
+    observer_init: float = OBSERVER_INIT,
+    dt: float = DT,
     record: bool = True,
     integrator=None,
     faults=None,
@@ -266,12 +304,8 @@ def _spec(
         raise _error(
             "reference", type(reference).__name__, "a reference name or a pneumri.Reference"
         )
-    if isinstance(params, Mapping):
-        params = PlantParams(**params)
-    elif params is not None and not isinstance(params, PlantParams):
-        raise _error(
-            "params", type(params).__name__, "a pneumri.PlantParams, a dict of fields, or None"
-        )
+    params = _plant_params("params", params)
+    model = _model(model, params)
     if isinstance(gains, Mapping):
         gains = DscGains(**gains)
     elif gains is not None and not isinstance(gains, DscGains):
@@ -305,6 +339,7 @@ def _spec(
         controller=controller,
         plant=plant,
         params=params,
+        model=model,
         gains=gains,
         duration=float(duration),
         observer_init=float(observer_init),
@@ -316,9 +351,14 @@ def _spec(
 
 
 def _result(raw, labels) -> SimulationResult:
-    trace, metrics = raw
+    trace, metrics, warnings = raw
     return SimulationResult(
-        metrics=metrics, trace=trace, reference=labels[0], controller=labels[1], plant=labels[2]
+        metrics=metrics,
+        trace=trace,
+        reference=labels[0],
+        controller=labels[1],
+        plant=labels[2],
+        warnings=warnings,
     )
 
 
@@ -328,10 +368,11 @@ def simulate(
     controller: str = "dsc",
     plant: str = "lumped",
     params: PlantParams | Mapping[str, float] | None = None,
+    model: PlantParams | Mapping[str, float] | None = None,
     gains: DscGains | Mapping[str, float] | None = None,
     duration: float | None = None,
-    observer_init: float = 2.0e5,
-    dt: float = 1e-3,
+    observer_init: float = OBSERVER_INIT,
+    dt: float = DT,
     record: bool = True,
     integrator=None,
     faults=None,
@@ -340,12 +381,17 @@ def simulate(
     """Runs one closed loop in Rust (GIL released).
 
     ``reference`` is a name of ``Reference.NAMES`` or a :class:`Reference`; ``controller``
-    ``"dsc"`` (the paper's) or ``"no-line-compensation"`` (paper Fig. 4); ``params`` and
-    ``gains`` default to MODEL.md's; ``duration`` defaults to the scenario's (10 s, 40 s
+    ``"dsc"`` (the paper's) or ``"no-line-compensation"`` (paper Fig. 4); ``params`` (the
+    true plant) and ``gains`` default to the model documentation's values; ``model`` is the
+    controller's model of the plant: ``None`` (it knows the truth), a ``PlantParams``, or a
+    dict of the fields that differ from ``params`` (``{"L_l": 11.0}``: the controller
+    believes in a 10 % longer line; its ``b``, ``F_f``, ``d_f`` are never used, the
+    controller adapts its own estimates); ``duration`` defaults to the scenario's (10 s, 40 s
     for ``"disturbance"``); ``observer_init`` is the observer's start for both pressures,
     Pa; ``dt`` the control period, s. ``record=False`` computes the metrics only.
     ``integrator`` selects the plant scheme (default RK4 with the stiffness substep rule;
-    ``("rk4-fixed", n)`` for n equal substeps per period). ``faults`` injects rig faults,
+    ``("rk4-fixed", n)`` for n equal substeps per period; the high-fidelity plant takes
+    RK4 only). The result's ``warnings`` count the periods whose substep count hit the cap. ``faults`` injects rig faults,
     a dict of :data:`FAULTS` entries, e.g. ``{"dropout": (4.0, 4.2), "supply_sag": (5.0,
     7.0, 4e5), "valve_stuck": (6.0, 6.1), "sensor_step": (3.0, 4.0, 0.01)}``.
     ``plant="high-fidelity"`` runs MODEL.md section 8's plant (distributed line,
@@ -359,6 +405,7 @@ def simulate(
         controller=controller,
         plant=plant,
         params=params,
+        model=model,
         gains=gains,
         duration=duration,
         observer_init=observer_init,
@@ -414,7 +461,7 @@ def open_loop(
     params: PlantParams | Mapping[str, float] | None = None,
     state0: Sequence[float] | None = None,
     plant: str = "lumped",
-    dt: float = 1e-3,
+    dt: float = DT,
     integrator=None,
 ) -> OpenLoopResult:
     """Drives the plant with valve voltages ``u`` (V, each held for one period ``dt``), the
@@ -423,13 +470,14 @@ def open_loop(
     ``len(u) + 1`` samples."""
     if plant not in _core.PLANT_NAMES:
         raise _error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
-    u = _float_array("u", u)
-    if isinstance(params, Mapping):
-        params = PlantParams(**params)
-    elif params is not None and not isinstance(params, PlantParams):
+    if plant != "lumped":
         raise _error(
-            "params", type(params).__name__, "a pneumri.PlantParams, a dict of fields, or None"
+            "plant",
+            plant,
+            "lumped (open-loop replays run on the lumped plant only, so far)",
         )
+    u = _float_array("u", u)
+    params = _plant_params("params", params)
     if state0 is not None:
         s = np.asarray(state0, dtype=float)
         if s.shape != (4,):
@@ -437,3 +485,8 @@ def open_loop(
         state0 = tuple(float(v) for v in s)
     out = _core.open_loop(u, params, state0, float(dt), _integrator(integrator))
     return OpenLoopResult(**out)
+
+
+#: The keyword arguments of :func:`simulate` (what a run dict of :func:`simulate_many` and a
+#: sweep's fixed options may hold), read off its signature: the one list.
+_SIM_KEYS = tuple(inspect.signature(simulate).parameters)

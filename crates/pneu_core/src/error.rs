@@ -37,6 +37,13 @@ impl ParameterError {
             allowed: allowed.into(),
         }
     }
+
+    /// The same error with its field named inside `prefix` (`model.L_l` for a field of the
+    /// controller's model).
+    pub fn prefixed(mut self, prefix: &str) -> Self {
+        self.field = format!("{prefix}.{}", self.field);
+        self
+    }
 }
 
 /// A run that cannot continue.

@@ -9,6 +9,7 @@
 //! and its error against a tight Radau solution is far below 1 um and 10 Pa).
 
 use crate::error::ParameterError;
+use crate::plant::StepInfo;
 use nalgebra::{SVector, Vector4};
 
 /// How the plant is advanced over one control period (command held).
@@ -103,9 +104,10 @@ impl Integrator {
         Ok(())
     }
 
-    /// Number of substeps for a period `dt` whose stiffest rate is `lambda` (1/s).
+    /// Substeps for a period `dt` whose stiffest rate is `lambda` (1/s), and whether the
+    /// count hit the cap `n_max` (a rate too fast for `n_max` substeps, or not finite).
     #[inline]
-    pub fn substeps(&self, dt: f64, lambda: f64) -> u32 {
+    pub fn substeps(&self, dt: f64, lambda: f64) -> StepInfo {
         match *self {
             Integrator::Rk4Adaptive {
                 h_lambda,
@@ -119,15 +121,22 @@ impl Integrator {
             } => {
                 let want = (dt * lambda / h_lambda).ceil();
                 // NaN compares false and falls to n_max: the caller reports the NaN state.
-                if want <= n_min as f64 {
+                let substeps = if want <= n_min as f64 {
                     n_min
                 } else if want < n_max as f64 {
                     want as u32
                 } else {
                     n_max
+                };
+                StepInfo {
+                    substeps,
+                    capped: !(want <= n_max as f64),
                 }
             }
-            Integrator::Rk4Fixed { n } | Integrator::Ros2 { n } => n,
+            Integrator::Rk4Fixed { n } | Integrator::Ros2 { n } => StepInfo {
+                substeps: n,
+                capped: false,
+            },
         }
     }
 }
@@ -186,6 +195,70 @@ pub fn rk4_step(
         y0.3 + (k1.3 + (k2.3 + k3.3) * 2.0 + k4.3) * h6,
     );
     project(y);
+}
+
+/// Where in a substep a stage of [`rk4_step_slice`] is evaluated: its start, its middle
+/// (the second and third stages) or its end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageTime {
+    /// `t0`.
+    Start,
+    /// `t0 + h/2`.
+    Half,
+    /// `t0 + h`.
+    End,
+}
+
+/// A right-hand side of any dimension for [`rk4_step_slice`]: `eval(at, y, dy)` writes the
+/// derivative at the stage state `y` into `dy`. `at` tells where in the substep the stage
+/// lies, for right-hand sides with a known time dependence inside the substep (the
+/// high-fidelity valve spool's exact lag).
+pub trait SliceRhs {
+    /// Derivative at the stage state `y`, evaluated at `at`.
+    fn eval(&self, at: StageTime, y: &[f64], dy: &mut [f64]);
+}
+
+/// One classical RK4 step of size `h` on a state of any dimension, then `project`: the same
+/// scheme and the same operation order as [`rk4_step`] (stages `y0 + c k`, update
+/// `y0 + (k1 + (k2 + k3) 2 + k4) h/6`), so that the two agree bit for bit on a 4-state
+/// system (tested). `work` is scratch of at least `4 len(y)` values (the caller owns it, so
+/// the step never allocates); a shorter one leaves `y` unchanged and returns false.
+#[inline]
+pub fn rk4_step_slice(
+    y: &mut [f64],
+    h: f64,
+    work: &mut [f64],
+    f: &impl SliceRhs,
+    project: impl Fn(&mut [f64]),
+) -> bool {
+    let dim = y.len();
+    let (hh, h6) = (0.5 * h, h / 6.0);
+    let mut chunks = work.chunks_exact_mut(dim.max(1));
+    let (Some(k1), Some(k23), Some(k), Some(tmp)) =
+        (chunks.next(), chunks.next(), chunks.next(), chunks.next())
+    else {
+        return false;
+    };
+    let stage = |tmp: &mut [f64], y0: &[f64], k: &[f64], c: f64| {
+        for ((t, &y0), &k) in tmp.iter_mut().zip(y0).zip(k) {
+            *t = y0 + k * c;
+        }
+    };
+    f.eval(StageTime::Start, y, k1);
+    stage(tmp, y, k1, hh);
+    f.eval(StageTime::Half, tmp, k23);
+    stage(tmp, y, k23, hh);
+    f.eval(StageTime::Half, tmp, k);
+    for (a, &b) in k23.iter_mut().zip(k.iter()) {
+        *a += b;
+    }
+    stage(tmp, y, k, h);
+    f.eval(StageTime::End, tmp, k);
+    for (((yi, &k1), &k23), &k4) in y.iter_mut().zip(k1.iter()).zip(k23.iter()).zip(k.iter()) {
+        *yi += (k1 + k23 * 2.0 + k4) * h6;
+    }
+    project(y);
+    true
 }
 
 /// Coefficients of one ETDRK4 substep of size `h` for a scalar linear part `-lambda`: `(e^{z/2}, e^z, h phi_1(z/2)/2, h f1, 2 h f2, h f3)` with `z = -lambda h`
@@ -366,10 +439,17 @@ mod tests {
     #[test]
     fn substep_rule() {
         let i = Integrator::default();
-        assert_eq!(i.substeps(1e-3, 0.0), 1);
-        assert_eq!(i.substeps(1e-3, 17_500.0), 9);
-        assert_eq!(i.substeps(1e-3, f64::INFINITY), 200);
-        assert_eq!(i.substeps(1e-3, f64::NAN), 200);
+        let n = |lambda: f64| i.substeps(1e-3, lambda);
+        assert_eq!((n(0.0).substeps, n(0.0).capped), (1, false));
+        assert_eq!((n(17_500.0).substeps, n(17_500.0).capped), (9, false));
+        // Exactly at the cap (ceil(1e-3 * 4e5 / 2) = 200) is not capped; beyond it is.
+        assert_eq!((n(4e5).substeps, n(4e5).capped), (200, false));
+        assert_eq!((n(4.1e5).substeps, n(4.1e5).capped), (200, true));
+        assert_eq!(
+            (n(f64::INFINITY).substeps, n(f64::INFINITY).capped),
+            (200, true)
+        );
+        assert_eq!((n(f64::NAN).substeps, n(f64::NAN).capped), (200, true));
         assert!(Integrator::Rk4Fixed { n: 0 }.validate().is_err());
         assert!(Integrator::Rk4Adaptive {
             h_lambda: 3.0,

@@ -4,6 +4,12 @@
 //! line, after "Pressure Observer Based Adaptive Dynamic Surface Control of Pneumatic
 //! Actuator with Long Transmission Lines" with the corrections of the project's MODEL.md.
 //!
+//! Modules: [`plant`] (the lumped and the high-fidelity plant behind one trait),
+//! [`observer`] and [`controller`] (the paper's pressure observer and adaptive DSC, and the
+//! comparison controller), [`sim`] (runs, faults, metrics), [`scenario`] (the paper's
+//! experiments as data), [`analysis`] (frequency responses), [`reference`], [`valve`],
+//! [`integrator`], [`noise`], [`checkpoint`].
+//!
 //! The shape follows model/data/step: immutable, validated models ([`LumpedPlant`],
 //! [`Controller`]) built once from parameter structs ([`PlantParams`], [`DscGains`]),
 //! plain mutable state structs ([`PlantState`], [`ControllerState`]) that one call updates
@@ -35,31 +41,39 @@
 
 #![warn(missing_docs)]
 
+pub mod analysis;
 pub mod checkpoint;
 pub mod controller;
 pub mod error;
 pub mod gains;
-pub mod hifi;
 pub mod integrator;
+pub mod noise;
 pub mod observer;
 pub mod params;
 pub mod plant;
 pub mod reference;
+pub mod scenario;
 pub mod sim;
 pub mod valve;
 
+/// The high-fidelity plant under its earlier path (`pneu_core::hifi`); it lives in
+/// [`plant::hifi`].
+pub use plant::hifi;
+
+pub use analysis::{
+    frequency_response, lumped_frequency_response, plant_frequency_response, FrequencyPoint,
+};
 pub use controller::{fault, Controller, ControllerInput, ControllerKind, ControllerState};
 pub use error::{ParameterError, PneuError, SimulationError};
 pub use gains::DscGains;
-pub use hifi::{
-    frequency_response, lumped_frequency_response, FrequencyPoint, HiFiParams, HiFiPlant, HiFiState,
-};
 pub use integrator::Integrator;
 pub use observer::{ObserverInput, ObserverState};
 pub use params::PlantParams;
-pub use plant::{LumpedPlant, Measurement, PlantState};
+pub use plant::hifi::{HiFiParams, HiFiPlant, HiFiState};
+pub use plant::{LumpedPlant, Measurement, Plant, PlantState, StepInfo, Truth};
 pub use reference::{RefSample, Reference};
+pub use scenario::{Scenario, SCENARIOS};
 pub use sim::{
     open_loop, simulate, simulate_many, Faults, Metrics, OpenLoopTrace, PlantKind, RunResult,
-    RunSpec, SensorStep, Trace, Window, SIGNALS,
+    RunSpec, SensorStep, Trace, Warnings, Window, SIGNALS,
 };

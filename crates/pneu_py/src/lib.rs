@@ -282,38 +282,87 @@ impl PyDscGains {
     }
 }
 
-/// Integrator settings from Python: `None` (the default scheme) or
-/// `("etd4-adaptive" | "rk4-adaptive", h_lambda, n_min, n_max)` / `("rk4-fixed", _, n, _)`.
-type IntegratorArg<'a> = Option<(&'a str, f64, u32, u32)>;
+/// Integrator settings from Python: `None` (the plant's default scheme) or
+/// `("etd4-adaptive" | "rk4-adaptive", h_lambda, n_min, n_max)` / `("rk4-fixed" | "ros2",
+/// None, n, None)`; a `None` inside takes the plant's default value.
+type IntegratorArg<'a> = Option<(&'a str, Option<f64>, Option<u32>, Option<u32>)>;
 
-fn parse_integrator(py: Python<'_>, arg: IntegratorArg<'_>) -> PyResult<core::Integrator> {
-    let integrator = match arg {
-        None => core::Integrator::default(),
-        Some(("rk4-adaptive", h_lambda, n_min, n_max)) => core::Integrator::Rk4Adaptive {
+fn parse_integrator(
+    py: Python<'_>,
+    arg: IntegratorArg<'_>,
+    plant: core::PlantKind,
+) -> PyResult<Option<core::Integrator>> {
+    let pe = |e: core::ParameterError| parameter_error(py, &e);
+    let Some((name, h, n_min, n_max)) = arg else {
+        return Ok(None);
+    };
+    let (h0, n_min0, n_max0) = match plant.default_integrator() {
+        core::Integrator::Rk4Adaptive {
             h_lambda,
             n_min,
             n_max,
-        },
-        Some(("etd4-adaptive", h_lambda, n_min, n_max)) => core::Integrator::Etd4Adaptive {
-            h_lambda,
-            n_min,
-            n_max,
-        },
-        Some(("rk4-fixed", _, n, _)) => core::Integrator::Rk4Fixed { n },
-        Some(("ros2", _, n, _)) => core::Integrator::Ros2 { n },
-        Some((name, ..)) => {
-            return Err(parameter_error(
-                py,
-                &core::ParameterError::other(
-                    "integrator",
-                    name,
-                    "one of etd4-adaptive, rk4-adaptive, rk4-fixed, ros2",
-                ),
+        } => (h_lambda, n_min, n_max),
+        _ => (2.0, 1, 200),
+    };
+    let raw_n = n_min;
+    let (h, n_min, n_max) = (
+        h.unwrap_or(h0),
+        n_min.unwrap_or(n_min0),
+        n_max.unwrap_or(n_max0),
+    );
+    let count = |n: Option<u32>| {
+        n.ok_or_else(|| {
+            pe(core::ParameterError::other(
+                "integrator",
+                format!("({name}, no substep count)"),
+                format!("({name}, n) with n >= 1 substeps"),
             ))
+        })
+    };
+    let integrator = match name {
+        "rk4-adaptive" => core::Integrator::Rk4Adaptive {
+            h_lambda: h,
+            n_min,
+            n_max,
+        },
+        "etd4-adaptive" => core::Integrator::Etd4Adaptive {
+            h_lambda: h,
+            n_min,
+            n_max,
+        },
+        "rk4-fixed" => core::Integrator::Rk4Fixed { n: count(raw_n)? },
+        "ros2" => core::Integrator::Ros2 { n: count(raw_n)? },
+        _ => {
+            return Err(pe(core::ParameterError::other(
+                "integrator",
+                name,
+                "one of etd4-adaptive, rk4-adaptive, rk4-fixed, ros2",
+            )))
         }
     };
-    integrator.validate().map_err(|e| parameter_error(py, &e))?;
-    Ok(integrator)
+    integrator.validate().map_err(pe)?;
+    Ok(Some(integrator))
+}
+
+/// High-fidelity options from a dict (`None`: none given).
+fn parse_hifi(
+    py: Python<'_>,
+    hifi: Option<&Bound<'_, PyDict>>,
+) -> PyResult<Option<core::HiFiParams>> {
+    let Some(d) = hifi else {
+        return Ok(None);
+    };
+    let pairs = kwargs_pairs(py, Some(d))?;
+    core::HiFiParams::with_overrides(pairs.iter().map(|(k, v)| (k.as_str(), *v)))
+        .map(Some)
+        .map_err(|e| parameter_error(py, &e))
+}
+
+/// A named reference of the scenarios (`pneu_core::scenario`).
+fn named_reference(py: Python<'_>, name: &str) -> PyResult<core::Reference> {
+    core::scenario::scenario(name)
+        .map(|s| s.reference())
+        .map_err(|e| parameter_error(py, &e))
 }
 
 /// A validated closed-loop run specification (built by `pneumri.simulate`).
@@ -328,8 +377,8 @@ impl PyRunSpec {
     #[new]
     #[pyo3(signature = (reference, *, arrays=None, sensor_step=None, dropout=None, supply_sag=None, valve_stuck=None,
                         controller="dsc", plant="lumped", hifi=None,
-                        params=None, gains=None, duration=10.0, observer_init=2.0e5, dt=1e-3, record=true,
-                        integrator=None))]
+                        params=None, model=None, gains=None, duration=10.0, observer_init=2.0e5, dt=1e-3,
+                        record=true, integrator=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -347,36 +396,33 @@ impl PyRunSpec {
         plant: &str,
         hifi: Option<&Bound<'_, PyDict>>,
         params: Option<PyPlantParams>,
+        model: Option<PyPlantParams>,
         gains: Option<PyDscGains>,
         duration: f64,
         observer_init: f64,
         dt: f64,
         record: bool,
-        integrator: Option<(&str, f64, u32, u32)>,
+        integrator: IntegratorArg<'_>,
     ) -> PyResult<Self> {
         let pe = |e: core::ParameterError| parameter_error(py, &e);
         let reference = match (reference, arrays) {
-            ("sine", None) | ("disturbance", None) => core::Reference::sine(),
-            ("smooth-square", None) => core::Reference::smooth_square(),
-            ("periodic-4s", None) => core::Reference::Periodic4s,
             ("arrays", Some((x, dx, ddx))) => core::Reference::sampled(
                 x.as_slice()?.to_vec(),
                 dx.as_slice()?.to_vec(),
                 ddx.as_slice()?.to_vec(),
             )
             .map_err(pe)?,
-            (name, _) => {
+            (name, None) => named_reference(py, name)?,
+            (name, Some(_)) => {
                 return Err(pe(core::ParameterError::other(
                     "reference",
                     name,
-                    format!(
-                        "one of {} or arrays",
-                        core::reference::REFERENCE_NAMES.join(", ")
-                    ),
+                    "arrays with the name \"arrays\"",
                 )))
             }
         };
-        let integrator = parse_integrator(py, integrator)?;
+        let plant = core::PlantKind::from_name(plant).map_err(pe)?;
+        let integrator = parse_integrator(py, integrator, plant)?;
         let spec = core::RunSpec {
             reference,
             faults: core::Faults {
@@ -390,13 +436,10 @@ impl PyRunSpec {
                 valve_stuck: valve_stuck.map(|(start, end)| core::Window { start, end }),
             },
             controller: core::ControllerKind::from_name(controller).map_err(pe)?,
-            plant: core::PlantKind::from_name(plant).map_err(pe)?,
-            hifi: {
-                let pairs = kwargs_pairs(py, hifi)?;
-                core::hifi::HiFiParams::with_overrides(pairs.iter().map(|(k, v)| (k.as_str(), *v)))
-                    .map_err(pe)?
-            },
+            plant,
+            hifi: parse_hifi(py, hifi)?,
             params: params.map(|p| p.inner).unwrap_or_default(),
+            model: model.map(|p| p.inner),
             gains: gains.map(|g| g.inner).unwrap_or_default(),
             integrator,
             duration,
@@ -431,8 +474,17 @@ fn metrics_dict<'py>(py: Python<'py>, m: &core::Metrics) -> PyResult<Bound<'py, 
     Ok(d)
 }
 
+fn warnings_dict<'py>(py: Python<'py>, w: &core::Warnings) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("substep_cap", w.substep_cap)?;
+    d.set_item("max_substeps", w.max_substeps)?;
+    d.set_item("total_substeps", w.total_substeps)?;
+    Ok(d)
+}
+
 fn result_tuple<'py>(py: Python<'py>, r: core::RunResult) -> PyResult<Bound<'py, PyTuple>> {
     let metrics = metrics_dict(py, &r.metrics)?;
+    let warnings = warnings_dict(py, &r.warnings)?;
     let trace: Option<Bound<'py, PyAny>> = match r.trace {
         Some(tr) => {
             let n = tr.len;
@@ -443,12 +495,16 @@ fn result_tuple<'py>(py: Python<'py>, r: core::RunResult) -> PyResult<Bound<'py,
     };
     PyTuple::new(
         py,
-        [trace.into_pyobject(py)?.into_any(), metrics.into_any()],
+        [
+            trace.into_pyobject(py)?.into_any(),
+            metrics.into_any(),
+            warnings.into_any(),
+        ],
     )
 }
 
-/// Runs one closed loop with the GIL released; returns `(trace or None, metrics)`, the
-/// trace a `(len(SIGNALS), steps)` float64 array.
+/// Runs one closed loop with the GIL released; returns `(trace or None, metrics,
+/// warnings)`, the trace a `(len(SIGNALS), steps)` float64 array.
 #[pyfunction]
 fn simulate<'py>(py: Python<'py>, spec: &PyRunSpec) -> PyResult<Bound<'py, PyTuple>> {
     let s = spec.inner.clone();
@@ -493,7 +549,7 @@ fn open_loop<'py>(
     dt: f64,
     integrator: IntegratorArg<'_>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let integrator = parse_integrator(py, integrator)?;
+    let integrator = parse_integrator(py, integrator, core::PlantKind::Lumped)?.unwrap_or_default();
     let u = u.as_slice()?.to_vec();
     let params = params.map(|p| p.inner).unwrap_or_default();
     let s0 = state0.map(|(x, v, p_a, p_l)| core::PlantState {
@@ -512,6 +568,7 @@ fn open_loop<'py>(
     d.set_item("v", tr.v.into_pyarray(py))?;
     d.set_item("p_a", tr.p_a.into_pyarray(py))?;
     d.set_item("p_l", tr.p_l.into_pyarray(py))?;
+    d.set_item("warnings", warnings_dict(py, &tr.warnings)?)?;
     Ok(d)
 }
 
@@ -535,15 +592,21 @@ fn frequency_response<'py>(
     let freqs = freqs.as_slice()?.to_vec();
     let params = params.map(|p| p.inner).unwrap_or_default();
     let kind = core::PlantKind::from_name(plant).map_err(pe)?;
-    let pairs = kwargs_pairs(py, hifi)?;
-    let hifi = core::hifi::HiFiParams::with_overrides(pairs.iter().map(|(k, v)| (k.as_str(), *v)))
-        .map_err(pe)?;
+    let hifi = parse_hifi(py, hifi)?;
+    if kind == core::PlantKind::Lumped && hifi.is_some() {
+        return Err(pe(core::ParameterError::other(
+            "hifi",
+            "options",
+            "None with plant = lumped",
+        )));
+    }
+    let hifi = hifi.unwrap_or_default();
     let points = py
         .detach(move || match kind {
             core::PlantKind::HighFidelity => {
-                core::hifi::frequency_response(params, hifi, &freqs, amplitude_u)
+                core::frequency_response(params, hifi, &freqs, amplitude_u)
             }
-            core::PlantKind::Lumped => core::hifi::lumped_frequency_response(
+            core::PlantKind::Lumped => core::lumped_frequency_response(
                 params,
                 core::Integrator::default(),
                 &freqs,
@@ -571,21 +634,7 @@ fn reference_samples<'py>(
     n: usize,
     dt: f64,
 ) -> PyResult<Arrays3<'py>> {
-    let r = match name {
-        "sine" | "disturbance" => core::Reference::sine(),
-        "smooth-square" => core::Reference::smooth_square(),
-        "periodic-4s" => core::Reference::Periodic4s,
-        _ => {
-            return Err(parameter_error(
-                py,
-                &core::ParameterError::other(
-                    "reference",
-                    name,
-                    format!("one of {}", core::reference::REFERENCE_NAMES.join(", ")),
-                ),
-            ))
-        }
-    };
+    let r = named_reference(py, name)?;
     let (mut x, mut dx, mut ddx) = (
         Vec::with_capacity(n),
         Vec::with_capacity(n),
@@ -617,10 +666,10 @@ pub struct PyController {
 #[pymethods]
 impl PyController {
     #[new]
-    #[pyo3(signature = (params=None, gains=None, *, controller="dsc", dt=1e-3, observer_init=2.0e5, strict=false))]
+    #[pyo3(signature = (model=None, gains=None, *, controller="dsc", dt=1e-3, observer_init=2.0e5, strict=false))]
     fn new(
         py: Python<'_>,
-        params: Option<PyPlantParams>,
+        model: Option<PyPlantParams>,
         gains: Option<PyDscGains>,
         controller: &str,
         dt: f64,
@@ -630,7 +679,7 @@ impl PyController {
         let pe = |e: core::ParameterError| parameter_error(py, &e);
         let kind = core::ControllerKind::from_name(controller).map_err(pe)?;
         let ctrl = core::Controller::new(
-            params.map(|p| p.inner).unwrap_or_default(),
+            model.map(|p| p.inner).unwrap_or_default(),
             gains.map(|g| g.inner).unwrap_or_default(),
             kind,
             dt,
@@ -860,13 +909,7 @@ impl PyPlant {
         dt: f64,
     ) -> PyResult<Self> {
         let pe = |e: core::ParameterError| parameter_error(py, &e);
-        if !(dt.is_finite() && dt > 0.0 && dt <= 0.01) {
-            return Err(pe(core::ParameterError::new(
-                "dt",
-                dt,
-                "a period in (0, 0.01] s",
-            )));
-        }
+        core::scenario::check_dt("dt", dt).map_err(pe)?;
         let plant = core::LumpedPlant::new(
             params.map(|p| p.inner).unwrap_or_default(),
             core::Integrator::default(),
@@ -980,6 +1023,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         hifi_defaults.set_item(k, v)?;
     }
     m.add("HIFI_DEFAULTS", hifi_defaults)?;
+    m.add("SCENARIOS", scenarios_dict(m.py())?)?;
     m.add_class::<PyPlantParams>()?;
     m.add_class::<PyDscGains>()?;
     m.add_class::<PyRunSpec>()?;
@@ -991,4 +1035,39 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(reference_samples, m)?)?;
     m.add_function(wrap_pyfunction!(frequency_response, m)?)?;
     Ok(())
+}
+
+/// The scenario definitions (`pneu_core::scenario`) as plain Python data.
+fn scenarios_dict(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    use core::scenario as sc;
+    let refs = PyDict::new(py);
+    for s in sc::SCENARIOS {
+        let d = PyDict::new(py);
+        d.set_item("title", s.title)?;
+        d.set_item("duration", s.duration)?;
+        d.set_item(
+            "sensor_step",
+            s.sensor_step.map(|st| (st.start, st.end, st.offset)),
+        )?;
+        let paper = match s.paper {
+            Some(p) => {
+                let pd = PyDict::new(py);
+                pd.set_item("max_abs_error", p.max_abs_error)?;
+                pd.set_item("steady_error", p.steady_error)?;
+                Some(pd)
+            }
+            None => None,
+        };
+        d.set_item("paper", paper)?;
+        refs.set_item(s.name, d)?;
+    }
+    let out = PyDict::new(py);
+    out.set_item("references", refs)?;
+    out.set_item("dt", sc::DT)?;
+    out.set_item("observer_init", sc::OBSERVER_INIT)?;
+    out.set_item("steady_start", sc::STEADY_START)?;
+    out.set_item("observer_start", sc::OBSERVER_START)?;
+    out.set_item("edge_exclusion", sc::EDGE_EXCLUSION)?;
+    out.set_item("saturation_limit", sc::SATURATION_LIMIT)?;
+    Ok(out)
 }

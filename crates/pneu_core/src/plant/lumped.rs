@@ -1,5 +1,9 @@
-//! The lumped plant of MODEL.md section 2 (Eq. 1-6 with errata), with end stops.
+//! The paper's lumped plant (Eq. 1-6 with the corrections of the paper's printing errors:
+//! the project's model documentation lists them), with end stops: piston (Eq. 1), chamber
+//! A (Eq. 2), the line as an intermediate chamber of volume `V_l` behind a laminar
+//! resistance (Eq. 3-4), and the ISO 6358 valve (Eq. 5).
 
+use super::{check_position, end_stop, project_stroke, Plant, StepInfo, Truth};
 use crate::error::{ParameterError, SimulationError};
 use crate::integrator::{etd4_step, rk4_step, ros2_step, stage, Integrator, Rhs4, StageRhs};
 use crate::params::{coulomb_shape, coulomb_shape_slope, PlantParams};
@@ -133,14 +137,7 @@ impl LumpedPlant {
 
     /// At rest at `x0` with `p_a = p_l` at the static force balance pressure.
     pub fn rest_state(&self, x0: f64) -> Result<PlantState, ParameterError> {
-        let half = 0.5 * self.params.L_c;
-        if !(x0.is_finite() && x0.abs() <= half) {
-            return Err(ParameterError::new(
-                "x0",
-                x0,
-                format!("a position inside the stroke [-{half}, {half}] m"),
-            ));
-        }
+        check_position(&self.params, "x0", x0)?;
         let p = self.params.rest_pressure();
         Ok(PlantState {
             t: 0.0,
@@ -153,14 +150,7 @@ impl LumpedPlant {
 
     /// Checks a user-given state: finite, inside the stroke, positive pressures.
     pub fn validate_state(&self, s: &PlantState) -> Result<(), ParameterError> {
-        let half = 0.5 * self.params.L_c;
-        if !(s.x.is_finite() && s.x.abs() <= half) {
-            return Err(ParameterError::new(
-                "x",
-                s.x,
-                format!("a position inside the stroke [-{half}, {half}] m"),
-            ));
-        }
+        check_position(&self.params, "x", s.x)?;
         if !s.v.is_finite() {
             return Err(ParameterError::new("v", s.v, "a finite velocity"));
         }
@@ -202,12 +192,12 @@ impl LumpedPlant {
         let p = &self.params;
         let (x, v, p_a, p_l) = y;
         let half = 0.5 * p.L_c;
-        let mut acc =
-            (p_a * p.A_a - self.load - p.b * v) * self.inv_m - self.friction_acc * z.atan();
-        // End stops: a piston resting on a stop and pushed into it stays there.
-        if (x <= -half && v <= 0.0 && acc < 0.0) || (x >= half && v >= 0.0 && acc > 0.0) {
-            acc = 0.0;
-        }
+        let acc = end_stop(
+            x,
+            v,
+            (p_a * p.A_a - self.load - p.b * v) * self.inv_m - self.friction_acc * z.atan(),
+            half,
+        );
         let v_a = self.v_a_mid + p.A_a * x;
         let mdot_a = self.k_a * p_l * (p_l - p_a);
         let dp_a = (self.rt * mdot_a - p.A_a * p_a * v) / v_a;
@@ -251,19 +241,9 @@ impl LumpedPlant {
     /// `p_a V_a` (the overshoot it removes is integration error, not a leak).
     #[inline]
     fn project(&self, y: &mut Vector4<f64>) {
-        let p = &self.params;
-        let half = 0.5 * p.L_c;
-        let stop = if y[0] < -half {
-            y[1] = y[1].max(0.0);
-            -half
-        } else if y[0] > half {
-            y[1] = y[1].min(0.0);
-            half
-        } else {
-            return;
-        };
-        y[2] *= p.chamber_volume(y[0]) / p.chamber_volume(stop);
-        y[0] = stop;
+        let (mut x, mut v, mut p_a) = (y.x, y.y, y.z);
+        project_stroke(&self.params, &mut x, &mut v, &mut p_a);
+        (y.x, y.y, y.z) = (x, v, p_a);
     }
 
     /// Largest stiff rate of the state, 1/s: chamber-line relaxation, friction near zero
@@ -332,7 +312,7 @@ impl LumpedPlant {
     /// Advances the state by one control period `dt` with valve voltage `u` held.
     /// Never panics and never allocates; a non-finite or non-physical result is an error
     /// (the state is then left as computed, for inspection).
-    pub fn step(&self, s: &mut PlantState, u: f64, dt: f64) -> Result<(), SimulationError> {
+    pub fn step(&self, s: &mut PlantState, u: f64, dt: f64) -> Result<StepInfo, SimulationError> {
         self.step_inner(&self.valve, s, u, dt)
     }
 
@@ -344,7 +324,7 @@ impl LumpedPlant {
         u: f64,
         dt: f64,
         p_s: f64,
-    ) -> Result<(), SimulationError> {
+    ) -> Result<StepInfo, SimulationError> {
         self.step_inner(&self.valve.with_supply(p_s), s, u, dt)
     }
 
@@ -355,11 +335,12 @@ impl LumpedPlant {
         s: &mut PlantState,
         u: f64,
         dt: f64,
-    ) -> Result<(), SimulationError> {
+    ) -> Result<StepInfo, SimulationError> {
         let a_u = valve.area_from_voltage(u);
-        let n = self
+        let info = self
             .integrator
             .substeps(dt, self.stiffness_with(valve, s, a_u, dt));
+        let n = info.substeps;
         let h = dt / n as f64;
         let mut y = s.vector();
         let f = |y: &Vector4<f64>| self.derivative_with(valve, y, a_u);
@@ -392,7 +373,47 @@ impl LumpedPlant {
         }
         s.set_vector(&y);
         s.t += dt;
-        s.check()
+        s.check().map(|()| info)
+    }
+}
+
+impl Plant for LumpedPlant {
+    type State = PlantState;
+    fn params(&self) -> &PlantParams {
+        &self.params
+    }
+    fn valve(&self) -> &Valve {
+        &self.valve
+    }
+    fn rest(&self, x0: f64) -> Result<PlantState, ParameterError> {
+        self.rest_state(x0)
+    }
+    #[inline(always)]
+    fn sense(&self, s: &mut PlantState) -> Measurement {
+        self.measure(s)
+    }
+    #[inline(always)]
+    fn truth(&self, s: &PlantState) -> Truth {
+        Truth {
+            x: s.x,
+            v: s.v,
+            p_a: s.p_a,
+            p_l: s.p_l,
+            p_v: s.p_l,
+        }
+    }
+    #[inline(always)]
+    fn advance(
+        &self,
+        s: &mut PlantState,
+        u: f64,
+        dt: f64,
+        p_s: Option<f64>,
+    ) -> Result<StepInfo, SimulationError> {
+        match p_s {
+            Some(p_s) => self.step_with_supply(s, u, dt, p_s),
+            None => self.step(s, u, dt),
+        }
     }
 }
 

@@ -1,0 +1,706 @@
+//! The high-fidelity plant of MODEL.md section 8: the transmission line as an N-segment
+//! RLC ladder (waves, delay, quarter-wave resonance), a polytropic chamber, a valve spool
+//! with first-order lag, dead band and leakage, noisy quantized sensors and an optional
+//! needle-tissue force. The controller's model stays the lumped plant of section 2
+//! ([`crate::LumpedPlant`]); this plant is what a real rig resembles more closely.
+//!
+//! # The line
+//!
+//! The 1-D isothermal flow equations of the line, `(A_l/(R T_s)) dp/dt = -d mdot/dz` and
+//! `(1/A_l) d mdot/dt = -dp/dz - R'(p) mdot`, are lumped into `N` segments of length
+//! `dz = L_l/N`, laid out valve-first:
+//!
+//! ```text
+//! valve ->(mdot_0)-> [p_1] ->(mdot_1)-> [p_2] -> ... -> [p_N] ->(mdot_N = mdot_a)-> [p_a]
+//! ```
+//!
+//! - `N` nodes of volume `V_l/N`, node `i` at distance `(i-1) dz` from the valve; node 1 is
+//!   the valve's work port, so the measured `p_v = p_1`.
+//! - `N` links; link `j` joins node `j` to node `j+1` (link `N` to chamber A) and carries
+//!   the mass flow `mdot_j`, with gas inertance `L = dz/A_l` and laminar Hagen-Poiseuille
+//!   resistance `R_j = 32 mu dz / (A_l D_l^2 rho_j)` (`= 128 mu dz / (pi D_l^4 rho_j)`,
+//!   written with `A_l` as Eq. 3 is), `rho_j = p_j/(R T_s)`:
+//!   `L dmdot_j/dt = (p_j - p_{j+1}) - R_j mdot_j` (inertance on), or
+//!   `mdot_j = (p_j - p_{j+1})/R_j` (inertance off: the RC ladder).
+//! - Nodes: `dp_i/dt = (R T_s/(V_l/N)) (mdot_{i-1} - mdot_i)`, `mdot_0` the valve flow.
+//!
+//! The density of each link is taken at its valve-side node `p_j`: the discrete form of
+//! Eq. 3's `a(p_v)`. So at `N = 1` with inertance off the ladder *is* Eq. 3-4 (the lumped
+//! plant), at uniform pressure the links' total steady resistance `sum R_j` equals the
+//! lumped `1/a(p)` for every `N` (`A_l D_l^2/32 = pi D_l^4/128`), and as `N` grows the
+//! per-link pressure drop shrinks so that the steady flow converges to the exact
+//! compressible Hagen-Poiseuille flow `pi D_l^4 (p_1^2 - p_a^2)/(256 mu R T_s L_l)`.
+//! The layout is first order in `dz` (each node owns the segment downstream of it).
+//!
+//! With inertance on, waves travel at `c = 1/sqrt(L C) = sqrt(R T_s)` (about 293 m/s), the
+//! 10 m line delays a front by `L_l/c` (about 34 ms), and `p_a/p_v` resonates at the
+//! quarter-wave frequency `c/(4 L_l)` (about 7.3 Hz; the chamber's volume, worth about
+//! `V_a/A_l` = 0.5 m of line at mid-stroke, lowers it to about 7 Hz). That is the response
+//! to a *pressure* at the valve port. The valve itself is nearly a flow source (its flow
+//! barely depends on `p_v` away from `p_s` and `p_0`), so in the time domain a valve step
+//! echoes at the port every round trip `2 L_l/c`, and a closed valve rings with the
+//! half-wave period `2 L_l/c`; only a valve large enough to pin `p_v` rings with `4 L_l/c`.
+//!
+//! # Frequency-dependent friction
+//!
+//! Steady laminar friction under-damps fast transients. With `friction_correction = 1`
+//! each link adds Zielke's (1968) unsteady wall friction, the convolution of the flow's
+//! acceleration with the laminar weighting function `W`, approximated after Trikha (1975)
+//! by three exponentials `W(tau) = sum_k m_k exp(-n_k tau)`, `tau = nu t / r^2`,
+//! `m = (40, 8.1, 1)`, `n = (8000, 200, 26.4)`, which turns the convolution into three
+//! first-order states per link:
+//! `L dmdot_j/dt = (p_j - p_{j+1}) - R_j (mdot_j + (1/2) sum_k z_jk)`,
+//! `dz_jk/dt = m_k dmdot_j/dt - n_k (nu_j/r^2) z_jk`, `nu_j = mu R T_s/p_j`, `r = D_l/2`.
+//! (Zielke's head-loss term `(16 nu/(g D^2)) int W dV/dt` written for mass flow with the
+//! density frozen over the weighting's memory.) At low frequency it adds the laminar
+//! profile's extra inertance, `sum m_k/n_k = 1/12`, i.e. `4/3 L` (which also lowers the
+//! resonance somewhat); at the resonance (`omega r^2/nu ~ 30`) it raises the effective
+//! resistance, and the ringing decays about twice as fast.
+//!
+//! # The rest
+//!
+//! - Chamber, Richer & Hurmuzlu (2000): `dp_a/dt = (R T_s/V_a)(alpha_in mdot_in -
+//!   alpha_out mdot_out) - alpha_work (p_a/V_a) A_a v`, `mdot_in/out` the positive and
+//!   negative parts of `mdot_a`. With all alphas 1 this is Eq. 2 and `p V` is conserved;
+//!   otherwise `p V/(R T_s)` is not the chamber's mass (its temperature moves).
+//! - Piston, Eq. 1 with the needle force (MODEL.md section 8) added to `d_f`, and the end
+//!   stops of the lumped plant.
+//! - Valve: the command `u` sets the spool's target position `s_cmd = clamp((u-5)/5, -1,
+//!   1)`; the spool follows with a first-order lag `ds/dt = (s_cmd - s)/spool_tau`
+//!   (integrated exactly, the command being held over a step), and the orifice area is
+//!   `A_u = A_max db(s)` with the dead band `db(s) = sign(s) max(|s| - d, 0)/(1 - d)`. The
+//!   flow is the ISO 6358 flow of [`Valve`] into node 1, plus a leakage orifice of area
+//!   `leakage_area` that is always open both to the supply and to the exhaust.
+//! - Sensors: position with Gaussian noise, then quantized; valve pressure `p_1` with
+//!   Gaussian noise; both from a seeded xoshiro256** generator held in the state.
+//!
+//! # Integration
+//!
+//! Classical RK4 ([`crate::integrator::rk4_step_slice`], the scheme the lumped plant uses) with
+//! equal substeps per control period, `n = clamp(ceil(dt lambda/h_lambda), n_min, n_max)`
+//! (the run's [`Integrator`]: `Rk4Adaptive`, default `h_lambda = 2`, `n_max = 100000`, or
+//! `Rk4Fixed`),
+//! `lambda` the larger of a wave bound and a real-rate bound evaluated at the start of the
+//! period (RK4 is stable for `|h lambda| <= 2.83` on the imaginary axis and `2.78` on the
+//! negative real axis; `h_lambda = 2` keeps a margin for the rates' growth within a
+//! period):
+//! - wave bound (inertance on): `omega^2 <= max_j (1/L) (1/C_j + 1/C_{j+1} + [1/C_j if
+//!   j > 1] + [1/C_{j+1} if j < N])` (Gershgorin on the link-space ladder), `C_i =
+//!   V_i/(R T_s)` and the chamber's `C_a = V_a/(alpha R T_s)`; for the uniform ladder it is
+//!   the cutoff `2c/dz`, i.e. the CFL rule `h <= (dz/c) h_lambda/2`, tightened near a small
+//!   chamber;
+//! - real rates: the same bound with the link conductance in place of `1/L` (inertance
+//!   off), the link damping `R_j/L` and the friction correction's fastest decay
+//!   `n_1 nu/r^2`, the valve's pressure sensitivity on node 1 near equal pressures, the
+//!   piston's friction near zero velocity and the needle.
+//!
+//! No allocation on the step path: the state holds its vector and the RK4 scratch,
+//! allocated once by [`HiFiPlant::rest_state`] / [`HiFiPlant::initial_state`].
+
+//!
+//! The parts live in their own modules: [`line`] (the ladder), [`chamber`] (polytropic
+//! chamber A), [`spool`] (the valve spool), [`params`] (the options); the piston and the
+//! end stops are shared with the lumped plant ([`crate::plant`]), the sensors' noise is
+//! [`crate::noise`].
+
+pub mod chamber;
+pub mod line;
+pub mod params;
+pub mod spool;
+
+pub use line::{TRIKHA_M, TRIKHA_N};
+pub use params::HiFiParams;
+
+use super::{check_position, end_stop, project_stroke, Measurement, Plant, StepInfo, Truth};
+use crate::error::{finite, positive, ParameterError, SimulationError};
+use crate::integrator::{rk4_step_slice, Integrator, SliceRhs, StageTime};
+use crate::noise::{SensorModel, SensorRng};
+use crate::params::{coulomb_shape, coulomb_shape_slope, PlantParams};
+use crate::valve::Valve;
+use chamber::Chamber;
+use line::Line;
+use spool::Spool;
+
+/// The integrator of the high-fidelity plant unless a run says otherwise: RK4 with the
+/// substep rule `h lambda <= 2`, at most 100000 substeps per period.
+pub const DEFAULT_INTEGRATOR: Integrator = Integrator::Rk4Adaptive {
+    h_lambda: 2.0,
+    n_min: 1,
+    n_max: 100_000,
+};
+
+/// Checks that the plant can run `integrator`: RK4 with the substep rule or with a fixed
+/// count (the exponential and Rosenbrock schemes are built for the lumped plant's 4-state
+/// chamber and are refused here).
+pub fn check_integrator(integrator: &Integrator) -> Result<(), ParameterError> {
+    match integrator {
+        Integrator::Rk4Adaptive { .. } | Integrator::Rk4Fixed { .. } => integrator.validate(),
+        Integrator::Etd4Adaptive { .. } | Integrator::Ros2 { .. } => Err(ParameterError::other(
+            "integrator",
+            format!("{integrator:?}"),
+            "rk4-adaptive or rk4-fixed on the high-fidelity plant (etd4-adaptive and ros2 are \
+             schemes for the lumped plant)",
+        )),
+    }
+}
+
+/// State of the high-fidelity plant. Plain data, but with a layout fixed by the plant that
+/// built it (number of segments, inertance, friction correction): build it with
+/// [`HiFiPlant::rest_state`] or [`HiFiPlant::initial_state`] and read it through the
+/// accessors. Cloning it is a complete checkpoint (including the sensor noise sequence).
+#[derive(Debug, Clone)]
+pub struct HiFiState {
+    /// Simulated time, s.
+    pub t: f64,
+    /// `[x, v, p_a, p_1..p_N, mdot_1..mdot_N (inertance), z_11..z_N3 (correction)]`.
+    y: Vec<f64>,
+    /// Normalized spool position `s` in [-1, 1].
+    spool: f64,
+    /// Orifice area of the spool at `spool`, m^2 (signed like `A_u`).
+    spool_area: f64,
+    rng: SensorRng,
+    n: usize,
+    /// RK4 scratch, `4 len(y)`; not part of the state's value.
+    work: Vec<f64>,
+}
+
+impl PartialEq for HiFiState {
+    fn eq(&self, other: &Self) -> bool {
+        self.t == other.t
+            && self.y == other.y
+            && self.spool == other.spool
+            && self.spool_area == other.spool_area
+            && self.rng == other.rng
+            && self.n == other.n
+    }
+}
+
+impl HiFiState {
+    /// Piston position `x`, m.
+    #[inline]
+    pub fn x(&self) -> f64 {
+        self.y.first().copied().unwrap_or(f64::NAN)
+    }
+
+    /// Piston velocity `v`, m/s.
+    #[inline]
+    pub fn v(&self) -> f64 {
+        self.y.get(1).copied().unwrap_or(f64::NAN)
+    }
+
+    /// Chamber A pressure `p_a`, Pa.
+    #[inline]
+    pub fn p_a(&self) -> f64 {
+        self.y.get(2).copied().unwrap_or(f64::NAN)
+    }
+
+    /// Node pressures `p_1..p_N` from the valve to the cylinder, Pa.
+    #[inline]
+    pub fn pressures(&self) -> &[f64] {
+        self.y.get(3..3 + self.n).unwrap_or(&[])
+    }
+
+    /// Link mass flows `mdot_1..mdot_N` (link `N` into chamber A), kg/s, when the line has
+    /// inertance (they are states); empty without inertance (they are algebraic, see
+    /// [`HiFiPlant::link_flows`]).
+    #[inline]
+    pub fn flows(&self) -> &[f64] {
+        self.y.get(3 + self.n..3 + 2 * self.n).unwrap_or(&[])
+    }
+
+    /// Valve port pressure `p_v = p_1`, Pa (true value; the sensor is [`HiFiPlant::measure`]).
+    #[inline]
+    pub fn p_v(&self) -> f64 {
+        self.pressures().first().copied().unwrap_or(f64::NAN)
+    }
+
+    /// Mean line pressure `p_l`, the mean of the node pressures (equal volumes), Pa.
+    #[inline]
+    pub fn p_l(&self) -> f64 {
+        let p = self.pressures();
+        p.iter().sum::<f64>() / p.len() as f64
+    }
+
+    /// Normalized valve spool position in [-1, 1] (-1: fully to exhaust, +1: to supply).
+    #[inline]
+    pub fn spool_position(&self) -> f64 {
+        self.spool
+    }
+
+    /// Effective (signed) orifice area `A_u` of the spool, m^2.
+    #[inline]
+    pub fn spool_area(&self) -> f64 {
+        self.spool_area
+    }
+
+    /// Number of line segments `N`.
+    #[inline]
+    pub fn n_segments(&self) -> usize {
+        self.n
+    }
+
+    /// The sensor noise generator.
+    #[inline]
+    pub fn rng(&self) -> &SensorRng {
+        &self.rng
+    }
+
+    /// Checks the state is finite and the pressures positive; names the first bad signal.
+    pub fn check(&self) -> Result<(), SimulationError> {
+        let np = 3 + self.n;
+        let mut bad: Option<(&'static str, f64)> = None;
+        for (i, &value) in self.y.iter().enumerate() {
+            let signal = match i {
+                0 => "x",
+                1 => "v",
+                2 => "p_a",
+                i if i < np => "p_line",
+                i if i < np + self.n => "mdot_line",
+                _ => "friction_state",
+            };
+            if !value.is_finite() {
+                return Err(SimulationError::NonFinite {
+                    time: self.t,
+                    signal,
+                    value,
+                });
+            }
+            if (i == 2 || (3..np).contains(&i)) && value <= 0.0 && bad.is_none() {
+                bad = Some((signal, value));
+            }
+        }
+        if let Some((signal, value)) = bad {
+            return Err(SimulationError::NonPhysical {
+                time: self.t,
+                signal,
+                value,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The high-fidelity plant. Immutable; the state lives in [`HiFiState`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct HiFiPlant {
+    params: PlantParams,
+    hifi: HiFiParams,
+    integrator: Integrator,
+    valve: Valve,
+    line: Line,
+    chamber: Chamber,
+    spool: Spool,
+    sensors: SensorModel,
+    /// Constant load `p_b A_b + p_0 A_r + d_f`, N.
+    load: f64,
+    inv_m: f64,
+    /// Friction rate at zero velocity, 1/s.
+    friction_rate: f64,
+}
+
+impl HiFiPlant {
+    /// Validates both parameter sets and builds the plant with its default integrator
+    /// ([`DEFAULT_INTEGRATOR`]).
+    pub fn new(params: PlantParams, hifi: HiFiParams) -> Result<Self, ParameterError> {
+        Self::with_integrator(params, hifi, DEFAULT_INTEGRATOR)
+    }
+
+    /// Validates the parameters and the integrator (see [`check_integrator`]) and builds
+    /// the plant.
+    pub fn with_integrator(
+        params: PlantParams,
+        hifi: HiFiParams,
+        integrator: Integrator,
+    ) -> Result<Self, ParameterError> {
+        params.validate()?;
+        hifi.validate()?;
+        check_integrator(&integrator)?;
+        let valve = Valve::new(&params);
+        Ok(Self {
+            line: Line::new(&params, &hifi),
+            chamber: Chamber::new(&params, &hifi),
+            spool: Spool::new(&valve, &hifi),
+            sensors: SensorModel {
+                x_noise: hifi.x_noise,
+                x_quantum: hifi.x_quantum,
+                p_noise: hifi.p_noise,
+            },
+            valve,
+            load: params.p_b * params.A_b + params.p_0 * params.A_r + params.d_f,
+            inv_m: 1.0 / params.m,
+            friction_rate: (params.b + params.F_f * coulomb_shape_slope(0.0) + hifi.needle_c)
+                / params.m,
+            params,
+            hifi,
+            integrator,
+        })
+    }
+
+    /// The physical parameters.
+    pub fn params(&self) -> &PlantParams {
+        &self.params
+    }
+
+    /// The high-fidelity options.
+    pub fn hifi(&self) -> &HiFiParams {
+        &self.hifi
+    }
+
+    /// The integrator in use.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator
+    }
+
+    /// The valve.
+    pub fn valve(&self) -> &Valve {
+        &self.valve
+    }
+
+    /// Number of line segments `N`.
+    pub fn n_segments(&self) -> usize {
+        self.line.n
+    }
+
+    /// Length of the state vector.
+    fn dim(&self) -> usize {
+        3 + self.line.n + self.line.extra_states()
+    }
+
+    /// Needle-tissue force resisting insertion, N: `max(k (x - x_e) + c v, 0)` beyond the
+    /// entry `x_e`, else 0. The clamp keeps the damping from ever pulling the needle in
+    /// (tissue pushes, it does not stick).
+    #[inline]
+    pub fn needle_force(&self, x: f64, v: f64) -> f64 {
+        let h = &self.hifi;
+        if x > h.needle_entry {
+            (h.needle_k * (x - h.needle_entry) + h.needle_c * v).max(0.0)
+        } else {
+            0.0
+        }
+    }
+
+    /// Spool target position for a valve voltage, `clamp((u - 5)/5, -1, 1)`.
+    #[inline]
+    pub fn spool_target(&self, u: f64) -> f64 {
+        self.spool.target(u)
+    }
+
+    /// Orifice area of the spool at position `s`, m^2 (see [`spool`]).
+    #[inline]
+    pub fn spool_area(&self, s: f64) -> f64 {
+        self.spool.area(s)
+    }
+
+    /// At rest at `x0`: every node and the chamber at the force balance pressure
+    /// `(p_b A_b + p_0 A_r + d_f + F_needle(x0, 0))/A_a`, no flow, spool closed, sensor
+    /// noise seeded from `seed`.
+    pub fn rest_state(&self, x0: f64) -> Result<HiFiState, ParameterError> {
+        check_position(&self.params, "x0", x0)?;
+        let p_eq = (self.load + self.needle_force(x0, 0.0)) / self.params.A_a;
+        if !(p_eq > self.params.p_0 && p_eq < self.params.p_s) {
+            return Err(ParameterError::new(
+                "x0",
+                x0,
+                format!(
+                    "a position whose force balance pressure (with the needle) {p_eq:e} Pa lies in (p_0, p_s)"
+                ),
+            ));
+        }
+        let mut s = self.blank_state();
+        s.y.iter_mut()
+            .skip(2)
+            .take(self.line.n + 1)
+            .for_each(|p| *p = p_eq);
+        if let Some(x) = s.y.first_mut() {
+            *x = x0;
+        }
+        Ok(s)
+    }
+
+    /// A state with piston `(x, v)`, chamber pressure `p_a` and node pressures `p_nodes`
+    /// (`N` values from the valve to the cylinder), no line flow, spool closed.
+    pub fn initial_state(
+        &self,
+        x: f64,
+        v: f64,
+        p_a: f64,
+        p_nodes: &[f64],
+    ) -> Result<HiFiState, ParameterError> {
+        check_position(&self.params, "x", x)?;
+        finite("v", v)?;
+        positive("p_a", p_a)?;
+        if p_nodes.len() != self.line.n {
+            return Err(ParameterError::other(
+                "p_nodes",
+                format!("{} values", p_nodes.len()),
+                format!("n_segments = {} node pressures", self.line.n),
+            ));
+        }
+        for &p in p_nodes {
+            positive("p_nodes", p)?;
+        }
+        let mut s = self.blank_state();
+        for (dst, src) in s.y.iter_mut().zip([x, v, p_a].iter().chain(p_nodes.iter())) {
+            *dst = *src;
+        }
+        Ok(s)
+    }
+
+    fn blank_state(&self) -> HiFiState {
+        let dim = self.dim();
+        HiFiState {
+            t: 0.0,
+            y: vec![0.0; dim],
+            spool: 0.0,
+            spool_area: 0.0,
+            rng: SensorRng::from_seed(self.hifi.seed as u64),
+            n: self.line.n,
+            work: vec![0.0; 4 * dim],
+        }
+    }
+
+    /// The sensor readings of a state ([`SensorModel::read`] of the true `x` and `p_1`).
+    #[inline]
+    pub fn measure(&self, s: &mut HiFiState) -> Measurement {
+        let (x, p_v) = (s.x(), s.p_v());
+        let (x, p_v) = self.sensors.read(&mut s.rng, x, p_v);
+        Measurement { x, p_v }
+    }
+
+    /// Link mass flows `mdot_1..mdot_N` of a state into `out` (states with inertance,
+    /// Hagen-Poiseuille of the node pressures without), kg/s. `out` shorter than `N` gets
+    /// the first links only.
+    pub fn link_flows(&self, s: &HiFiState, out: &mut [f64]) {
+        self.line.link_flows(s.pressures(), s.flows(), s.p_a(), out);
+    }
+
+    /// Time derivative `dy` of the state vector `y` with the spool area `area` (see the
+    /// module docs for the equations): the valve's flow into node 1, the ladder, the
+    /// chamber, the piston with the needle and the end stops.
+    #[inline(always)]
+    fn derivative(&self, valve: &Valve, area: f64, y: &[f64], dy: &mut [f64]) {
+        let n = self.line.n;
+        let p = &self.params;
+        let Some((&[x, v, p_a], rest)) = y.split_first_chunk::<3>() else {
+            return;
+        };
+        let Some((nodes, rest)) = rest.split_at_checked(n) else {
+            return;
+        };
+        let Some(([dx, dv, dp_a], drest)) = dy.split_first_chunk_mut::<3>() else {
+            return;
+        };
+        let Some((dnodes, drest)) = drest.split_at_mut_checked(n) else {
+            return;
+        };
+        let p_1 = nodes.first().copied().unwrap_or(p_a);
+        let inflow = self.spool.port_flow(valve, area, p_1);
+        let mdot_a = self.line.rates(inflow, nodes, rest, p_a, dnodes, drest);
+        *dp_a = self.chamber.rate(p_a, mdot_a, x, v);
+        // Piston, Eq. 1 with the needle force; end stops as in the lumped plant.
+        let force =
+            p_a * p.A_a - self.load - p.b * v - p.F_f * coulomb_shape(v) - self.needle_force(x, v);
+        *dx = v;
+        *dv = end_stop(x, v, force * self.inv_m, 0.5 * p.L_c);
+    }
+
+    /// Largest rate of the state that RK4 must resolve, 1/s (see the module docs), with the
+    /// spool area moving between `area_0` and `area_1` over the period.
+    pub fn stiffness(&self, s: &HiFiState, area_0: f64, area_1: f64) -> f64 {
+        self.stiffness_with(&self.valve, s, area_0, area_1)
+    }
+
+    fn stiffness_with(&self, valve: &Valve, s: &HiFiState, area_0: f64, area_1: f64) -> f64 {
+        let p = &self.params;
+        let h = &self.hifi;
+        let nodes = s.pressures();
+        let p_a = s.p_a();
+        let (p_min, p_max) = nodes
+            .iter()
+            .fold((p_a, p_a), |(lo, hi), &q| (lo.min(q), hi.max(q)));
+        let p_min = p_min.max(1.0);
+        let v_a = p.chamber_volume(s.x()).max(p.V_a0);
+        let alpha_mass = self.chamber.alpha_mass();
+        let k_a = alpha_mass * self.chamber.rt / v_a;
+        let (wave, mut real) = self.line.stiffness(k_a, p_min, p_max);
+        // The valve's slope is large only near equal pressures (infinite at p_d = p_u).
+        let p_1 = s.p_v();
+        let near = |a: f64, b: f64| (a - b).abs() < 0.05 * a.max(b);
+        if near(valve.p_s, p_1) || near(p_1, valve.p_0) {
+            let sl = self.spool.port_slope(valve, area_0, area_1, p_1);
+            real = real.max(self.line.k_node * sl);
+        }
+        // Piston: friction near zero velocity, needle spring, gas spring, piston work.
+        let spring = ((h.needle_k + alpha_mass * p_a * p.A_a * p.A_a / v_a) * self.inv_m)
+            .max(0.0)
+            .sqrt();
+        let work = h.alpha_work * (p.A_a * s.v()).abs() / v_a;
+        real = real.max(self.friction_rate).max(work);
+        wave.max(spring).max(real)
+    }
+
+    /// Number of RK4 substeps the next step of length `dt` with command `u` will take.
+    pub fn substeps(&self, s: &HiFiState, u: f64, dt: f64) -> u32 {
+        let target = self.spool.target(u);
+        let end = self.spool.after(s.spool, target, dt);
+        let (area_0, area_1) = (self.spool.area(s.spool), self.spool.area(end));
+        let lambda = self.stiffness_with(&self.valve, s, area_0, area_1);
+        self.integrator.substeps(dt, lambda).substeps
+    }
+
+    /// Advances the state by one control period `dt` with valve voltage `u` held. Never
+    /// panics and never allocates; a non-finite or non-physical result is an error (the
+    /// state is then left as computed, for inspection). A state built by a plant with
+    /// another layout is refused as `NonFinite { signal: "state_size" }`.
+    pub fn step(&self, s: &mut HiFiState, u: f64, dt: f64) -> Result<StepInfo, SimulationError> {
+        self.step_inner(&self.valve, s, u, dt)
+    }
+
+    /// `step` with the supply at `p_s` instead of the nominal `params.p_s`.
+    pub fn step_with_supply(
+        &self,
+        s: &mut HiFiState,
+        u: f64,
+        dt: f64,
+        p_s: f64,
+    ) -> Result<StepInfo, SimulationError> {
+        self.step_inner(&self.valve.with_supply(p_s), s, u, dt)
+    }
+
+    fn step_inner(
+        &self,
+        valve: &Valve,
+        s: &mut HiFiState,
+        u: f64,
+        dt: f64,
+    ) -> Result<StepInfo, SimulationError> {
+        let dim = self.dim();
+        if s.y.len() != dim || s.work.len() != 4 * dim || s.n != self.line.n {
+            return Err(SimulationError::NonFinite {
+                time: s.t,
+                signal: "state_size",
+                value: s.y.len() as f64,
+            });
+        }
+        for (signal, value) in [("u", u), ("dt", dt)] {
+            if !value.is_finite() {
+                return Err(SimulationError::NonFinite {
+                    time: s.t,
+                    signal,
+                    value,
+                });
+            }
+        }
+        if dt <= 0.0 {
+            return Ok(StepInfo {
+                substeps: 0,
+                capped: false,
+            });
+        }
+        let target = self.spool.target(u);
+        // Without lag the spool is at its target for the whole period.
+        let s0 = if self.spool.tau > 0.0 {
+            s.spool
+        } else {
+            target
+        };
+        let s_end = self.spool.after(s0, target, dt);
+        let lambda = self.stiffness_with(valve, s, self.spool.area(s0), self.spool.area(s_end));
+        let info = self.integrator.substeps(dt, lambda);
+        let n = info.substeps;
+        let h = dt / n as f64;
+        let (decay_half, decay_full) = if self.spool.tau > 0.0 {
+            let e = (-0.5 * h / self.spool.tau).exp();
+            (e, e * e)
+        } else {
+            (0.0, 0.0)
+        };
+        let mut spool = s0;
+        let params = &self.params;
+        let project = |y: &mut [f64]| {
+            if let Some([x, v, p_a]) = y.first_chunk_mut::<3>() {
+                project_stroke(params, x, v, p_a);
+            }
+        };
+        for _ in 0..n {
+            // The spool's lag is integrated exactly: the area at each RK4 stage time.
+            let s_half = target + (spool - target) * decay_half;
+            let s_full = target + (spool - target) * decay_full;
+            let rhs = Stages {
+                plant: self,
+                valve,
+                areas: [
+                    self.spool.area(spool),
+                    self.spool.area(s_half),
+                    self.spool.area(s_full),
+                ],
+            };
+            rk4_step_slice(&mut s.y, h, &mut s.work, &rhs, project);
+            spool = s_full;
+        }
+        s.spool = s_end;
+        s.spool_area = self.spool.area(s_end);
+        s.t += dt;
+        s.check().map(|()| info)
+    }
+}
+
+/// The plant's right-hand side at the RK4 stages, with the spool areas at the substep's
+/// start, middle and end.
+struct Stages<'a> {
+    plant: &'a HiFiPlant,
+    valve: &'a Valve,
+    areas: [f64; 3],
+}
+
+impl SliceRhs for Stages<'_> {
+    #[inline(always)]
+    fn eval(&self, at: StageTime, y: &[f64], dy: &mut [f64]) {
+        let [a0, a_half, a1] = self.areas;
+        let area = match at {
+            StageTime::Start => a0,
+            StageTime::Half => a_half,
+            StageTime::End => a1,
+        };
+        self.plant.derivative(self.valve, area, y, dy);
+    }
+}
+
+/// The high-fidelity plant in the closed loop: noisy, quantized sensors; `p_l` reported as
+/// the mean of the node pressures.
+impl Plant for HiFiPlant {
+    type State = HiFiState;
+    fn params(&self) -> &PlantParams {
+        &self.params
+    }
+    fn valve(&self) -> &Valve {
+        &self.valve
+    }
+    fn rest(&self, x0: f64) -> Result<HiFiState, ParameterError> {
+        self.rest_state(x0)
+    }
+    fn sense(&self, s: &mut HiFiState) -> Measurement {
+        self.measure(s)
+    }
+    fn truth(&self, s: &HiFiState) -> Truth {
+        Truth {
+            x: s.x(),
+            v: s.v(),
+            p_a: s.p_a(),
+            p_l: s.p_l(),
+            p_v: s.p_v(),
+        }
+    }
+    fn advance(
+        &self,
+        s: &mut HiFiState,
+        u: f64,
+        dt: f64,
+        p_s: Option<f64>,
+    ) -> Result<StepInfo, SimulationError> {
+        match p_s {
+            Some(p_s) => self.step_with_supply(s, u, dt, p_s),
+            None => self.step(s, u, dt),
+        }
+    }
+}

@@ -1,0 +1,258 @@
+//! The closed loop on any plant, batches of runs in parallel, and open-loop replays.
+
+use super::metrics::MetricsAcc;
+use super::{Metrics, PlantKind, RunSpec, Trace, Warnings};
+use crate::controller::{Controller, ControllerInput, ControllerKind};
+use crate::error::{ParameterError, PneuError, SimulationError};
+use crate::integrator::Integrator;
+use crate::params::PlantParams;
+use crate::plant::hifi::HiFiPlant;
+use crate::plant::{LumpedPlant, Plant, PlantState};
+use crate::scenario::check_dt;
+use crate::valve::{U_MAX, U_MIN};
+use rayon::prelude::*;
+
+/// Result of a closed-loop run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    /// Recorded signals (when `RunSpec::record`).
+    pub trace: Option<Trace>,
+    /// Metrics of the run.
+    pub metrics: Metrics,
+    /// Counters of numerical trouble (substep cap hits) and the integrator's work.
+    pub warnings: Warnings,
+}
+
+fn non_finite(time: f64, signal: &'static str, value: f64) -> PneuError {
+    PneuError::Simulation(SimulationError::NonFinite {
+        time,
+        signal,
+        value,
+    })
+}
+
+/// Runs one closed loop: at each control instant the plant is measured, the controller
+/// computes the voltage, the sample is recorded, and the plant is advanced one period with
+/// that voltage held.
+pub fn simulate(spec: &RunSpec) -> Result<RunResult, PneuError> {
+    spec.validate()?;
+    let integrator = spec.plant_integrator();
+    match spec.plant {
+        PlantKind::Lumped => run_loop(spec, &LumpedPlant::new(spec.params, integrator)?),
+        PlantKind::HighFidelity => run_loop(
+            spec,
+            &HiFiPlant::with_integrator(spec.params, spec.hifi_params(), integrator)?,
+        ),
+    }
+}
+
+/// The closed loop of `simulate` on any plant (the spec's `plant`, `hifi` and
+/// `integrator` are the caller's business here: `plant` is what runs). The controller
+/// is built from the spec's controller model ([`RunSpec::controller_model`]).
+pub fn run_loop<P: Plant>(spec: &RunSpec, plant: &P) -> Result<RunResult, PneuError> {
+    let dt = spec.dt;
+    let n = spec.steps();
+    let ctrl = Controller::new(spec.controller_model(), spec.gains, spec.controller, dt)?;
+    let mut cs = ctrl.initial_state(spec.observer_init)?;
+    let mut ps = plant.rest(spec.reference.at(0, dt).x)?;
+    let mut trace = spec.record.then(|| Trace::with_capacity(n));
+    let mut acc = MetricsAcc::new();
+    let eps = 1e-9 * dt;
+    let faults = spec.faults;
+    let step = faults.sensor_step;
+    let mut x_held = f64::NAN;
+    let mut u_held = crate::valve::U_NEUTRAL;
+    let mut fault_steps = 0usize;
+    let mut warnings = Warnings::default();
+
+    // The reference of the next step is computed before the plant's (latency-bound) step,
+    // so that the CPU overlaps the two.
+    let mut r_next = spec.reference.at(0, dt);
+    for k in 0..n {
+        let t = k as f64 * dt;
+        let r = r_next;
+        let sensed = plant.sense(&mut ps);
+        let (x_sensor, p_v_sensor) = (sensed.x, sensed.p_v);
+        let truth = plant.truth(&ps);
+        let (x, v, p_a, p_l) = (truth.x, truth.v, truth.p_a, truth.p_l);
+        let offset = match step {
+            Some(s) if t >= s.start - eps && t < s.end - eps => s.offset,
+            _ => 0.0,
+        };
+        let mut x_meas = x_sensor + offset;
+        match faults.dropout {
+            Some(w) if w.contains(t, eps) && x_held.is_finite() => x_meas = x_held,
+            _ => x_held = x_meas,
+        }
+        let p_meas = match spec.controller {
+            ControllerKind::Dsc => p_v_sensor,
+            ControllerKind::NoLineCompensation => p_a,
+        };
+        let input = ControllerInput {
+            x: x_meas,
+            p: p_meas,
+            x_d: r.x,
+            dx_d: r.dx,
+            ddx_d: r.ddx,
+        };
+        let mut u = ctrl.step(&mut cs, &input);
+        let (p_a_hat, p_l_hat) = match spec.controller {
+            ControllerKind::Dsc => (cs.observer.p_a, cs.observer.p_l),
+            // A single volume at the measured p_a: that is its estimate of both.
+            ControllerKind::NoLineCompensation => (p_a, p_a),
+        };
+        for (signal, value) in [("p_a_hat", p_a_hat), ("p_l_hat", p_l_hat), ("q_d", cs.q_d)] {
+            if !value.is_finite() {
+                return Err(non_finite(t, signal, value));
+            }
+        }
+        if cs.fault & crate::controller::fault::NUMERIC != 0 {
+            return Err(non_finite(t, "controller", cs.q_d));
+        }
+        fault_steps += (cs.fault != 0) as usize;
+        match faults.valve_stuck {
+            Some(w) if w.contains(t, eps) => u = u_held,
+            _ => u_held = u,
+        }
+        let a_u = plant.valve().area_from_voltage(u);
+        acc.add(
+            t,
+            x - r.x,
+            cs.saturated,
+            p_a - p_a_hat,
+            p_l - p_l_hat,
+            step,
+            eps,
+        );
+        if let Some(tr) = trace.as_mut() {
+            tr.put(
+                k,
+                [
+                    t, x, v, r.x, p_a, p_l, p_a_hat, p_l_hat, u, a_u, cs.b_hat, cs.F_f_hat,
+                    cs.d_f_hat,
+                ],
+            );
+        }
+        let sag = match faults.supply_sag {
+            Some((w, p_s)) if w.contains(t, eps) => Some(p_s),
+            _ => None,
+        };
+        r_next = spec.reference.at(k + 1, dt);
+        warnings.add(plant.advance(&mut ps, u, dt, sag)?);
+    }
+    let mut metrics = acc.finish(step);
+    metrics.fault_steps = fault_steps;
+    Ok(RunResult {
+        trace,
+        metrics,
+        warnings,
+    })
+}
+
+/// Runs many closed loops on `workers` threads (all cores when `None`). Each run is
+/// independent and deterministic, so the results equal serial runs bit for bit, in order.
+pub fn simulate_many(
+    specs: &[RunSpec],
+    workers: Option<usize>,
+) -> Vec<Result<RunResult, PneuError>> {
+    let run = || specs.par_iter().map(simulate).collect::<Vec<_>>();
+    match workers {
+        Some(w) => match rayon::ThreadPoolBuilder::new()
+            .num_threads(w.max(1))
+            .build()
+        {
+            Ok(pool) => pool.install(run),
+            Err(_) => specs.iter().map(simulate).collect(),
+        },
+        None => run(),
+    }
+}
+
+/// Open-loop trace: `len(u) + 1` samples of time and state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OpenLoopTrace {
+    /// Times, s.
+    pub t: Vec<f64>,
+    /// Positions, m.
+    pub x: Vec<f64>,
+    /// Velocities, m/s.
+    pub v: Vec<f64>,
+    /// Chamber pressures, Pa.
+    pub p_a: Vec<f64>,
+    /// Line pressures, Pa.
+    pub p_l: Vec<f64>,
+    /// Counters of numerical trouble over the replay.
+    pub warnings: Warnings,
+}
+
+/// Drives the plant with valve voltages `u` (each held for one period `dt`) from `state0`
+/// (default: at rest at mid-stroke in force balance).
+pub fn open_loop(
+    params: PlantParams,
+    integrator: Integrator,
+    state0: Option<PlantState>,
+    u: &[f64],
+    dt: f64,
+) -> Result<OpenLoopTrace, PneuError> {
+    let plant = LumpedPlant::new(params, integrator)?;
+    check_dt("dt", dt)?;
+    if let Some(i) = u
+        .iter()
+        .position(|v| !(v.is_finite() && (U_MIN..=U_MAX).contains(v)))
+    {
+        return Err(ParameterError::other(
+            format!("u[{i}]"),
+            format!("{}", u.get(i).copied().unwrap_or(f64::NAN)),
+            format!("finite valve voltages in [{U_MIN}, {U_MAX}] V"),
+        )
+        .into());
+    }
+    let mut s = match state0 {
+        Some(s) => {
+            plant.validate_state(&s)?;
+            s
+        }
+        None => plant.rest_state(0.0)?,
+    };
+    let cap = u.len() + 1;
+    let mut out = OpenLoopTrace {
+        t: Vec::with_capacity(cap),
+        x: Vec::with_capacity(cap),
+        v: Vec::with_capacity(cap),
+        p_a: Vec::with_capacity(cap),
+        p_l: Vec::with_capacity(cap),
+        warnings: Warnings::default(),
+    };
+    let mut warnings = Warnings::default();
+    let t0 = s.t;
+    let mut push = |s: &PlantState, k: usize| {
+        out.t.push(t0 + k as f64 * dt);
+        out.x.push(s.x);
+        out.v.push(s.v);
+        out.p_a.push(s.p_a);
+        out.p_l.push(s.p_l);
+    };
+    push(&s, 0);
+    for (k, &uk) in u.iter().enumerate() {
+        warnings.add(plant.step(&mut s, uk, dt)?);
+        push(&s, k + 1);
+    }
+    out.warnings = warnings;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrator::Integrator;
+    use crate::params::PlantParams;
+
+    #[test]
+    fn open_loop_rejects_bad_voltages() {
+        let p = PlantParams::default();
+        let e = open_loop(p, Integrator::default(), None, &[5.0, 11.0], 1e-3).unwrap_err();
+        assert!(matches!(e, PneuError::Parameter(e) if e.field == "u[1]"));
+        let out = open_loop(p, Integrator::default(), None, &[5.0; 10], 1e-3).unwrap();
+        assert_eq!(out.t.len(), 11);
+    }
+}

@@ -1,0 +1,40 @@
+//! Recorded signals of a run: one contiguous buffer, one row per signal.
+
+/// Names of the recorded signals, in the row order of `Trace::data`.
+pub const SIGNALS: &[&str] = &[
+    "t", "x", "v", "x_d", "p_a", "p_l", "p_a_hat", "p_l_hat", "u", "A_u", "b_hat", "F_hat", "d_hat",
+];
+
+/// Recorded signals of a run: `SIGNALS.len()` rows of `len` samples, row-major, one
+/// contiguous buffer (handed to numpy without a copy).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    /// Samples per signal.
+    pub len: usize,
+    /// `SIGNALS.len() * len` values.
+    pub data: Vec<f64>,
+}
+
+impl Trace {
+    pub(crate) fn with_capacity(len: usize) -> Self {
+        Self {
+            len,
+            data: vec![0.0; SIGNALS.len() * len],
+        }
+    }
+
+    #[inline]
+    pub(crate) fn put(&mut self, k: usize, row: [f64; 13]) {
+        for (i, value) in row.into_iter().enumerate() {
+            if let Some(slot) = self.data.get_mut(i * self.len + k) {
+                *slot = value;
+            }
+        }
+    }
+
+    /// The samples of signal `name`, or `None` for an unknown name.
+    pub fn signal(&self, name: &str) -> Option<&[f64]> {
+        let i = SIGNALS.iter().position(|s| *s == name)?;
+        self.data.get(i * self.len..(i + 1) * self.len)
+    }
+}
