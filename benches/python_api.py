@@ -33,13 +33,11 @@ def step_round_trip(blocks: int = 7, block: int = 100_000) -> dict:
     _, x_d, dx_d, ddx_d = pneumri.Reference("sine").sample()
     n = min(len(x), len(dx_d))
     idx = np.arange(block) % n
-    args = [
-        (float(x[i]), float(p[i]), float(x_d[i]), float(dx_d[i]), float(ddx_d[i])) for i in idx
-    ]
+    args = [(float(x[i]), float(p[i]), float(x_d[i]), float(dx_d[i]), float(ddx_d[i])) for i in idx]
     ctrl = pneumri.Controller()
     step = ctrl.step
 
-    def baseline(a, b, c, d, e):  # noqa: ARG001 - the cost of a 5-argument Python call
+    def baseline(a, b, c, d, e):  # the cost of a 5-argument Python call
         return a
 
     base_fn = max  # a C builtin taking the same five floats

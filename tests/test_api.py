@@ -1109,8 +1109,14 @@ def test_controller_fault_handling():
 
 @pytest.mark.parametrize(
     "field, value",
-    [("ref_lead", 0.5), ("ref_lead", -0.01), ("notch_freq", -1.0), ("notch_freq", 300.0),
-     ("notch_q", 0.0), ("notch_q", float("nan"))],  # fmt: skip
+    [
+        ("ref_lead", 0.5),
+        ("ref_lead", -0.01),
+        ("notch_freq", -1.0),
+        ("notch_freq", 300.0),
+        ("notch_q", 0.0),
+        ("notch_q", float("nan")),
+    ],
 )
 def test_extension_gains_out_of_range_name_the_field(field, value):
     with pytest.raises(pneumri.ParameterError) as info:

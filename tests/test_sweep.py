@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import importlib
+import inspect
 import math
 import os
 import signal
@@ -133,6 +134,56 @@ def test_line_length_keeps_line_volume_consistent():
     direct = pneumri.simulate("sine", params={"L_l": 5.0}, duration=0.3, record=False).metrics
     assert df.loc[0, "rms_error"] == direct["rms_error"]
     assert pneumri.PlantParams(L_l=5.0).V_l == pytest.approx(pneumri.PlantParams().A_l * 5.0)
+
+
+HAS_MODEL = "model" in inspect.signature(pneumri.simulate).parameters
+
+
+def test_model_canonical_form():
+    """A model equal to the truth (None, no overrides) leaves the spec as it was; overrides
+    and a full model are told apart."""
+    from pneumri.sweep import plan
+
+    run = {"reference": "sine", "params": pneumri.PlantParams(), "gains": pneumri.DscGains()}
+    h = plan._spec_hash(run, {})
+    assert plan._spec_hash({**run, "model": None}, {}) == h
+    assert plan._spec_hash({**run, "model": {}}, {}) == h
+    hashes = {
+        plan._spec_hash({**run, "model": m}, {})
+        for m in ({"L_l": 5.0}, {"L_l": 6.0}, pneumri.PlantParams(L_l=5.0))
+    }
+    assert len(hashes | {h}) == 4
+
+
+@pytest.mark.skipif(not HAS_MODEL, reason="this build's simulate() has no model=")
+def test_model_fields_go_to_the_controller_model():
+    """``model.<field>`` goes to simulate(model=...): on top of a fixed model dict or
+    PlantParams, else on top of the run's true parameters; the true plant stays."""
+    df = sweep({"model.L_l": [5.0, 20.0], "b": [2.0]}, **FAST)
+    assert list(df.columns[:3]) == ["run_id", "model.L_l", "b"]
+    assert df["model.L_l"].tolist() == [5.0, 20.0]
+    assert df["spec_hash"].nunique() == 2
+    for row in df.itertuples():
+        direct = pneumri.simulate(
+            "sine", params={"b": 2.0}, model={"L_l": row[2]}, duration=0.3, record=False
+        ).metrics
+        assert row.rms_error == direct["rms_error"]
+    truth = pneumri.simulate("sine", params={"b": 2.0}, duration=0.3, record=False).metrics
+    assert df.loc[1, "rms_error"] != truth["rms_error"]  # a 20 m line the plant does not have
+    for fixed in ({"L_l": 20.0}, pneumri.PlantParams(L_l=20.0)):
+        df = sweep({"model.b": [1.0, 3.0]}, model=fixed, **FAST)
+        for row in df.itertuples():
+            if isinstance(fixed, dict):
+                m = {**fixed, "b": row[2]}
+            else:
+                m = fixed.replace(b=row[2])
+            direct = pneumri.simulate("sine", model=m, duration=0.3, record=False).metrics
+            assert row.rms_error == direct["rms_error"]
+    mc = MonteCarlo(count=3, seed=2, fields={"model.F_f": ("uniform", 0.5, 4.0)})
+    df = sweep(mc, **FAST)
+    assert df["model.F_f"].between(0.5, 4.0).all()
+    with pytest.raises(ParameterError, match="model"):
+        sweep({"model.nope": [1.0]}, **FAST)
 
 
 # --------------------------------------------------------------------------- Monte Carlo
@@ -263,8 +314,8 @@ def chunk_files(out: Path):
 class CountingRunChunk:
     def __init__(self, monkeypatch):
         self.runs = 0
-        self._real = sweep_mod.run_chunk
-        monkeypatch.setattr(sweep_mod, "run_chunk", self)
+        self._real = sweep_mod.executors.run_chunk
+        monkeypatch.setattr(sweep_mod.executors, "run_chunk", self)
 
     def __call__(self, runs, keep=(), workers=None):
         self.runs += len(runs)
@@ -354,14 +405,18 @@ def test_ctrl_c_on_the_cli_then_resume(tmp_path):
         '[sweep]\nout = "res"\nchunk_size = 4\nworkers = 1\nprogress = false\n'
     )
     out = tmp_path / "res"
+    # A foreground CLI's SIGINT: a test runner started in the background (as `cmd &` in a
+    # script) ignores SIGINT and its children inherit that; the child undoes it before the
+    # CLI starts (Python then raises KeyboardInterrupt on SIGINT, as in a terminal).
+    cli = (
+        "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "from pneumri.cli import main; sys.exit(main(sys.argv[1:]))"
+    )
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pneumri.cli", "sweep", str(cfg)],
+        [sys.executable, "-c", cli, "sweep", str(cfg)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        # A foreground CLI's SIGINT: a test runner started in the background (as `cmd &`
-        # in a script) ignores SIGINT and its children inherit that; undo it in the child.
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 60
     while not chunk_files(out) and time.monotonic() < deadline and proc.poll() is None:

@@ -123,8 +123,8 @@ def test_cli_tunes_on_both_plants(tmp_path, capsys):
     ``--line-extensions`` searches the line extensions too."""
     out = tmp_path / "g.json"
     rc = tune.main(
-        ["--budget", "3", "--nominal-only", "--hifi-factor", "2", "--line-extensions",
-         "--seed", "2", "--out", str(out), "--workers", "2"]  # fmt: skip
+        ["--budget", "3", "--nominal-only", "--hifi-factor", "2", "--line-extensions"]
+        + ["--seed", "2", "--out", str(out), "--workers", "2"]
     )
     assert rc == 0
     text = capsys.readouterr().out

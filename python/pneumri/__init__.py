@@ -65,6 +65,9 @@ __all__ = [
 
 __version__ = "0.1.0"
 
-from .sweep import MonteCarlo, SweepInterrupted, sweep
+# The submodules, available after ``import pneumri``. ``pneumri.sweep`` is the sweep
+# package and is callable: ``pneumri.sweep(space, ...)`` is ``pneumri.sweep.sweep(space, ...)``.
+from . import reproduce, scenarios, sweep, tune
+from .sweep import MonteCarlo, SweepInterrupted
 
-__all__ += ["MonteCarlo", "SweepInterrupted", "sweep"]
+__all__ += ["MonteCarlo", "SweepInterrupted", "reproduce", "scenarios", "sweep", "tune"]

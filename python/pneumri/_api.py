@@ -165,7 +165,6 @@ class OpenLoopResult:
     warnings: dict[str, int] = field(default_factory=dict)
 
 
-
 #: Fault options of ``simulate(faults=...)``: name -> the tuple it takes.
 FAULTS = {
     "sensor_step": "(start, end, offset): offset in m added to the position reading",

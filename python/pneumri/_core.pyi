@@ -1,9 +1,40 @@
 """Type stub of the Rust extension module ``pneumri._core``."""
 
-from typing import Any
+from typing import Any, TypeAlias, final
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "CONTROLLER_NAMES",
+    "FAULT_FLAGS",
+    "HIFI_DEFAULTS",
+    "HIFI_FIELDS",
+    "PLANT_NAMES",
+    "REFERENCE_NAMES",
+    "SCENARIOS",
+    "SIGNALS",
+    "Controller",
+    "DscGains",
+    "MeasurementError",
+    "ParameterError",
+    "Plant",
+    "PlantParams",
+    "RunSpec",
+    "SimulationError",
+    "_restore_controller",
+    "_restore_plant",
+    "frequency_response",
+    "open_loop",
+    "reference_samples",
+    "simulate",
+    "simulate_many",
+]
+
+#: Plant-period warning counters: substep_cap, max_substeps, total_substeps.
+_Warnings: TypeAlias = dict[str, int]
+#: ``(kind, h_lambda, n_min, n_max)``; ``None`` entries take the plant's defaults.
+_IntegratorArg: TypeAlias = tuple[str, float | None, int | None, int | None]
 
 SIGNALS: list[str]
 REFERENCE_NAMES: list[str]
@@ -12,6 +43,10 @@ PLANT_NAMES: list[str]
 FAULT_FLAGS: dict[str, int]
 HIFI_FIELDS: list[str]
 HIFI_DEFAULTS: dict[str, float]
+#: The scenario definitions: ``references`` (name -> title, duration, sensor_step, paper),
+#: ``dt``, ``observer_init``, ``steady_start``, ``observer_start``, ``edge_exclusion``,
+#: ``saturation_limit``.
+SCENARIOS: dict[str, Any]
 
 class ParameterError(ValueError):
     field: str
@@ -26,6 +61,7 @@ class SimulationError(RuntimeError):
     signal: str
     run: int | None
 
+@final
 class PlantParams:
     fields: list[str]
     m: float
@@ -52,12 +88,12 @@ class PlantParams:
     b: float
     F_f: float
     d_f: float
-    def __init__(self, **overrides: float) -> None: ...
+    def __new__(cls, **overrides: float) -> PlantParams: ...
     def replace(self, **overrides: float) -> PlantParams: ...
     def to_dict(self) -> dict[str, float]: ...
     def rest_pressure(self) -> float: ...
-    def __getattr__(self, name: str) -> float: ...
 
+@final
 class DscGains:
     fields: list[str]
     presets: list[str]
@@ -90,17 +126,18 @@ class DscGains:
     notch_freq: float
     notch_q: float
     stale_time: float
-    def __init__(self, **overrides: float) -> None: ...
+    def __new__(cls, **overrides: float) -> DscGains: ...
     @staticmethod
     def preset(name: str, **overrides: float) -> DscGains: ...
     def replace(self, **overrides: float) -> DscGains: ...
     def to_dict(self) -> dict[str, float]: ...
-    def __getattr__(self, name: str) -> float: ...
 
+@final
 class RunSpec:
-    steps: int
-    def __init__(
-        self,
+    @property
+    def steps(self) -> int: ...
+    def __new__(
+        cls,
         reference: str,
         *,
         arrays: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]
@@ -113,14 +150,16 @@ class RunSpec:
         plant: str = "lumped",
         hifi: dict[str, float] | None = None,
         params: PlantParams | None = None,
+        model: PlantParams | None = None,
         gains: DscGains | None = None,
         duration: float = 10.0,
         observer_init: float = 2.0e5,
         dt: float = 1e-3,
         record: bool = True,
-        integrator: tuple[str, float, int, int] | None = None,
-    ) -> None: ...
+        integrator: _IntegratorArg | None = None,
+    ) -> RunSpec: ...
 
+@final
 class Controller:
     p_a_hat: float
     p_l_hat: float
@@ -132,47 +171,50 @@ class Controller:
     fault: int
     dt: float
     state: dict[str, Any]
-    def __init__(
-        self,
-        params: PlantParams | None = None,
+    def __new__(
+        cls,
+        model: PlantParams | None = None,
         gains: DscGains | None = None,
         *,
         controller: str = "dsc",
         dt: float = 1e-3,
         observer_init: float = 2.0e5,
         strict: bool = False,
-    ) -> None: ...
+    ) -> Controller: ...
     def step(self, x: float, p_v: float, x_d: float, dx_d: float, ddx_d: float = 0.0) -> float: ...
     def reset(self) -> None: ...
     def state_bytes(self) -> bytes: ...
     def restore(self, data: bytes) -> None: ...
 
+@final
 class Plant:
     state: tuple[float, float, float, float]
     t: float
-    def __init__(
-        self,
+    def __new__(
+        cls,
         params: PlantParams | None = None,
         state0: tuple[float, float, float, float] | None = None,
         *,
         dt: float = 1e-3,
-    ) -> None: ...
+    ) -> Plant: ...
     def step(self, u: float) -> tuple[float, float]: ...
     def measure(self) -> tuple[float, float]: ...
     def state_bytes(self) -> bytes: ...
     def restore(self, data: bytes) -> None: ...
 
-def simulate(spec: RunSpec) -> tuple[npt.NDArray[np.float64] | None, dict[str, Any]]: ...
+def simulate(
+    spec: RunSpec,
+) -> tuple[npt.NDArray[np.float64] | None, dict[str, Any], _Warnings]: ...
 def simulate_many(
     specs: list[RunSpec], workers: int | None = None
-) -> list[tuple[npt.NDArray[np.float64] | None, dict[str, Any]]]: ...
+) -> list[tuple[npt.NDArray[np.float64] | None, dict[str, Any], _Warnings]]: ...
 def open_loop(
     u: npt.NDArray[np.float64],
     params: PlantParams | None = None,
     state0: tuple[float, float, float, float] | None = None,
     dt: float = 1e-3,
-    integrator: tuple[str, float, int, int] | None = None,
-) -> dict[str, npt.NDArray[np.float64]]: ...
+    integrator: _IntegratorArg | None = None,
+) -> dict[str, Any]: ...
 def frequency_response(
     freqs: npt.NDArray[np.float64],
     *,
@@ -184,3 +226,13 @@ def frequency_response(
 def reference_samples(
     name: str, n: int, dt: float
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+def _restore_controller(
+    params: PlantParams,
+    gains: DscGains,
+    controller: str,
+    dt: float,
+    observer_init: float,
+    strict: bool,
+    state: bytes,
+) -> Controller: ...
+def _restore_plant(params: PlantParams, dt: float, state: bytes) -> Plant: ...

@@ -32,15 +32,14 @@ from typing import Any
 
 import numpy as np
 
+from . import scenarios
 from ._api import simulate_many
 from ._core import DscGains, PlantParams
 
-#: The paper's experimental figures (SCENARIOS.md): reference -> (max_abs_error,
-#: steady_error), m.
+#: The paper's experimental figures (:data:`pneumri.scenarios.PAPER_TARGETS`): reference ->
+#: (max_abs_error, steady_error), m.
 PAPER_TARGETS: dict[str, tuple[float, float]] = {
-    "sine": (2.51e-3, 0.96e-3),
-    "smooth-square": (2.68e-3, 1.05e-3),
-    "periodic-4s": (1.81e-3, 1.39e-3),
+    ref: (p["max_abs_error"], p["steady_error"]) for ref, p in scenarios.PAPER_TARGETS.items()
 }
 
 #: Searched fields and their ranges (log-uniform unless the lower bound is 0).
@@ -142,7 +141,7 @@ def evaluate(
     plants: Sequence[PlantParams | PlantCase] | None = None,
     references: Sequence[str] = tuple(PAPER_TARGETS),
     targets: Mapping[str, tuple[float, float]] = PAPER_TARGETS,
-    saturation_limit: float = 0.25,
+    saturation_limit: float = scenarios.SATURATION_LIMIT,
     robust_factor: float = 1.0,
     workers: int | None = None,
     **simulate_kwargs: Any,
@@ -169,7 +168,7 @@ def tune(
     plants: Sequence[PlantParams | PlantCase] | None = None,
     references: Sequence[str] = tuple(PAPER_TARGETS),
     targets: Mapping[str, tuple[float, float]] = PAPER_TARGETS,
-    saturation_limit: float = 0.25,
+    saturation_limit: float = scenarios.SATURATION_LIMIT,
     robust_factor: float = 3.0,
     budget: int = 1000,
     population: int = 16,
@@ -272,7 +271,7 @@ ROBUSTNESS_RANGES: dict[str, tuple[float, float]] = {
 }
 
 
-def held_out_references(dt: float = 1e-3):
+def held_out_references(dt: float = scenarios.DT):
     """References the default gains were not tuned on, as ``(name, Reference)``: slower
     and faster sines, a smaller amplitude, and a smooth random multi-sine."""
     from ._api import Reference
@@ -460,8 +459,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--hifi-factor", type=float, default=None, metavar="F",
                     help="also tune on the high-fidelity plant, allowed F times the targets "
                     "(the two-plant preset: 2)")  # fmt: skip
-    ap.add_argument("--line-extensions", action="store_true",
-                    help="also search ref_lead and obs_injection (the line extensions)")
+    ap.add_argument(
+        "--line-extensions",
+        action="store_true",
+        help="also search ref_lead and obs_injection (the line extensions)",
+    )
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default="gains.json")
     args = ap.parse_args(argv)

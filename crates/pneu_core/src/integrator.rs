@@ -400,40 +400,180 @@ pub fn ros2_step(
 mod tests {
     use super::*;
 
-    /// `Plain(f)` makes any `Fn(y) -> dy/dt` on scalars a stage right-hand side (the stage
-    /// formed by `stage`).
-    pub struct Plain<F>(pub F);
+    /// One test suite for every integrator (after Drake's generic integrator test): each
+    /// scheme is wrapped as "advance a 4-state system by one step of size h", and the
+    /// same checks run against all of them.
+    type Advance = fn(&System, &mut Vector4<f64>, f64);
 
-    impl<F: Fn(Rhs4) -> Rhs4> StageRhs for Plain<F> {
-        #[inline(always)]
+    /// A test system: `f(y)` on 4 states, with a stiff linear part `-lambda y[2]` that the
+    /// exponential scheme treats exactly (0 when there is none) and an analytic Jacobian.
+    struct System {
+        f: fn(&Vector4<f64>) -> Vector4<f64>,
+        jac: fn(&Vector4<f64>) -> nalgebra::Matrix4<f64>,
+        lambda: f64,
+    }
+
+    struct SystemRhs<'a>(&'a System);
+
+    impl StageRhs for SystemRhs<'_> {
         fn at(&self, y0: Rhs4, k: Rhs4, c: f64) -> Rhs4 {
-            (self.0)(stage(y0, k, c))
+            self.first(stage(y0, k, c))
         }
-
-        #[inline(always)]
         fn first(&self, y0: Rhs4) -> Rhs4 {
-            (self.0)(y0)
+            let d = (self.0.f)(&Vector4::new(y0.0, y0.1, y0.2, y0.3));
+            (d.x, d.y, d.z, d.w)
         }
     }
 
-    /// Two harmonic oscillators (1 and 2 rad/s): RK4 global error falls as h^4.
+    impl SliceRhs for SystemRhs<'_> {
+        fn eval(&self, _at: StageTime, y: &[f64], dy: &mut [f64]) {
+            let d = (self.0.f)(&Vector4::from_column_slice(y));
+            dy.copy_from_slice(d.as_slice());
+        }
+    }
+
+    fn rk4_scalar(sys: &System, y: &mut Vector4<f64>, h: f64) {
+        rk4_step(y, h, &SystemRhs(sys), &|_| {});
+    }
+
+    fn rk4_slice(sys: &System, y: &mut Vector4<f64>, h: f64) {
+        let mut work = [0.0; 16];
+        let mut v = [y.x, y.y, y.z, y.w];
+        assert!(rk4_step_slice(
+            &mut v,
+            h,
+            &mut work,
+            &SystemRhs(sys),
+            |_| {}
+        ));
+        *y = Vector4::from_column_slice(&v);
+    }
+
+    fn etd4(sys: &System, y: &mut Vector4<f64>, h: f64) {
+        etd4_step(y, h, 2, sys.lambda, &sys.f, &|_| {});
+    }
+
+    fn ros2(sys: &System, y: &mut Vector4<f64>, h: f64) {
+        assert!(ros2_step(y, h, &sys.f, &sys.jac, &|_| {}));
+    }
+
+    /// Every integrator with its order of accuracy.
+    const SCHEMES: [(&str, Advance, i32); 4] = [
+        ("rk4", rk4_scalar, 4),
+        ("rk4-slice", rk4_slice, 4),
+        ("etd4", etd4, 4),
+        ("ros2", ros2, 2),
+    ];
+
+    /// Two harmonic oscillators (1 and 2 rad/s), exact solution known.
+    fn oscillators() -> System {
+        System {
+            f: |y| Vector4::new(y[1], -y[0], y[3], -4.0 * y[2]),
+            jac: |_| {
+                nalgebra::Matrix4::new(
+                    0.0, 1.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, -4.0,
+                    0.0,
+                )
+            },
+            lambda: 0.0,
+        }
+    }
+
+    fn oscillators_exact(t: f64) -> Vector4<f64> {
+        Vector4::new(t.cos(), -t.sin(), (2.0 * t).cos(), -2.0 * (2.0 * t).sin())
+    }
+
+    fn run(step: Advance, sys: &System, y0: Vector4<f64>, t: f64, n: u32) -> Vector4<f64> {
+        let mut y = y0;
+        for _ in 0..n {
+            step(sys, &mut y, t / n as f64);
+        }
+        y
+    }
+
+    /// The global error falls as h^p with the scheme's order p (ratio 2^p for h -> h/2).
     #[test]
-    fn rk4_is_fourth_order() {
-        let f = Plain(|(a, b, c, d): Rhs4| (b, -a, d, -4.0 * c));
-        let err = |n: u32| {
-            let mut y = Vector4::new(1.0, 0.0, 1.0, 0.0);
-            let h = 1.0 / n as f64;
-            for _ in 0..n {
-                rk4_step(&mut y, h, &f, &|_| {});
-            }
-            ((y[0] - 1f64.cos()).powi(2)
-                + (y[1] + 1f64.sin()).powi(2)
-                + (y[2] - 2f64.cos()).powi(2)
-                + (y[3] + 2.0 * 2f64.sin()).powi(2))
-            .sqrt()
+    fn every_scheme_converges_at_its_order() {
+        let sys = oscillators();
+        let y0 = oscillators_exact(0.0);
+        for (name, step, order) in SCHEMES {
+            let err = |n| (run(step, &sys, y0, 1.0, n) - oscillators_exact(1.0)).norm();
+            let ratio = err(20) / err(40);
+            let want = 2f64.powi(order);
+            assert!(
+                (ratio / want - 1.0).abs() < 0.15,
+                "{name}: ratio {ratio}, want {want}"
+            );
+        }
+    }
+
+    /// A constant derivative is integrated exactly by every consistent scheme.
+    #[test]
+    fn every_scheme_is_exact_for_a_constant_rate() {
+        let sys = System {
+            f: |_| Vector4::new(1.0, -2.0, 0.5, 3.0),
+            jac: |_| nalgebra::Matrix4::zeros(),
+            lambda: 0.0,
         };
-        let ratio = err(10) / err(20);
-        assert!((ratio - 16.0).abs() < 1.5, "ratio {ratio}");
+        for (name, step, _) in SCHEMES {
+            let y = run(step, &sys, Vector4::zeros(), 0.5, 4);
+            let want = Vector4::new(0.5, -1.0, 0.25, 1.5);
+            assert!((y - want).norm() < 1e-14, "{name}: {y:?}");
+        }
+    }
+
+    /// A stiff linear decay (`h lambda = 2`, inside RK4's stability interval) decays and
+    /// stays close to the exact `exp(-lambda t)` for every scheme.
+    #[test]
+    fn every_scheme_is_stable_on_a_stiff_decay_within_its_step_rule() {
+        let sys = System {
+            f: |y| Vector4::new(0.0, 0.0, -2000.0 * y[2], 0.0),
+            jac: |_| {
+                let mut j = nalgebra::Matrix4::zeros();
+                j[(2, 2)] = -2000.0;
+                j
+            },
+            lambda: 2000.0,
+        };
+        for (name, step, _) in SCHEMES {
+            let y = run(step, &sys, Vector4::new(0.0, 0.0, 1.0, 0.0), 0.01, 10);
+            assert!(y[2].abs() < 1e-3, "{name}: {}", y[2]);
+        }
+    }
+
+    /// The same inputs give the same bits (no hidden state), and the scalar and the slice
+    /// RK4 are one scheme: bit-identical on a nonlinear system.
+    #[test]
+    fn schemes_are_deterministic_and_the_two_rk4_forms_agree_bit_for_bit() {
+        let sys = System {
+            f: |y| Vector4::new(y[1], -y[0].sin() - 0.3 * y[1], y[3] * y[0], -y[2].atan()),
+            jac: |_| nalgebra::Matrix4::identity(),
+            lambda: 0.0,
+        };
+        let y0 = Vector4::new(0.7, -0.2, 1.3, 0.4);
+        for (name, step, _) in SCHEMES {
+            let (a, b) = (run(step, &sys, y0, 2.0, 37), run(step, &sys, y0, 2.0, 37));
+            assert_eq!(a, b, "{name}");
+        }
+        assert_eq!(
+            run(rk4_scalar, &sys, y0, 2.0, 37),
+            run(rk4_slice, &sys, y0, 2.0, 37)
+        );
+    }
+
+    #[test]
+    fn slice_rk4_refuses_short_scratch() {
+        let sys = oscillators();
+        let mut y = [1.0, 0.0, 1.0, 0.0];
+        let mut work = [0.0; 15];
+        assert!(!rk4_step_slice(
+            &mut y,
+            0.1,
+            &mut work,
+            &SystemRhs(&sys),
+            |_| {}
+        ));
+        assert_eq!(y, [1.0, 0.0, 1.0, 0.0]);
     }
 
     #[test]

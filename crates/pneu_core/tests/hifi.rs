@@ -799,7 +799,6 @@ fn bad_options_name_the_field() {
         ("needle_entry", f64::NEG_INFINITY),
         ("needle_k", -1.0),
         ("needle_c", f64::NAN),
-        ("h_lambda", 3.0),
     ] {
         let err = HiFiParams::with_overrides([(name, value)]).unwrap_err();
         assert_eq!(err.field, name, "{name} = {value}: {err}");

@@ -1,0 +1,210 @@
+"""The reproduction job: :func:`run` runs the experiments, writes the figures and the report."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from .. import __version__, tune
+from .._api import simulate_many
+from .._core import DscGains, PlantParams
+from ..scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT, REFERENCES
+from . import experiments, figures, report
+from .experiments import CONTROLLERS, PAPER, PLANT, PRESET_NAMES
+from .figures import FIGURES
+from .report import SI_UNITS
+
+
+def _log(progress: bool, msg: str) -> None:
+    if progress:
+        print(f"pneumri reproduce: {msg}", file=sys.stderr, flush=True)
+
+
+def _finite_or_none(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def run(
+    out_dir: str | Path,
+    *,
+    gains: DscGains | Mapping[str, float] | str | None = None,
+    duration_scale: float = 1.0,
+    progress: bool = True,
+    robustness_plants: int | None = None,
+) -> dict[str, Any]:
+    """Runs the 8 simulations (4 references x 2 controllers) in one batch, writes the figures,
+    ``report.json`` and ``report.md`` to ``out_dir`` (created if needed), and returns
+    ``{"out_dir", "figures": {name: path}, "report_json", "report_md", "metrics":
+    {reference: {controller: metrics}}, "settings", "elapsed"}``.
+
+    ``gains`` is used by both controllers (default: the shipped default preset);
+    ``duration_scale`` < 1 shortens every run (tests). The robustness section runs the
+    gains on ``robustness_plants`` random plants (default 24, or 4 when shortened) with
+    the tuned-on and held-out references of ``pneumri.tune``."""
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    gains = experiments.resolve_gains(gains)
+    kwargs = experiments.run_kwargs(gains, duration_scale)
+    params = PlantParams()
+
+    _log(progress, f"running {len(kwargs)} simulations (4 references x 2 controllers)...")
+    t0 = time.perf_counter()
+    results = simulate_many(kwargs)
+    t_sim = time.perf_counter() - t0
+    _log(progress, f"simulations done in {t_sim:.2f} s")
+
+    runs: dict[str, dict[str, Any]] = {ref: {} for ref in REFERENCES}
+    for kw, res in zip(kwargs, results):
+        runs[kw["reference"]][kw["controller"]] = res
+    metrics = {
+        ref: {
+            ctrl: {k: _finite_or_none(v) for k, v in runs[ref][ctrl].metrics.items()}
+            for ctrl in CONTROLLERS
+        }
+        for ref in REFERENCES
+    }
+    extra = {
+        f"disturbance_{ctrl}": experiments.sensor_error_stats(runs["disturbance"][ctrl])
+        for ctrl in CONTROLLERS
+    }
+
+    n_plants = robustness_plants or (24 if duration_scale == 1.0 else 4)
+    _log(progress, f"robustness: {n_plants} random plants x 7 references...")
+    rob_rows = tune.robustness(gains, n_plants=n_plants)
+    rob_spread = tune.spread(rob_rows)
+    _log(progress, f"gain presets {', '.join(PRESET_NAMES)} on both plants...")
+    preset_rows = experiments.presets(duration_scale)
+    _log(progress, "high-fidelity plant: 3 references, 2 controllers + two-plant, line response...")
+    hifi = experiments.hifi_runs(gains, duration_scale)
+    split = experiments.observer_split(hifi)
+    # The paper blames its charging errors on near-adiabatic charging: the same run with an
+    # isothermal chamber (and with no gas inertance) tells the thermodynamics' share.
+    iso = simulate_many(
+        [
+            {
+                "reference": "sine",
+                "gains": g,
+                "plant": "high-fidelity",
+                "hifi": opts,
+                "duration": experiments.durations(duration_scale)["sine"],
+            }
+            for g, opts in (
+                (gains, {"alpha_in": 1.0, "alpha_out": 1.0, "alpha_work": 1.0}),
+                (gains, {"inertance": 0.0}),
+                (DscGains.preset("two-plant"), {"inertance": 0.0}),
+            )
+        ]
+    )
+    split += experiments.observer_split(
+        [
+            ("sine", "dsc, isothermal chamber", iso[0]),
+            ("sine", "dsc, no gas inertance", iso[1]),
+            ("sine", "dsc, two-plant, no gas inertance", iso[2]),
+        ]
+    )
+    causes = experiments.hifi_causes(gains, duration_scale)
+    line_resp = experiments.line_response()
+    _log(progress, "trade-off between the plants: blends and extension ablation...")
+    trade = experiments.tradeoff(duration_scale)
+    closed = [
+        {"name": name, **experiments.closed_loop_response(g, plant)}
+        for name, g in (("shipped gains", gains), ("two-plant", DscGains.preset("two-plant")))
+        for plant in ("lumped", "high-fidelity")
+    ]
+
+    writers = figures.writers(runs, params, rob_rows, hifi, line_resp, gains, closed, trade)
+    paths: dict[str, str] = {}
+    t0 = time.perf_counter()
+    for name in FIGURES:
+        _log(progress, f"writing {name}")
+        path = out / name
+        writers[name](path)
+        paths[name] = str(path)
+    t_fig = time.perf_counter() - t0
+
+    settings = {
+        "plant": PLANT,
+        "controllers": list(CONTROLLERS),
+        "references": list(REFERENCES),
+        "durations": experiments.durations(duration_scale),
+        "duration_scale": float(duration_scale),
+        "observer_init": OBSERVER_INIT,
+        "dt": DT,
+        "sensor_step": {
+            "reference": "disturbance",
+            "start": DISTURBANCE_STEP[0],
+            "end": DISTURBANCE_STEP[1],
+            "offset": DISTURBANCE_STEP[2],
+        },
+        "gains": gains.to_dict(),
+        "params": params.to_dict(),
+        "pneumri_version": __version__,
+        "command": "pneumri reproduce --out DIR" + (" --quick" if duration_scale != 1.0 else ""),
+    }
+    rows = report.table(metrics, extra)
+    findings = report.findings(metrics, runs, extra, params)
+    report_json = out / "report.json"
+    report_md = out / "report.md"
+    _log(progress, "writing report.json, report.md")
+    elapsed = {"simulate": t_sim, "figures": t_fig, "total": time.perf_counter() - t_start}
+    doc = {
+        "title": "pneumri reproduction of the paper's section 4 (Fig. 4-9)",
+        "units": SI_UNITS,
+        "settings": settings,
+        "paper": PAPER,
+        "runs": metrics,
+        "disturbance_sensor_view": extra,
+        "table": [
+            {k: v for k, v in row.items() if k not in ("display_unit", "display_factor", "label")}
+            for row in rows
+        ],
+        "findings": findings,
+        "robustness": {
+            "ranges": {k: list(v) for k, v in tune.ROBUSTNESS_RANGES.items()},
+            "plants": n_plants,
+            "spread": rob_spread,
+            "runs": rob_rows,
+        },
+        "presets": preset_rows,
+        "line_response": line_resp,
+        "closed_loop_response": closed,
+        "high_fidelity_causes": causes,
+        "tradeoff": trade,
+        "observer_error_by_direction": split,
+        "high_fidelity": [
+            {
+                "reference": r,
+                "controller": c,
+                **{k: _finite_or_none(v) for k, v in res.metrics.items()},
+            }
+            for r, c, res in hifi
+        ],
+        "figures": list(FIGURES),
+        "elapsed_s": elapsed,
+    }
+    report_json.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    extra_lines = report.robustness_md(rob_spread, tune.ROBUSTNESS_RANGES, n_plants, preset_rows)
+    extra_lines += report.hifi_md(hifi, split, closed, causes)
+    extra_lines += report.tradeoff_md(trade)
+    report_md.write_text(
+        report.markdown(settings, rows, findings, FIGURES, elapsed, extra_lines), encoding="utf-8"
+    )
+    elapsed["total"] = time.perf_counter() - t_start
+    _log(progress, f"done in {elapsed['total']:.1f} s: {out}/report.md")
+    return {
+        "out_dir": str(out),
+        "figures": paths,
+        "report_json": str(report_json),
+        "report_md": str(report_md),
+        "metrics": metrics,
+        "settings": settings,
+        "elapsed": elapsed,
+    }

@@ -1,0 +1,311 @@
+"""The space of a sweep: grids, :class:`MonteCarlo` specs and their distributions, the
+routing of each swept name (plant parameter, controller model parameter, gain or
+``simulate()`` argument), and the expansion into one column of values per swept name."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import statistics
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .. import _api
+from .._api import Reference, _error
+from .._core import DscGains, PlantParams
+
+#: Names of simulate() arguments that a grid can sweep (strings).
+LABEL_ARGS = ("reference", "controller", "plant")
+#: Names of simulate() arguments that a grid or a Monte Carlo spec can sweep (numbers).
+NUMBER_ARGS = ("observer_init", "duration")
+#: Monte Carlo distributions: name -> parameters.
+DISTRIBUTIONS = {
+    "uniform": "(low, high)",
+    "log-uniform": "(low, high), 0 < low",
+    "normal": "(mean, std) or (mean, std, low, high) truncated to [low, high]",
+}
+#: Prefix of a swept field of the controller's model of the plant (``model.L_l``): it goes
+#: to the run's ``simulate(model=...)`` overrides, as plain fields go to ``params``.
+MODEL_PREFIX = "model."
+
+
+def _valid_names() -> str:
+    return (
+        f"PlantParams fields ({', '.join(PlantParams.fields)}), the same with the "
+        f"{MODEL_PREFIX!r} prefix (the controller's model of the plant, e.g. "
+        f"{MODEL_PREFIX}L_l), DscGains fields ({', '.join(DscGains.fields)}), or "
+        f"{', '.join(LABEL_ARGS + NUMBER_ARGS)}"
+    )
+
+
+def _kind(name: str, where: str) -> str:
+    """``"params"``, ``"model"``, ``"gains"``, ``"label"`` or ``"number"``; refuses unknown
+    names."""
+    if not isinstance(name, str):
+        raise _error(f"{where} name", name, f"a string: {_valid_names()}")
+    if name in PlantParams.fields:
+        return "params"
+    if name.startswith(MODEL_PREFIX) and name[len(MODEL_PREFIX) :] in PlantParams.fields:
+        if "model" not in _api._SIM_KEYS:  # pragma: no cover - a core without simulate(model=)
+            raise _error(f"{where}.{name}", name, "a name this build's simulate() takes")
+        return "model"
+    if name in DscGains.fields:
+        return "gains"
+    if name in LABEL_ARGS:
+        return "label"
+    if name in NUMBER_ARGS:
+        return "number"
+    raise _error(f"{where}.{name}", name, f"a sweepable name: {_valid_names()}")
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        raise _error(name, value, "a real number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise _error(name, value, "a finite number")
+    return value
+
+
+# --------------------------------------------------------------------------- Monte Carlo
+
+
+def _unit_samples(seed: int, name: str, count: int) -> np.ndarray:
+    """``count`` numbers in (0, 1), one independent stream per (seed, field name).
+
+    Built from the raw PCG64 words of a SeedSequence (both promised stable by numpy), so
+    the samples do not depend on numpy's distribution code, and adding a field to a spec
+    leaves the other fields' samples unchanged."""
+    key = int.from_bytes(hashlib.sha256(name.encode()).digest()[:8], "little")
+    bits = np.random.PCG64(np.random.SeedSequence([seed, key])).random_raw(count)
+    return ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+
+
+@dataclass(frozen=True)
+class MonteCarlo:
+    """A Monte Carlo space: ``count`` random samples of ``fields``, reproducible by ``seed``.
+
+    ``fields`` maps a sweepable numeric name to a distribution tuple:
+    ``("uniform", low, high)``, ``("log-uniform", low, high)`` (``0 < low``: uniform in
+    ``log``), ``("normal", mean, std)`` or ``("normal", mean, std, low, high)`` (truncated
+    to ``[low, high]`` by inverse CDF, for parameters that must stay in a physical range).
+    ``grid`` (optional, a dict of name -> list) runs every sample at every grid point; run
+    ``g * count + i`` is sample ``i`` at grid point ``g``.
+
+    Each field has its own random stream derived from ``(seed, field name)``: the same seed
+    gives the same samples on every machine, another seed other samples, and adding or
+    removing a field leaves the other fields' samples as they were.
+
+    Example::
+
+        pneumri.MonteCarlo(count=500, seed=1, fields={
+            "b": ("uniform", 0, 15),
+            "F_f": ("log-uniform", 0.5, 5),
+            "p_b": ("normal", 3e5, 1e4),
+        }, grid={"controller": ["dsc", "no-line-compensation"]})
+    """
+
+    count: int
+    seed: int
+    fields: Mapping[str, Sequence[Any]]
+    grid: Mapping[str, Sequence[Any]] | None = None
+
+    def __post_init__(self):
+        for name in ("count", "seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise _error(f"monte_carlo.{name}", v, "an int >= 0")
+        if self.count < 1:
+            raise _error("monte_carlo.count", self.count, "at least 1 sample")
+        if not isinstance(self.fields, Mapping) or not self.fields:
+            raise _error("monte_carlo.fields", self.fields, "a non-empty dict name -> dist")
+        fields = {}
+        for name, dist in self.fields.items():
+            kind = _kind(name, "monte_carlo.fields")
+            if kind == "label":
+                raise _error(
+                    f"monte_carlo.fields.{name}", name, "a numeric name (sweep it in grid)"
+                )
+            fields[name] = _distribution(name, dist)
+        object.__setattr__(self, "fields", fields)
+        object.__setattr__(self, "count", int(self.count))
+        object.__setattr__(self, "seed", int(self.seed))
+        if self.grid is not None:
+            if not isinstance(self.grid, Mapping):
+                raise _error("monte_carlo.grid", self.grid, "a dict of name -> list of values")
+            both = sorted(set(self.grid) & set(fields))
+            if both:
+                raise _error(f"monte_carlo.grid.{both[0]}", both[0], "a name not in fields")
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], grid: Mapping[str, Any] | None = None):
+        """From ``{"count": ..., "seed": ..., "fields": {...}[, "grid": {...}]}``."""
+        if not isinstance(d, Mapping):
+            raise _error("monte_carlo", d, "a dict with count, seed and fields")
+        unknown = sorted(set(d) - {"count", "seed", "fields", "grid"})
+        if unknown:
+            raise _error(f"monte_carlo.{unknown[0]}", unknown[0], "count, seed, fields, grid")
+        for key in ("count", "seed", "fields"):
+            if key not in d:
+                raise _error(f"monte_carlo.{key}", None, "given")
+        if grid is not None and d.get("grid") is not None:
+            raise _error("grid", grid, "given once (top level or inside monte_carlo)")
+        return cls(d["count"], d["seed"], d["fields"], grid if grid is not None else d.get("grid"))
+
+    def samples(self) -> dict[str, np.ndarray]:
+        """The drawn values: field name -> float64 array of ``count`` samples."""
+        out = {}
+        for name, (dist, *a) in self.fields.items():
+            u = _unit_samples(self.seed, name, self.count)
+            if dist == "uniform":
+                x = a[0] + (a[1] - a[0]) * u
+            elif dist == "log-uniform":
+                lo, hi = math.log(a[0]), math.log(a[1])
+                x = np.exp(lo + (hi - lo) * u)
+            else:
+                nd = statistics.NormalDist(a[0], a[1])
+                c0, c1 = (nd.cdf(a[2]), nd.cdf(a[3])) if len(a) == 4 else (0.0, 1.0)
+                x = np.array([nd.inv_cdf(c0 + (c1 - c0) * v) for v in u.tolist()])
+                if len(a) == 4:
+                    x = np.clip(x, a[2], a[3])
+            out[name] = np.ascontiguousarray(x, dtype=np.float64)
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """The spec as plain JSON/TOML-able data (the form :meth:`from_dict` reads)."""
+        d: dict[str, Any] = {
+            "count": self.count,
+            "seed": self.seed,
+            "fields": {k: list(v) for k, v in self.fields.items()},
+        }
+        if self.grid is not None:
+            d["grid"] = {k: [_describe(v) for v in vs] for k, vs in self.grid.items()}
+        return d
+
+
+def _distribution(name: str, dist: Any) -> tuple:
+    where = f"monte_carlo.fields.{name}"
+    allowed = "; ".join(f"({k!r}, {v[1:-1]})" for k, v in DISTRIBUTIONS.items())
+    if isinstance(dist, str) or not isinstance(dist, Sequence) or not dist:
+        raise _error(where, dist, f"a distribution tuple: {allowed}")
+    kind, *args = dist
+    if kind not in DISTRIBUTIONS:
+        raise _error(where, dist, f"a distribution tuple: {allowed}")
+    args = [_number(where, v) for v in args]
+    if kind in ("uniform", "log-uniform"):
+        if len(args) != 2 or not args[0] < args[1]:
+            raise _error(where, dist, f"({kind!r}, low, high) with low < high")
+        if kind == "log-uniform" and not args[0] > 0:
+            raise _error(where, dist, "('log-uniform', low, high) with 0 < low < high")
+    elif len(args) not in (2, 4) or not args[1] > 0 or (len(args) == 4 and not args[2] < args[3]):
+        raise _error(where, dist, "('normal', mean, std[, low, high]) with std > 0, low < high")
+    return (kind, *args)
+
+
+# --------------------------------------------------------------------------- expansion
+
+
+def _describe(v: Any) -> Any:
+    """A JSON-able label of a swept value (references by name or content hash)."""
+    if isinstance(v, Reference):
+        return v.name if v._arrays is None else f"arrays:{_reference_key(v)[:12]}"
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return v
+
+
+def _reference_key(ref: Reference) -> str:
+    if ref._arrays is None:
+        return ref.name
+    h = hashlib.sha256(repr(ref._dt).encode())
+    for a in ref._arrays:
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+@dataclass
+class _Plan:
+    """The expanded space: per-run swept values, column by column."""
+
+    n: int
+    columns: dict[str, list] = field(default_factory=dict)  # name -> per-run values
+    kinds: dict[str, str] = field(default_factory=dict)  # name -> _kind(name)
+    sample: np.ndarray | None = None
+    description: Any = None
+
+
+def _grid_columns(grid: Mapping[str, Any], where: str) -> tuple[dict, dict, int]:
+    if not isinstance(grid, Mapping):
+        raise _error(where, grid, "a dict of name -> list of values")
+    values, kinds = {}, {}
+    for name, vs in grid.items():
+        kinds[name] = _kind(name, where)
+        if isinstance(vs, (str, bytes, Mapping)) or not isinstance(vs, Iterable):
+            raise _error(f"{where}.{name}", vs, "a list of values (wrap a single value in [])")
+        vs = list(vs)
+        if not vs:
+            raise _error(f"{where}.{name}", vs, "a non-empty list of values")
+        if kinds[name] in ("params", "model", "gains", "number"):
+            vs = [_number(f"{where}.{name}", v) for v in vs]
+        elif name == "reference":
+            vs = [v if isinstance(v, Reference) else _label(f"{where}.{name}", v) for v in vs]
+        else:
+            vs = [_label(f"{where}.{name}", v) for v in vs]
+        values[name] = vs
+    n = math.prod(len(v) for v in values.values())
+    return values, kinds, n
+
+
+def _label(name: str, v: Any) -> str:
+    if not isinstance(v, str):
+        raise _error(name, v, "a name (string)")
+    return v
+
+
+def _product(values: dict[str, list], n: int, repeat: int = 1) -> dict[str, list]:
+    """Columns of the cartesian product (last name fastest), each entry repeated."""
+    cols, stride = {}, n
+    for name, vs in values.items():
+        stride //= len(vs)
+        idx = (np.arange(n * repeat) // repeat // stride) % len(vs)
+        cols[name] = [vs[i] for i in idx.tolist()]
+    return cols
+
+
+def _expand(space: Any) -> _Plan:
+    if isinstance(space, Mapping) and ("monte_carlo" in space or "grid" in space):
+        unknown = sorted(set(space) - {"monte_carlo", "grid"})
+        if unknown:
+            raise _error(f"space.{unknown[0]}", unknown[0], "only 'grid' and 'monte_carlo'")
+        if "monte_carlo" in space:
+            space = MonteCarlo.from_dict(space["monte_carlo"], space.get("grid"))
+        else:
+            space = space["grid"]
+    if isinstance(space, MonteCarlo):
+        grid = dict(space.grid or {})
+        values, kinds, n_grid = _grid_columns(grid, "monte_carlo.grid")
+        count = space.count
+        plan = _Plan(n=n_grid * count, description={"monte_carlo": space.to_dict()})
+        plan.columns = _product(values, n_grid, repeat=count)
+        plan.kinds = dict(kinds)
+        plan.sample = np.tile(np.arange(count, dtype=np.int64), n_grid)
+        for name, x in space.samples().items():
+            plan.columns[name] = np.tile(x, n_grid).tolist()
+            plan.kinds[name] = _kind(name, "monte_carlo.fields")
+        return plan
+    if not isinstance(space, Mapping):
+        raise _error(
+            "space", type(space).__name__, "a dict name -> list of values, or a MonteCarlo"
+        )
+    if not space:
+        raise _error("space", space, "at least one swept name")
+    values, kinds, n = _grid_columns(space, "space")
+    plan = _Plan(
+        n=n, description={"grid": {k: [_describe(v) for v in vs] for k, vs in values.items()}}
+    )
+    plan.columns = _product(values, n)
+    plan.kinds = kinds
+    return plan
