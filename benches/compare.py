@@ -316,7 +316,7 @@ def filter_step(y, ybar, factor, rate, first):
 
 
 def controller_init(G, observer_init):
-    """Fresh controller state (controller.rs ``initial_state``) as a tuple:
+    """Fresh controller state (controller/mod.rs ``initial_state``) as a tuple:
     ``(started, x_prev, p_prev, x_hat, v_hat, p_a_hat, p_l_hat, x2d, sd, zd, b_hat, F_hat,
     d_hat, a_u, notch0..3)``; the filters start on the first step."""
     z, p = 0.0, observer_init
@@ -324,7 +324,8 @@ def controller_init(G, observer_init):
 
 
 def controller_step(cs, x_meas, p_meas, x_d, dx_d, ddx_d, P, V, G):
-    """One DSC step (controller.rs ``Controller::step``, kind ``Dsc``, faults omitted):
+    """One DSC step (controller/mod.rs ``Controller::step``, controller/dsc.rs; kind ``Dsc``;
+    faults omitted):
     velocity estimator, observer over the last period, DSC steps 1-5. Returns the new state,
     the valve voltage and whether the command saturated."""
     (started, x_prev, p_prev, x_hat, v_hat, pa_h, pl_h, x2d_s, sd_s, zd_s, b_h, F_h, d_h, a_u,
@@ -503,7 +504,7 @@ MODEL_FUNCTIONS = (
 
 
 def _notch(freq, q, dt):
-    """``[b0, b1, a2, on]`` of the position notch (controller.rs ``notch_coefficients``)."""
+    """``[b0, b1, a2, on]`` of the position notch (controller/estimator.rs ``Notch::new``)."""
     if not (freq > 0.0 and freq * dt < 0.45):
         return [0.0, 0.0, 0.0, 0.0]
     k = math.tan(math.pi * freq * dt)

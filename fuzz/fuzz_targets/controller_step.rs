@@ -13,15 +13,24 @@ fuzz_target!(|data: &[u8]| {
     let Ok(ctrl) = Controller::new(params, DscGains::default(), ControllerKind::Dsc, 1e-3) else {
         return;
     };
-    let Ok(mut st) = ctrl.initial_state(2e5) else { return };
+    let Ok(mut st) = ctrl.initial_state(2e5) else {
+        return;
+    };
     let g = *ctrl.gains();
-    for chunk in data.chunks_exact(40) {
+    for chunk in data.chunks_exact(48) {
         let f = |i: usize| {
             let mut b = [0u8; 8];
             b.copy_from_slice(&chunk[8 * i..8 * i + 8]);
             f64::from_le_bytes(b)
         };
-        let input = ControllerInput { x: f(0), p: f(1), x_d: f(2), dx_d: f(3), ddx_d: f(4) };
+        let input = ControllerInput {
+            x: f(0),
+            p_v: f(1),
+            p_a: f(2),
+            x_d: f(3),
+            dx_d: f(4),
+            ddx_d: f(5),
+        };
         let u = ctrl.step(&mut st, &input);
         assert!((0.0..=10.0).contains(&u));
         assert!(g.b_min <= st.b_hat && st.b_hat <= g.b_max);

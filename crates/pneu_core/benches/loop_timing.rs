@@ -30,7 +30,8 @@ fn controller_step(c: &mut Criterion) {
                 k += 1;
                 let input = ControllerInput {
                     x: r.x + 1e-4,
-                    p: 2.8e5,
+                    p_v: 2.8e5,
+                    p_a: 2.8e5,
                     x_d: r.x,
                     dx_d: r.dx,
                     ddx_d: r.ddx,

@@ -104,7 +104,8 @@ fn main() -> Result<(), PneuError> {
     let mut worst_error = 0.0f64;
     let mut last_input = ControllerInput {
         x: ps.x,
-        p: ps.p_l,
+        p_v: ps.p_l,
+        p_a: f64::NAN,
         x_d: reference.at(0, dt).x,
         dx_d: 0.0,
         ddx_d: 0.0,
@@ -141,7 +142,8 @@ fn main() -> Result<(), PneuError> {
         let t0 = Instant::now();
         let input = ControllerInput {
             x: m.x,
-            p: m.p_v,
+            p_v: m.p_v,
+            p_a: f64::NAN,
             x_d: r.x,
             dx_d: r.dx,
             ddx_d: r.ddx,

@@ -6,6 +6,7 @@
 //! is configuration the host already has. Restoring into a model built from the same
 //! configuration continues exactly as the uninterrupted run would have.
 
+use crate::controller::estimator::{NotchState, VelocityState};
 use crate::controller::ControllerState;
 use crate::error::ParameterError;
 use crate::observer::ObserverState;
@@ -106,12 +107,12 @@ impl ControllerState {
         for v in [
             self.x_prev,
             self.p_prev,
-            self.x_hat,
-            self.notch[0],
-            self.notch[1],
-            self.notch[2],
-            self.notch[3],
-            self.v_hat,
+            self.velocity.x_hat,
+            self.notch.x1,
+            self.notch.x2,
+            self.notch.y1,
+            self.notch.y2,
+            self.velocity.v_hat,
             self.observer.p_a,
             self.observer.p_l,
             self.x2d,
@@ -149,7 +150,7 @@ impl ControllerState {
         for v in f.iter_mut() {
             *v = r.f64();
         }
-        let [x_prev, p_prev, x_hat, n0, n1, n2, n3, v_hat, p_a, p_l, x2d, sd, zd, b_hat, F_f_hat, d_f_hat, e1, s1, s2, s3, q_d, a_u, u] =
+        let [x_prev, p_prev, x_hat, x1, x2, y1, y2, v_hat, p_a, p_l, x2d, sd, zd, b_hat, F_f_hat, d_f_hat, e1, s1, s2, s3, q_d, a_u, u] =
             f;
         let saturated = r.u64() != 0;
         let fault = r.u64() as u32;
@@ -161,9 +162,8 @@ impl ControllerState {
             started,
             x_prev,
             p_prev,
-            x_hat,
-            notch: [n0, n1, n2, n3],
-            v_hat,
+            notch: NotchState { x1, x2, y1, y2 },
+            velocity: VelocityState { x_hat, v_hat },
             observer: ObserverState { p_a, p_l },
             x2d,
             sd,
@@ -251,7 +251,8 @@ mod tests {
                     cs,
                     &ControllerInput {
                         x: m.x,
-                        p: m.p_v,
+                        p_v: m.p_v,
+                        p_a: f64::NAN,
                         x_d: s.x,
                         dx_d: s.dx,
                         ddx_d: s.ddx,

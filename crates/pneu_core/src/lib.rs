@@ -21,7 +21,7 @@
 //! for k in 0..2000 {
 //!     let r = reference.at(k, 1e-3);
 //!     let m = plant.measure(&ps);
-//!     let u = ctrl.step(&mut cs, &ControllerInput { x: m.x, p: m.p_v, x_d: r.x, dx_d: r.dx, ddx_d: r.ddx });
+//!     let u = ctrl.step(&mut cs, &ControllerInput { x: m.x, p_v: m.p_v, p_a: f64::NAN, x_d: r.x, dx_d: r.dx, ddx_d: r.ddx });
 //!     plant.step(&mut ps, u, 1e-3)?;
 //! }
 //! assert!((ps.x - reference.at(2000, 1e-3).x).abs() < 5e-3);
@@ -48,14 +48,17 @@ pub mod reference;
 pub mod sim;
 pub mod valve;
 
-pub use controller::{fault, Controller, ControllerInput, ControllerKind, ControllerState};
+pub use controller::estimator::{Notch, NotchState, VelocityEstimator, VelocityState};
+pub use controller::{
+    fault, Controller, ControllerInput, ControllerKind, ControllerState, MeasuredPressure,
+};
 pub use error::{ParameterError, PneuError, SimulationError};
 pub use gains::DscGains;
 pub use hifi::{
     frequency_response, lumped_frequency_response, FrequencyPoint, HiFiParams, HiFiPlant, HiFiState,
 };
 pub use integrator::Integrator;
-pub use observer::{ObserverInput, ObserverState};
+pub use observer::{Observer, ObserverInput, ObserverState};
 pub use params::PlantParams;
 pub use plant::{LumpedPlant, Measurement, PlantState};
 pub use reference::{RefSample, Reference};

@@ -9,6 +9,7 @@
 //! of the exactly integrated linear system, so the update is stable at every position for
 //! any period; it costs two exponentials and one square root.
 
+use crate::error::ParameterError;
 use crate::params::PlantParams;
 use crate::valve::Valve;
 
@@ -19,23 +20,38 @@ pub struct ObserverInput {
     pub v_a: f64,
     /// Piston velocity over the period, m/s.
     pub v: f64,
-    /// Measured valve-port pressure, Pa (enters only the line conductance `a(p_v)`).
+    /// Measured valve-port pressure, Pa (enters the line conductance `a(p_v)` and, with
+    /// injection, the line pressure's correction).
     pub p_v: f64,
     /// Commanded valve area, m^2.
     pub a_u: f64,
-    /// Output injection gain `L`, 1/s (extension, not in the paper; 0 is Eq. 7): adds
-    /// `L (p_v - p^_l)` to the line pressure's derivative, using the measured `p_v` as a
-    /// measurement of the line pressure.
-    pub injection: f64,
 }
 
-/// Observer estimates `(p^_a, p^_l)`, Pa.
+/// Observer estimates `(p^_a, p^_l)`, Pa: the observer's mutable state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObserverState {
     /// Estimated chamber A pressure.
     pub p_a: f64,
     /// Estimated mean line pressure.
     pub p_l: f64,
+}
+
+/// The pressure observer's immutable model (Eq. 7): the plant constants it uses and the
+/// output injection gain. Built once by `Observer::new`; `Observer::step` advances an
+/// `ObserverState` in place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observer {
+    valve: Valve,
+    /// Piston area of chamber A, `A_a`, m^2.
+    a_a: f64,
+    /// Line volume `V_l`, m^3.
+    v_l: f64,
+    /// `R T_s`, J/kg.
+    rt: f64,
+    /// Line conductance per unit valve pressure, `a(p_v)/p_v` (Eq. 3).
+    k_a: f64,
+    /// Output injection gain `L`, 1/s.
+    injection: f64,
 }
 
 /// `phi_1(z) = (e^z - 1)/z`, accurate for every `z`.
@@ -58,66 +74,83 @@ fn phi1_slope(z: f64) -> f64 {
     }
 }
 
-/// Time derivative of the estimates (Eq. 7) and the Jacobian entries of the linearised
-/// system, `J = [[j11, j12], [j21, j22]]`.
-#[inline(always)]
-fn rhs_and_jacobian(
-    params: &PlantParams,
-    valve: &Valve,
-    rt: f64,
-    k_a: f64,
-    inp: &ObserverInput,
-    s: &ObserverState,
-) -> ([f64; 2], [f64; 4]) {
-    let a = k_a * inp.p_v;
-    let alpha = rt * a / inp.v_a;
-    let beta = params.A_a * inp.v / inp.v_a;
-    let gamma = rt * a / params.V_l;
-    let delta = rt / params.V_l;
-    let (mdot_v, g) = valve.flow_with_slope(inp.a_u, s.p_l);
-    let f = [
-        alpha * (s.p_l - s.p_a) - beta * s.p_a,
-        delta * mdot_v - gamma * (s.p_l - s.p_a) + inp.injection * (inp.p_v - s.p_l),
-    ];
-    let j = [
-        -alpha - beta,
-        alpha,
-        gamma,
-        delta * g - gamma - inp.injection,
-    ];
-    (f, j)
-}
+impl Observer {
+    /// Builds the observer for the model `params` (validated) with the output injection
+    /// gain `injection`, 1/s (extension, not in the paper; 0 is Eq. 7, `DscGains::
+    /// obs_injection`): it adds `L (p_v - p^_l)` to the line pressure's derivative, using
+    /// the measured `p_v` as a measurement of the line pressure.
+    pub fn new(params: &PlantParams, injection: f64) -> Result<Self, ParameterError> {
+        params.validate()?;
+        if !(injection.is_finite() && injection >= 0.0) {
+            return Err(ParameterError::new(
+                "obs_injection",
+                injection,
+                "a finite value >= 0",
+            ));
+        }
+        Ok(Self {
+            valve: Valve::new(params),
+            a_a: params.A_a,
+            v_l: params.V_l,
+            rt: params.R * params.T_s,
+            k_a: params.line_conductance_coeff(),
+            injection,
+        })
+    }
 
-/// Advances the estimates over a period `dt` with `inp` held.
-#[inline(always)]
-pub fn observer_step(
-    params: &PlantParams,
-    valve: &Valve,
-    rt: f64,
-    k_a: f64,
-    inp: &ObserverInput,
-    s: &mut ObserverState,
-    dt: f64,
-) {
-    let (f, j) = rhs_and_jacobian(params, valve, rt, k_a, inp, s);
-    // Eigenvalues of M = dt J are real: j12 j21 = alpha gamma >= 0.
-    let (m11, m12, m21, m22) = (dt * j[0], dt * j[1], dt * j[2], dt * j[3]);
-    let half_tr = 0.5 * (m11 + m22);
-    let half_diff = 0.5 * (m11 - m22);
-    let root = (half_diff * half_diff + m12 * m21).max(0.0).sqrt();
-    let (l1, l2) = (half_tr + root, half_tr - root);
-    // phi_1(M) = c0 I + c1 M (Lagrange interpolation on the two eigenvalues).
-    let (c0, c1) = if root > 1e-7 * (1.0 + half_tr.abs()) {
-        let c1 = (phi1(l1) - phi1(l2)) / (l1 - l2);
-        (phi1(l2) - c1 * l2, c1)
-    } else {
-        let c1 = phi1_slope(half_tr);
-        (phi1(half_tr) - c1 * half_tr, c1)
-    };
-    let d0 = c0 * f[0] + c1 * (m11 * f[0] + m12 * f[1]);
-    let d1 = c0 * f[1] + c1 * (m21 * f[0] + m22 * f[1]);
-    s.p_a += dt * d0;
-    s.p_l += dt * d1;
+    /// The output injection gain `L`, 1/s.
+    pub fn injection(&self) -> f64 {
+        self.injection
+    }
+
+    /// Time derivative of the estimates (Eq. 7) and the Jacobian entries of the linearised
+    /// system, `J = [[j11, j12], [j21, j22]]`.
+    #[inline(always)]
+    fn rhs_and_jacobian(&self, inp: &ObserverInput, s: &ObserverState) -> ([f64; 2], [f64; 4]) {
+        let a = self.k_a * inp.p_v;
+        let alpha = self.rt * a / inp.v_a;
+        let beta = self.a_a * inp.v / inp.v_a;
+        let gamma = self.rt * a / self.v_l;
+        let delta = self.rt / self.v_l;
+        let (mdot_v, g) = self.valve.flow_with_slope(inp.a_u, s.p_l);
+        let f = [
+            alpha * (s.p_l - s.p_a) - beta * s.p_a,
+            delta * mdot_v - gamma * (s.p_l - s.p_a) + self.injection * (inp.p_v - s.p_l),
+        ];
+        let j = [
+            -alpha - beta,
+            alpha,
+            gamma,
+            delta * g - gamma - self.injection,
+        ];
+        (f, j)
+    }
+
+    /// Advances the estimates `s` over a period `dt`, s, with `inp` held (the exponential
+    /// Rosenbrock-Euler step of the module doc). Never allocates or panics; a non-finite
+    /// input gives non-finite estimates, which the caller checks.
+    #[inline(always)]
+    pub fn step(&self, s: &mut ObserverState, inp: &ObserverInput, dt: f64) {
+        let (f, j) = self.rhs_and_jacobian(inp, s);
+        // Eigenvalues of M = dt J are real: j12 j21 = alpha gamma >= 0.
+        let (m11, m12, m21, m22) = (dt * j[0], dt * j[1], dt * j[2], dt * j[3]);
+        let half_tr = 0.5 * (m11 + m22);
+        let half_diff = 0.5 * (m11 - m22);
+        let root = (half_diff * half_diff + m12 * m21).max(0.0).sqrt();
+        let (l1, l2) = (half_tr + root, half_tr - root);
+        // phi_1(M) = c0 I + c1 M (Lagrange interpolation on the two eigenvalues).
+        let (c0, c1) = if root > 1e-7 * (1.0 + half_tr.abs()) {
+            let c1 = (phi1(l1) - phi1(l2)) / (l1 - l2);
+            (phi1(l2) - c1 * l2, c1)
+        } else {
+            let c1 = phi1_slope(half_tr);
+            (phi1(half_tr) - c1 * half_tr, c1)
+        };
+        let d0 = c0 * f[0] + c1 * (m11 * f[0] + m12 * f[1]);
+        let d1 = c0 * f[1] + c1 * (m21 * f[0] + m22 * f[1]);
+        s.p_a += dt * d0;
+        s.p_l += dt * d1;
+    }
 }
 
 #[cfg(test)]
@@ -127,6 +160,10 @@ mod tests {
     fn setup() -> (PlantParams, f64, f64) {
         let p = PlantParams::default();
         (p, p.R * p.T_s, p.line_conductance_coeff())
+    }
+
+    fn observer(p: &PlantParams, injection: f64) -> Observer {
+        Observer::new(p, injection).unwrap()
     }
 
     /// With the valve closed and the piston still, Eq. 7 is linear and its exact solution
@@ -146,7 +183,6 @@ mod tests {
                     v: 0.0,
                     p_v,
                     a_u: 0.0,
-                    injection: 0.0,
                 };
                 let mut s = ObserverState {
                     p_a: 2.0e5,
@@ -155,8 +191,9 @@ mod tests {
                 let mass0 = s.p_a * v_a + s.p_l * p.V_l;
                 let d0 = s.p_l - s.p_a;
                 let rate = rt * k_a * p_v * (1.0 / v_a + 1.0 / p.V_l);
+                let obs = observer(&p, 0.0);
                 for k in 1..=50 {
-                    observer_step(&p, &Valve::new(&p), rt, k_a, &inp, &mut s, 1e-3);
+                    obs.step(&mut s, &inp, 1e-3);
                     let d = d0 * (-rate * 1e-3 * k as f64).exp();
                     let mass = s.p_a * v_a + s.p_l * p.V_l;
                     assert!((mass / mass0 - 1.0).abs() < 1e-12);
@@ -172,7 +209,7 @@ mod tests {
                         p_l: 4.5e5,
                     };
                     for _ in 0..50 {
-                        let (f, _) = rhs_and_jacobian(&p, &Valve::new(&p), rt, k_a, &inp, &e);
+                        let (f, _) = obs.rhs_and_jacobian(&inp, &e);
                         e.p_a += 1e-3 * f[0];
                         e.p_l += 1e-3 * f[1];
                     }
@@ -211,7 +248,8 @@ mod tests {
     }
 
     fn error_measure_never_grows_with(p: PlantParams) {
-        let (rt, k_a) = (p.R * p.T_s, p.line_conductance_coeff());
+        let rt = p.R * p.T_s;
+        let obs = observer(&p, 0.0);
         let half = 0.5 * p.L_c;
         for i in 0..=15 {
             let x = -half + p.L_c * i as f64 / 15.0;
@@ -223,7 +261,6 @@ mod tests {
                         v,
                         p_v: 3e5,
                         a_u,
-                        injection: 0.0,
                     };
                     let mut truth = ObserverState {
                         p_a: 3.0e5,
@@ -243,8 +280,8 @@ mod tests {
                     let growth = (rate * 1e-3).exp();
                     let mut last = measure(&truth, &est);
                     for _ in 0..40 {
-                        observer_step(&p, &Valve::new(&p), rt, k_a, &inp, &mut truth, 1e-3);
-                        observer_step(&p, &Valve::new(&p), rt, k_a, &inp, &mut est, 1e-3);
+                        obs.step(&mut truth, &inp, 1e-3);
+                        obs.step(&mut est, &inp, 1e-3);
                         let now = measure(&truth, &est);
                         assert!(
                             now <= last * growth * (1.0 + 1e-9),
@@ -261,7 +298,8 @@ mod tests {
     /// estimate follows through the line: from 0.8 bar off, 1 % within 0.5 s, valve closed.
     #[test]
     fn injection_converges_fast() {
-        let (p, rt, k_a) = setup();
+        let (p, _, _) = setup();
+        let obs = observer(&p, 50.0);
         let v_a = p.chamber_volume(0.0);
         let truth = 2.8e5;
         let inp = ObserverInput {
@@ -269,19 +307,33 @@ mod tests {
             v: 0.0,
             p_v: truth,
             a_u: 0.0,
-            injection: 50.0,
         };
         let mut s = ObserverState {
             p_a: 2.0e5,
             p_l: 2.0e5,
         };
         for _ in 0..500 {
-            observer_step(&p, &Valve::new(&p), rt, k_a, &inp, &mut s, 1e-3);
+            obs.step(&mut s, &inp, 1e-3);
         }
         assert!(
             (s.p_a - truth).abs() < 800.0 && (s.p_l - truth).abs() < 800.0,
             "{s:?}"
         );
+    }
+
+    /// The model refuses what Eq. 7 cannot use, naming the field.
+    #[test]
+    fn new_validates() {
+        let p = PlantParams::default();
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(Observer::new(&p, bad).unwrap_err().field, "obs_injection");
+        }
+        let bad_params = PlantParams {
+            V_l: -1.0,
+            ..PlantParams::default()
+        };
+        assert!(Observer::new(&bad_params, 0.0).is_err());
+        assert_eq!(observer(&p, 7.0).injection(), 7.0);
     }
 
     #[test]

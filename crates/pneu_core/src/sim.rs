@@ -505,13 +505,10 @@ pub fn run_loop<P: SimPlant>(spec: &RunSpec, plant: &P) -> Result<RunResult, Pne
             Some(w) if w.contains(t, eps) && x_held.is_finite() => x_meas = x_held,
             _ => x_held = x_meas,
         }
-        let p_meas = match spec.controller {
-            ControllerKind::Dsc => p_v_sensor,
-            ControllerKind::NoLineCompensation => p_a,
-        };
         let input = ControllerInput {
             x: x_meas,
-            p: p_meas,
+            p_v: p_v_sensor,
+            p_a,
             x_d: r.x,
             dx_d: r.dx,
             ddx_d: r.ddx,

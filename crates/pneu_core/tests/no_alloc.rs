@@ -23,16 +23,12 @@ fn controller_and_plant_steps_do_not_allocate() {
         for k in 0..5000 {
             let r = reference.at(k, 1e-3);
             let m = plant.measure(&ps);
-            let p = if kind == ControllerKind::Dsc {
-                m.p_v
-            } else {
-                ps.p_a
-            };
             // Every 1000th sample is garbage: the fault path must not allocate either.
             let x = if k % 1000 == 999 { f64::NAN } else { m.x };
             let input = ControllerInput {
                 x,
-                p,
+                p_v: m.p_v,
+                p_a: ps.p_a,
                 x_d: r.x,
                 dx_d: r.dx,
                 ddx_d: r.ddx,

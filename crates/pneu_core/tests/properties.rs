@@ -60,14 +60,15 @@ proptest! {
     #[test]
     fn controller_never_panics_on_arbitrary_inputs(
         inputs in prop::collection::vec(
-            (any::<f64>(), any::<f64>(), any::<f64>(), any::<f64>(), any::<f64>()), 1..300),
+            (any::<f64>(), any::<f64>(), any::<f64>(), any::<f64>(), any::<f64>(), any::<f64>()),
+            1..300),
         kind in prop::sample::select(vec![ControllerKind::Dsc, ControllerKind::NoLineCompensation]),
     ) {
         let ctrl = Controller::new(PlantParams::default(), DscGains::default(), kind, 1e-3).unwrap();
         let g = *ctrl.gains();
         let mut st = ctrl.initial_state(2e5).unwrap();
-        for (x, p, x_d, dx_d, ddx_d) in inputs {
-            let u = ctrl.step(&mut st, &ControllerInput { x, p, x_d, dx_d, ddx_d });
+        for (x, p_v, p_a, x_d, dx_d, ddx_d) in inputs {
+            let u = ctrl.step(&mut st, &ControllerInput { x, p_v, p_a, x_d, dx_d, ddx_d });
             prop_assert!((0.0..=10.0).contains(&u), "u = {u}");
             prop_assert!(g.b_min <= st.b_hat && st.b_hat <= g.b_max);
             prop_assert!(g.F_f_min <= st.F_f_hat && st.F_f_hat <= g.F_f_max);

@@ -1,12 +1,22 @@
 //! Adaptive dynamic surface controller with the pressure observer (MODEL.md sections 5-6,
 //! Eq. 7, 11-26 with errata E4, E5) and the comparison controller without line
 //! compensation (section 7, paper Fig. 4).
+//!
+//! `Controller` is the immutable model (the law of `dsc`, the `Observer`, the position
+//! conditioning of `estimator`), `ControllerState` the data one `Controller::step` updates.
+//! This module holds the step's frame: input checks and the fault path, the propagation
+//! of the estimates over the last period, and the sequence of the design's steps.
 
+mod dsc;
+pub mod estimator;
+
+use self::dsc::DscLaw;
+use self::estimator::{Notch, NotchState, VelocityEstimator, VelocityState};
 use crate::error::ParameterError;
 use crate::gains::DscGains;
-use crate::observer::{observer_step, ObserverInput, ObserverState};
-use crate::params::{coulomb_shape, PlantParams};
-use crate::valve::{Valve, U_NEUTRAL};
+use crate::observer::{Observer, ObserverInput, ObserverState};
+use crate::params::PlantParams;
+use crate::valve::U_NEUTRAL;
 
 /// Which control law runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -42,16 +52,56 @@ impl ControllerKind {
             Self::NoLineCompensation => "no-line-compensation",
         }
     }
+
+    /// The pressure this kind measures: `p_v` for `Dsc`, `p_a` for `NoLineCompensation`.
+    pub fn measured_pressure(&self) -> MeasuredPressure {
+        match self {
+            Self::Dsc => MeasuredPressure::ValvePort,
+            Self::NoLineCompensation => MeasuredPressure::Chamber,
+        }
+    }
 }
 
-/// One sample of the controller's inputs.
+/// Which pressure a control law measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MeasuredPressure {
+    /// The valve-port pressure `p_v` (`ControllerInput::p_v`): the line-aware law.
+    ValvePort,
+    /// The chamber A pressure `p_a` (`ControllerInput::p_a`): a sensor at the cylinder.
+    Chamber,
+}
+
+impl MeasuredPressure {
+    /// The input field's name: `"p_v"` or `"p_a"`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::ValvePort => "p_v",
+            Self::Chamber => "p_a",
+        }
+    }
+
+    /// The measured pressure this kind reads from `inp`, Pa.
+    #[inline(always)]
+    pub fn read(&self, inp: &ControllerInput) -> f64 {
+        match self {
+            Self::ValvePort => inp.p_v,
+            Self::Chamber => inp.p_a,
+        }
+    }
+}
+
+/// One sample of the controller's inputs. Each kind reads one of the two pressures
+/// (`ControllerKind::measured_pressure`) and ignores the other, which may be NaN.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerInput {
     /// Measured piston position, m.
     pub x: f64,
-    /// Measured pressure, Pa: the valve-port pressure `p_v` for `Dsc`, the chamber
-    /// pressure `p_a` for `NoLineCompensation`.
-    pub p: f64,
+    /// Measured valve-port pressure `p_v`, Pa: read by `Dsc` (the observer and the line
+    /// conductance `a(p_v)`); ignored by `NoLineCompensation`.
+    pub p_v: f64,
+    /// Measured chamber A pressure `p_a`, Pa: read by `NoLineCompensation` (section 7);
+    /// ignored by `Dsc`.
+    pub p_a: f64,
     /// Reference position `x_d`, m.
     pub x_d: f64,
     /// Reference velocity `dx_d/dt`, m/s.
@@ -68,7 +118,8 @@ pub mod fault {
     pub const X_NON_FINITE: u32 = 1;
     /// The position measurement was outside the stroke (with a 5 mm margin).
     pub const X_OUT_OF_RANGE: u32 = 2;
-    /// The pressure measurement was not finite or not in [0.1 p_0, 2 p_s].
+    /// The pressure measurement the kind reads (`ControllerKind::measured_pressure`) was
+    /// not finite or not in [0.1 p_0, 2 p_s].
     pub const P_INVALID: u32 = 4;
     /// The reference was not finite.
     pub const REF_NON_FINITE: u32 = 8;
@@ -86,8 +137,9 @@ pub mod fault {
 }
 
 #[allow(non_snake_case)]
-/// Mutable state of the controller: velocity estimator, observer, DSC filters, adaptive
-/// estimates and the last command. Plain data, updated in place by `Controller::step`.
+/// Mutable state of the controller: velocity estimator, notch, observer, DSC filters,
+/// adaptive estimates and the last command. Plain data, updated in place by
+/// `Controller::step`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerState {
     /// Control steps taken (including faulty ones).
@@ -96,14 +148,12 @@ pub struct ControllerState {
     pub started: bool,
     /// Last valid position sample, m.
     pub x_prev: f64,
-    /// Last valid pressure sample, Pa.
+    /// Last valid sample of the measured pressure (`p_v` or `p_a` by kind), Pa.
     pub p_prev: f64,
-    /// Velocity estimator: filtered position, m.
-    pub x_hat: f64,
-    /// Position notch (extension `notch_freq`): last two inputs and outputs, m.
-    pub notch: [f64; 4],
-    /// Velocity estimator: velocity estimate `v^`, m/s.
-    pub v_hat: f64,
+    /// Position notch (extension `notch_freq`): its last two inputs and outputs.
+    pub notch: NotchState,
+    /// Velocity estimator: filtered position `x^` and velocity `v^`.
+    pub velocity: VelocityState,
     /// Observer estimates `p^_a`, `p^_l` (Eq. 7), Pa.
     pub observer: ObserverState,
     /// Filtered virtual velocity `x_2d` (Eq. 13), m/s.
@@ -145,41 +195,22 @@ pub struct ControllerState {
 }
 
 /// The controller's immutable part: model parameters it believes in, gains, control
-/// period and kind. All mutable data lives in `ControllerState`.
+/// period and kind, and the models built from them (the DSC law, the observer, the
+/// velocity estimator and the optional notch). All mutable data lives in
+/// `ControllerState`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Controller {
     params: PlantParams,
-    valve: Valve,
     gains: DscGains,
     kind: ControllerKind,
     dt: f64,
-    rt: f64,
-    k_a: f64,
-    /// Filter factors `1 - exp(-T/tau_i)`.
-    f1: f64,
-    f2: f64,
-    f3: f64,
-    /// Filter rates `1/tau_i`.
-    r1: f64,
-    r2: f64,
-    r3: f64,
-    /// Velocity estimator gains (alpha-beta filter); `beta_dt = beta/T`.
-    alpha: f64,
-    beta_dt: f64,
-    /// Constant load `p_b A_b + p_0 A_r`, N.
-    load: f64,
+    law: DscLaw,
+    observer: Observer,
+    velocity: VelocityEstimator,
+    /// The position notch, when on.
+    notch: Option<Notch>,
     /// Samples of an unchanged reading that make it stale (0: detection off).
     stale_limit: u64,
-    /// `1/m`.
-    inv_m: f64,
-    /// `1/a_bar = m / A_a` (Eq. 14: `a_bar = A_a/m`).
-    inv_a_bar: f64,
-    /// `V_l / (R T_s)`.
-    vl_rt: f64,
-    /// Notch coefficients `(b0, b1, a2)` (`b2 = b0`, `a1 = b1`), when on.
-    notch: Option<(f64, f64, f64)>,
-    /// Robust gain `h_1^2 / (4 eta_1)` (Eq. 15).
-    robust: f64,
 }
 
 impl Controller {
@@ -201,33 +232,12 @@ impl Controller {
                 "a control period in (0, 0.01] s",
             ));
         }
-        if gains.notch_freq * dt >= 0.45 {
-            return Err(ParameterError::new(
-                "notch_freq",
-                gains.notch_freq,
-                format!("a notch below 0.45/dt = {} Hz for dt = {dt} s", 0.45 / dt),
-            ));
-        }
-        let rho = (-gains.omega_v * dt).exp();
         Ok(Self {
-            valve: Valve::new(&params),
-            rt: params.R * params.T_s,
-            k_a: params.line_conductance_coeff(),
-            f1: -(-dt / gains.tau1).exp_m1(),
-            f2: -(-dt / gains.tau2).exp_m1(),
-            f3: -(-dt / gains.tau3).exp_m1(),
-            r1: 1.0 / gains.tau1,
-            r2: 1.0 / gains.tau2,
-            r3: 1.0 / gains.tau3,
-            alpha: 1.0 - rho * rho,
-            beta_dt: (1.0 - rho) * (1.0 - rho) / dt,
-            load: params.p_b * params.A_b + params.p_0 * params.A_r,
+            notch: Notch::new(gains.notch_freq, gains.notch_q, dt)?,
+            velocity: VelocityEstimator::new(gains.omega_v, dt)?,
+            observer: Observer::new(&params, gains.obs_injection)?,
+            law: DscLaw::new(&params, &gains, dt),
             stale_limit: (gains.stale_time / dt).round() as u64,
-            inv_m: 1.0 / params.m,
-            inv_a_bar: params.m / params.A_a,
-            vl_rt: params.V_l / (params.R * params.T_s),
-            notch: notch_coefficients(gains.notch_freq, gains.notch_q, dt),
-            robust: gains.h1 * gains.h1 / (4.0 * gains.eta1),
             params,
             gains,
             kind,
@@ -250,9 +260,19 @@ impl Controller {
         self.kind
     }
 
+    /// The pressure this controller reads from `ControllerInput` (`p_v` or `p_a`).
+    pub fn measured_pressure(&self) -> MeasuredPressure {
+        self.kind.measured_pressure()
+    }
+
     /// The control period, s.
     pub fn dt(&self) -> f64 {
         self.dt
+    }
+
+    /// The pressure observer (Eq. 7) this controller runs (`Dsc` only).
+    pub fn observer(&self) -> &Observer {
+        &self.observer
     }
 
     /// A fresh state: a-priori estimates, observer at `observer_init` Pa (both pressures),
@@ -270,9 +290,11 @@ impl Controller {
             started: false,
             x_prev: 0.0,
             p_prev: 0.0,
-            x_hat: 0.0,
-            notch: [0.0; 4],
-            v_hat: 0.0,
+            notch: NotchState::at_rest(0.0),
+            velocity: VelocityState {
+                x_hat: 0.0,
+                v_hat: 0.0,
+            },
             observer: ObserverState {
                 p_a: observer_init,
                 p_l: observer_init,
@@ -298,17 +320,18 @@ impl Controller {
         })
     }
 
-    /// Classifies an input sample; 0 when it can be used.
+    /// Classifies an input sample; 0 when it can be used. The pressure checked is the one
+    /// this kind reads.
     fn input_faults(&self, inp: &ControllerInput) -> u32 {
         let half = 0.5 * self.params.L_c;
+        let p = self.measured_pressure().read(inp);
         let mut f = 0;
         if !inp.x.is_finite() {
             f |= fault::X_NON_FINITE;
         } else if inp.x.abs() > half + 0.005 {
             f |= fault::X_OUT_OF_RANGE;
         }
-        if !(inp.p.is_finite() && inp.p >= 0.1 * self.params.p_0 && inp.p <= 2.0 * self.params.p_s)
-        {
+        if !(p.is_finite() && p >= 0.1 * self.params.p_0 && p <= 2.0 * self.params.p_s) {
             f |= fault::P_INVALID;
         }
         if !(inp.x_d.is_finite() && inp.dx_d.is_finite() && inp.ddx_d.is_finite()) {
@@ -355,7 +378,7 @@ impl Controller {
             && next.x2d.is_finite()
             && next.sd.is_finite()
             && next.zd.is_finite()
-            && next.v_hat.is_finite()
+            && next.velocity.v_hat.is_finite()
             && next.b_hat.is_finite()
             && next.F_f_hat.is_finite()
             && next.d_f_hat.is_finite()
@@ -379,253 +402,104 @@ impl Controller {
         U_NEUTRAL
     }
 
+    /// A step on a usable input: the estimates over the last period, then the design's
+    /// steps 1-5 (`dsc`). Returns the voltage, V.
     #[inline(always)]
     fn healthy_step(&self, st: &mut ControllerState, inp: &ControllerInput) -> f64 {
         st.steps += 1;
         st.fault = 0;
-        let p = &self.params;
-        let x = inp.x.clamp(-0.5 * p.L_c, 0.5 * p.L_c);
-        let dt = self.dt;
-
-        // Time since the last valid sample: one period, or more after faulty steps. After
-        // a gap the DSC filters restart on their inputs (as at t = 0): their held outputs
-        // would otherwise turn the jump of the inputs into a derivative spike.
-        let elapsed = dt * (st.gap + 1) as f64;
+        let half = 0.5 * self.params.L_c;
+        let x = inp.x.clamp(-half, half);
+        let p_meas = self.measured_pressure().read(inp);
+        // After a gap the DSC filters restart on their inputs (as at t = 0): their held
+        // outputs would otherwise turn the jump of the inputs into a derivative spike.
         let restart = !st.started || st.gap > 0;
-        // The feedback position: the measurement, or (extension) its notch-filtered value;
-        // the notch restarts on its input with the other filters.
-        let x_fb = match self.notch {
-            None => x,
-            Some((b0, b1, a2)) => {
-                let n = &mut st.notch;
-                if restart {
-                    *n = [x; 4];
-                }
-                let y = b0 * x + b1 * n[0] + b0 * n[1] - b1 * n[2] - a2 * n[3];
-                *n = [x, n[0], y, n[2]];
-                y
-            }
-        };
-        if st.started && st.gap > 0 {
-            // Back from a fault: restart the velocity estimate on the chord over the gap.
-            st.v_hat = (x - st.x_prev) / elapsed;
-            st.x_hat = x_fb;
-        } else if st.started {
-            // Velocity: alpha-beta filter on the sampled (feedback) position.
-            let x_pred = st.x_hat + dt * st.v_hat;
-            let r = x_fb - x_pred;
-            st.x_hat = x_pred + self.alpha * r;
-            st.v_hat += self.beta_dt * r;
-        }
-        if st.started {
-            if self.kind == ControllerKind::Dsc {
-                // Observer over the last period (or the gap since the last valid sample,
-                // during which the valve was held neutral): the chord of the sampled
-                // position is its exact mean velocity, and the midpoint its mean volume;
-                // the work term then telescopes, so position noise cannot drift it.
-                let obs_in = ObserverInput {
-                    v_a: p.chamber_volume(0.5 * (x + st.x_prev)),
-                    v: (x - st.x_prev) / elapsed,
-                    p_v: 0.5 * (inp.p + st.p_prev),
-                    a_u: st.a_u,
-                    injection: self.gains.obs_injection,
-                };
-                observer_step(
-                    p,
-                    &self.valve,
-                    self.rt,
-                    self.k_a,
-                    &obs_in,
-                    &mut st.observer,
-                    elapsed,
-                );
-            }
-        } else {
-            st.x_hat = x_fb;
-            st.v_hat = 0.0;
-        }
+        let x_fb = self.feedback_position(st, x, restart);
+        self.propagate_estimates(st, x, x_fb, p_meas);
         st.x_prev = x;
-        st.p_prev = inp.p;
+        st.p_prev = p_meas;
         st.gap = 0;
-
-        let g = &self.gains;
-        let v = st.v_hat;
-        let first = restart;
         st.started = true;
 
-        // Step 1 (Eq. 12-13): virtual velocity through its filter.
-        st.e1 = x_fb - inp.x_d;
-        // (Extension `ref_lead`: the velocity feedforward previewed by a transport delay.)
-        let x2bar = if g.ref_lead == 0.0 {
-            inp.dx_d
-        } else {
-            inp.dx_d + g.ref_lead * inp.ddx_d
-        } - g.k1 * st.e1;
-        let (x2d, dx2d) = filter_step(&mut st.x2d, x2bar, self.f1, self.r1, first);
-
-        // Step 2 (Eq. 15-20): virtual chamber pressure, adaptation with projection, filter.
-        st.s1 = v - x2d;
-        // Friction compensation: the paper's S_f(v^), or (extension) S_f of the filtered
-        // virtual velocity x_2d with a preview, which reverses with the reference instead
-        // of after the piston. The adaptation (Eq. 17) keeps the paper's regressor S_f(v^):
-        // the friction acts through the true velocity, and a regressor that leads it lets
-        // F^ drift to its bound on plants with little friction.
-        let s_f_v = coulomb_shape(v);
-        let s_f = if g.friction_ref == 0.0 {
-            s_f_v
-        } else {
-            coulomb_shape(
-                (1.0 - g.friction_ref) * v + g.friction_ref * (x2d + g.friction_lead * inp.ddx_d),
-            )
-        };
-        let sbar = ((self.load + st.b_hat * v + st.F_f_hat * s_f + st.d_f_hat) * self.inv_m + dx2d
-            - (g.k2 + self.robust) * st.s1)
-            * self.inv_a_bar;
-        let rate = -st.s1 * self.inv_m;
-        st.b_hat = (st.b_hat + dt * g.gamma1 * v * rate).clamp(g.b_min, g.b_max);
-        st.F_f_hat = (st.F_f_hat + dt * g.gamma2 * s_f_v * rate).clamp(g.F_f_min, g.F_f_max);
-        st.d_f_hat = (st.d_f_hat + dt * g.gamma3 * rate).clamp(g.d_f_min, g.d_f_max);
-        let (sd, dsd) = filter_step(&mut st.sd, sbar, self.f2, self.r2, first);
-
-        let v_a = p.chamber_volume(x);
-        // Steps 3-4: the wanted valve flow, and the pressure the valve works against.
+        let law = &self.law;
+        let v = st.velocity.v_hat;
+        // Steps 1-2 (Eq. 11-20): virtual velocity, adaptation, virtual chamber pressure.
+        let x2d = law.virtual_velocity(st, x_fb, inp.x_d, inp.dx_d, inp.ddx_d, restart);
+        let sd = law.virtual_chamber_pressure(st, v, x2d, inp.ddx_d, restart);
+        // Steps 3-4 (Eq. 21-25): the wanted valve flow through the line, or into the one
+        // volume of section 7, and the pressure the valve works against.
+        let v_a = self.params.chamber_volume(x);
         let (q_d, p_port) = match self.kind {
             ControllerKind::Dsc => {
                 let ObserverState { p_a, p_l } = st.observer;
-                let rta = self.rt * self.k_a * inp.p;
-                // Step 3 (Eq. 21-23, E4): virtual line pressure, filter.
-                st.s2 = p_a - sd;
-                // z_bar = (V_a/rta) ((rta/V_a + A_a v/V_a) p_a + ds_d - k3 s2), one division.
-                let zbar = ((rta + p.A_a * v) * p_a + v_a * (dsd - g.k3 * st.s2)) / rta;
-                let (zd, dzd) = filter_step(&mut st.zd, zbar, self.f3, self.r3, first);
-                // Step 4 (Eq. 24-25, E5): wanted valve mass flow.
-                st.s3 = p_l - zd;
-                let a = self.k_a * inp.p;
-                let q = a * (p_l - p_a) + self.vl_rt * (dzd - g.k4 * st.s3);
-                (q, p_l)
+                let zd = law.virtual_line_pressure(st, p_a, p_meas, v, v_a, sd, restart);
+                (law.line_flow(st, p_a, p_l, p_meas, zd), p_l)
             }
-            ControllerKind::NoLineCompensation => {
-                // Section 7: one volume V_a + V_l at the measured p_a.
-                let p_a = inp.p;
-                let vol = v_a + p.V_l;
-                st.s2 = p_a - sd;
-                st.s3 = 0.0;
-                let q = vol / self.rt * (dsd - g.k3 * st.s2 + p.A_a * v / vol * p_a);
-                (q, p_a)
+            ControllerKind::NoLineCompensation => (law.lumped_flow(st, p_meas, v, v_a, sd), p_meas),
+        };
+        // Step 5 (Eq. 26): orifice area and voltage.
+        law.valve_command(st, q_d, p_port)
+    }
+
+    /// The feedback position: the clamped measurement `x`, m, or (extension `notch_freq`)
+    /// its notch-filtered value; the notch restarts on its input with the other filters.
+    #[inline(always)]
+    fn feedback_position(&self, st: &mut ControllerState, x: f64, restart: bool) -> f64 {
+        match &self.notch {
+            None => x,
+            Some(notch) => {
+                if restart {
+                    st.notch = NotchState::at_rest(x);
+                }
+                notch.step(&mut st.notch, x)
             }
-        };
-        st.q_d = q_d;
-
-        // Step 5 (Eq. 26): orifice area for q_d, saturated; voltage.
-        let k = if q_d > 0.0 {
-            self.valve.k_q(p.p_s, p_port.min(p.p_s))
-        } else {
-            self.valve.k_q(p_port.max(p.p_0), p.p_0)
-        };
-        let wanted = if k > 0.0 {
-            q_d / k
-        } else {
-            // No pressure difference in the wanted direction: open fully that way.
-            q_d.signum() * f64::INFINITY
-        };
-        st.saturated = wanted.is_nan() || wanted.abs() >= p.A_max;
-        st.a_u = if wanted.is_nan() {
-            0.0
-        } else {
-            wanted.clamp(-p.A_max, p.A_max)
-        };
-        st.u = self.valve.voltage_from_area(st.a_u);
-        st.u
+        }
     }
-}
 
-/// Coefficients `(b0, b1, a2)` of a second-order notch at `freq` Hz with quality factor
-/// `q` for the period `dt` (bilinear transform prewarped at `freq`, unit gain at DC and at
-/// Nyquist, zero gain at `freq`); `None` when `freq` is 0 (`Controller::new` refuses a
-/// notch at or above 0.45/dt).
-fn notch_coefficients(freq: f64, q: f64, dt: f64) -> Option<(f64, f64, f64)> {
-    if !(freq > 0.0 && freq * dt < 0.45) {
-        return None;
+    /// Propagates the velocity estimate and (for `Dsc`) the observer from the last valid
+    /// sample to this one: one period, or more after faulty steps. `x` is the clamped
+    /// position, `x_fb` the feedback position, m; `p_meas` the measured pressure, Pa.
+    #[inline(always)]
+    fn propagate_estimates(&self, st: &mut ControllerState, x: f64, x_fb: f64, p_meas: f64) {
+        let elapsed = self.dt * (st.gap + 1) as f64;
+        if !st.started {
+            self.velocity.start(&mut st.velocity, x_fb, 0.0);
+            return;
+        }
+        if st.gap > 0 {
+            // Back from a fault: restart the velocity estimate on the chord over the gap.
+            self.velocity
+                .start(&mut st.velocity, x_fb, (x - st.x_prev) / elapsed);
+        } else {
+            self.velocity.step(&mut st.velocity, x_fb);
+        }
+        if self.kind == ControllerKind::Dsc {
+            // Observer over the last period (or the gap since the last valid sample,
+            // during which the valve was held neutral): the chord of the sampled position
+            // is its exact mean velocity, and the midpoint its mean volume; the work term
+            // then telescopes, so position noise cannot drift it.
+            let obs_in = ObserverInput {
+                v_a: self.params.chamber_volume(0.5 * (x + st.x_prev)),
+                v: (x - st.x_prev) / elapsed,
+                p_v: 0.5 * (p_meas + st.p_prev),
+                a_u: st.a_u,
+            };
+            self.observer.step(&mut st.observer, &obs_in, elapsed);
+        }
     }
-    let k = (std::f64::consts::PI * freq * dt).tan();
-    let norm = 1.0 / (1.0 + k / q + k * k);
-    Some((
-        (1.0 + k * k) * norm,
-        2.0 * (k * k - 1.0) * norm,
-        (1.0 - k / q + k * k) * norm,
-    ))
-}
-
-/// One step of the first-order filter `tau y' + y = ybar` discretised exactly for a held
-/// input (MODEL.md section 6): returns the output at this sample and its derivative
-/// `(ybar - y)/tau` (`rate = 1/tau`), both before the update; `first` sets `y(0) = ybar(0)`.
-#[inline]
-fn filter_step(y: &mut f64, ybar: f64, factor: f64, rate: f64, first: bool) -> (f64, f64) {
-    if first {
-        *y = ybar;
-    }
-    let out = *y;
-    let slope = (ybar - out) * rate;
-    *y += factor * (ybar - out);
-    (out, slope)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn filter_is_exact_for_constant_input() {
-        let tau = 0.004;
-        let factor = -(-1e-3f64 / tau).exp_m1();
-        // Starts on its input and stays there with zero slope.
-        let mut y = 0.0;
-        let (out, slope) = filter_step(&mut y, 3.5, factor, 1.0 / tau, true);
-        assert_eq!((out, slope, y), (3.5, 0.0, 3.5));
-        for _ in 0..100 {
-            let (out, slope) = filter_step(&mut y, 3.5, factor, 1.0 / tau, false);
-            assert_eq!((out, slope), (3.5, 0.0));
-        }
-        // A step of the input: the samples follow 1 - exp(-t/tau) exactly.
-        for k in 1..=20 {
-            filter_step(&mut y, 4.5, factor, 1.0 / tau, false);
-            let exact = 4.5 - (-(k as f64) * 1e-3 / tau).exp();
-            assert!((y - exact).abs() < 1e-14, "k {k}: {y} vs {exact}");
-        }
-    }
-
     fn controller(kind: ControllerKind) -> Controller {
         Controller::new(PlantParams::default(), DscGains::default(), kind, 1e-3).unwrap()
     }
 
-    /// The notch's frequency response from its coefficients: unit gain at DC and at
-    /// Nyquist, zero at the centre, -3 dB at `f0 (sqrt(1 + 1/(4 q^2)) -+ 1/(2 q))`.
+    /// A notch the sampling cannot represent is refused, naming the field.
     #[test]
-    fn notch_has_its_designed_response() {
-        let (f0, q, dt) = (7.0, 0.7, 1e-3);
-        let (b0, b1, a2) = notch_coefficients(f0, q, dt).unwrap();
-        let gain = |f: f64| {
-            let w = 2.0 * std::f64::consts::PI * f * dt;
-            // H(z) = (b0 + b1 z^-1 + b0 z^-2) / (1 + b1 z^-1 + a2 z^-2) on the unit circle.
-            let (c1, s1, c2, s2) = (w.cos(), w.sin(), (2.0 * w).cos(), (2.0 * w).sin());
-            let num = ((b0 + b1 * c1 + b0 * c2).powi(2) + (b1 * s1 + b0 * s2).powi(2)).sqrt();
-            let den = ((1.0 + b1 * c1 + a2 * c2).powi(2) + (b1 * s1 + a2 * s2).powi(2)).sqrt();
-            num / den
-        };
-        assert!((gain(0.0) - 1.0).abs() < 1e-12);
-        assert!((gain(500.0) - 1.0).abs() < 1e-9);
-        assert!(gain(f0) < 1e-9, "gain at f0 {}", gain(f0));
-        let half = 1.0 / (2.0 * q);
-        let root = (1.0 + half * half).sqrt();
-        for edge in [f0 * (root - half), f0 * (root + half)] {
-            // The analogue edges; the bilinear map moves them by under 1 % at these rates.
-            assert!(
-                (gain(edge) - std::f64::consts::FRAC_1_SQRT_2).abs() < 0.01,
-                "{edge}"
-            );
-        }
-        assert!(notch_coefficients(0.0, q, dt).is_none());
-        // A notch the sampling cannot represent is refused, naming the field.
+    fn a_notch_above_the_sampling_limit_is_refused() {
         let gains = DscGains {
             notch_freq: 100.0,
             ..DscGains::default()
@@ -657,7 +531,8 @@ mod tests {
                 let x = 0.01 + 0.002 * (2.0 * std::f64::consts::PI * f0 * t).sin();
                 let inp = ControllerInput {
                     x,
-                    p: 2.8e5,
+                    p_v: 2.8e5,
+                    p_a: f64::NAN,
                     x_d: 0.01,
                     dx_d: 0.0,
                     ddx_d: 0.0,
@@ -683,7 +558,8 @@ mod tests {
         let c = controller(ControllerKind::Dsc);
         let inp = |k: usize| ControllerInput {
             x: 0.01 + 1e-5 * k as f64,
-            p: 3.0e5,
+            p_v: 3.0e5,
+            p_a: f64::NAN,
             x_d: 0.012,
             dx_d: 0.01,
             ddx_d: 0.0,
@@ -751,7 +627,8 @@ mod tests {
             let (x_d, dx_d, ddx_d) = (0.03 * t.sin(), 0.03 * t.cos(), -0.03 * t.sin());
             let inp = ControllerInput {
                 x: 0.9 * x_d,
-                p: 2.5e5,
+                p_v: 2.5e5,
+                p_a: f64::NAN,
                 x_d,
                 dx_d,
                 ddx_d,
@@ -791,7 +668,8 @@ mod tests {
         for _ in 0..5000 {
             let inp = ControllerInput {
                 x: 0.07 * (2.0 * next() - 1.0),
-                p: 1e5 + 5e5 * next(),
+                p_v: 1e5 + 5e5 * next(),
+                p_a: f64::NAN,
                 x_d: 0.07 * (2.0 * next() - 1.0),
                 dx_d: 0.5 * (2.0 * next() - 1.0),
                 ddx_d: 0.0,
@@ -817,7 +695,8 @@ mod tests {
         let mut st = c.initial_state(2e5).unwrap();
         let good = ControllerInput {
             x: 0.01,
-            p: 3e5,
+            p_v: 3e5,
+            p_a: f64::NAN,
             x_d: 0.0,
             dx_d: 0.0,
             ddx_d: 0.0,
@@ -833,7 +712,7 @@ mod tests {
                 fault::X_NON_FINITE,
             ),
             (ControllerInput { x: 0.5, ..good }, fault::X_OUT_OF_RANGE),
-            (ControllerInput { p: -1.0, ..good }, fault::P_INVALID),
+            (ControllerInput { p_v: -1.0, ..good }, fault::P_INVALID),
             (
                 ControllerInput {
                     x_d: f64::INFINITY,
@@ -854,6 +733,53 @@ mod tests {
         c.step(&mut st, &good);
         assert_eq!(st.fault, 0);
         assert_eq!(st.fault_count, 4);
+    }
+
+    /// Each kind reads exactly one pressure: the other may be NaN, and the range check
+    /// applies to the one read.
+    #[test]
+    fn each_kind_reads_its_own_pressure() {
+        for (kind, name) in [
+            (ControllerKind::Dsc, "p_v"),
+            (ControllerKind::NoLineCompensation, "p_a"),
+        ] {
+            let c = controller(kind);
+            assert_eq!(c.measured_pressure().name(), name);
+            let read = ControllerInput {
+                x: 0.01,
+                p_v: 3e5,
+                p_a: 3e5,
+                x_d: 0.0,
+                dx_d: 0.0,
+                ddx_d: 0.0,
+            };
+            let (ignored, checked) = match kind {
+                ControllerKind::Dsc => (
+                    ControllerInput {
+                        p_a: f64::NAN,
+                        ..read
+                    },
+                    ControllerInput { p_v: 1e9, ..read },
+                ),
+                ControllerKind::NoLineCompensation => (
+                    ControllerInput {
+                        p_v: f64::NAN,
+                        ..read
+                    },
+                    ControllerInput { p_a: 1e9, ..read },
+                ),
+            };
+            let (mut a, mut b) = (c.initial_state(2e5).unwrap(), c.initial_state(2e5).unwrap());
+            for _ in 0..20 {
+                let ua = c.step(&mut a, &read);
+                let ub = c.step(&mut b, &ignored);
+                assert_eq!(ua.to_bits(), ub.to_bits());
+            }
+            assert_eq!(a, b);
+            assert_eq!(a.fault, 0);
+            c.step(&mut a, &checked);
+            assert_eq!(a.fault, fault::P_INVALID, "{name}");
+        }
     }
 
     #[test]
