@@ -728,28 +728,34 @@ impl PyController {
         Ok((restore, args.into_pyobject(py)?))
     }
 
-    /// One control step: measured position `x` (m) and pressure `p_v` (Pa; the chamber
-    /// pressure `p_a` for the no-line-compensation law), reference `x_d`, `dx_d`
-    /// (`ddx_d` is used only by the `friction_lead` extension). Returns the
-    /// valve voltage, V. An unusable measurement returns 5 V and sets `fault`.
+    /// One control step: measured position `x` (m) and pressure `p` (Pa): the pressure
+    /// `measures` names, the valve-port pressure `p_v` for `dsc`, the chamber pressure
+    /// `p_a` for `no-line-compensation` (a sensor at the cylinder); reference `x_d`,
+    /// `dx_d` (`ddx_d` is used only by the `friction_lead` extension). Returns the valve
+    /// voltage, V. An unusable measurement returns 5 V and sets `fault`.
     ///
     /// With `strict=True` an unusable measurement raises `MeasurementError` instead (the
     /// state is left exactly as after a faulty step: estimates held).
-    #[pyo3(signature = (x, p_v, x_d, dx_d, ddx_d=0.0))]
+    #[pyo3(signature = (x, p, x_d, dx_d, ddx_d=0.0))]
     fn step(
         &mut self,
         py: Python<'_>,
         x: f64,
-        p_v: f64,
+        p: f64,
         x_d: f64,
         dx_d: f64,
         ddx_d: f64,
     ) -> PyResult<f64> {
+        let (p_v, p_a) = match self.ctrl.measured_pressure() {
+            core::MeasuredPressure::ValvePort => (p, f64::NAN),
+            core::MeasuredPressure::Chamber => (f64::NAN, p),
+        };
         let u = self.ctrl.step(
             &mut self.state,
             &core::ControllerInput {
                 x,
-                p: p_v,
+                p_v,
+                p_a,
                 x_d,
                 dx_d,
                 ddx_d,
@@ -757,13 +763,21 @@ impl PyController {
         );
         if self.strict && self.state.fault != 0 {
             let err = MeasurementError::new_err(format!(
-                "unusable measurement (fault flags {:#x}): x = {x}, p = {p_v}, x_d = {x_d}, dx_d = {dx_d}, ddx_d = {ddx_d}",
-                self.state.fault
+                "unusable measurement (fault flags {:#x}): x = {x}, {} = {p}, x_d = {x_d}, dx_d = {dx_d}, ddx_d = {ddx_d}",
+                self.state.fault,
+                self.ctrl.measured_pressure().name()
             ));
             let _ = err.value(py).setattr("fault", self.state.fault);
             return Err(err);
         }
         Ok(u)
+    }
+
+    /// The pressure `step` takes: `"p_v"` (valve port, the `dsc` law) or `"p_a"` (chamber,
+    /// the `no-line-compensation` law).
+    #[getter]
+    fn measures(&self) -> &'static str {
+        self.ctrl.measured_pressure().name()
     }
 
     /// Back to the initial state (a-priori estimates, observer at its initial value).
@@ -781,8 +795,8 @@ impl PyController {
         let s = &self.state;
         let d = PyDict::new(py);
         d.set_item("steps", s.steps)?;
-        d.set_item("x_hat", s.x_hat)?;
-        d.set_item("v_hat", s.v_hat)?;
+        d.set_item("x_hat", s.velocity.x_hat)?;
+        d.set_item("v_hat", s.velocity.v_hat)?;
         d.set_item("p_a_hat", s.observer.p_a)?;
         d.set_item("p_l_hat", s.observer.p_l)?;
         d.set_item("x2d", s.x2d)?;
@@ -817,7 +831,7 @@ impl PyController {
     /// Estimated velocity, m/s.
     #[getter]
     fn v_hat(&self) -> f64 {
-        self.state.v_hat
+        self.state.velocity.v_hat
     }
     /// Estimate of b, N s/m.
     #[getter]
