@@ -11,7 +11,7 @@ use std::hint::black_box;
 
 fn closed_loop_spec(integrator: Integrator) -> RunSpec {
     let mut s = RunSpec::new(Reference::sine());
-    s.integrator = integrator;
+    s.integrator = Some(integrator);
     s.record = false;
     s
 }

@@ -130,7 +130,8 @@ impl Integrator {
                 };
                 StepInfo {
                     substeps,
-                    capped: !(want <= n_max as f64),
+                    // NaN (a non-finite rate) counts as capped.
+                    capped: want.is_nan() || want > n_max as f64,
                 }
             }
             Integrator::Rk4Fixed { n } | Integrator::Ros2 { n } => StepInfo {
