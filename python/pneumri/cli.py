@@ -10,6 +10,7 @@ import time
 from . import _core
 from ._api import Reference, simulate
 from ._core import DscGains, ParameterError, SimulationError
+from .scenarios import OBSERVER_INIT
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -95,11 +96,14 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--controller", default="dsc", choices=_core.CONTROLLER_NAMES)
     sim.add_argument("--gains", default="default", choices=DscGains.presets, help="gain preset")
     sim.add_argument("--duration", type=float, default=None, help="run length, s")
-    sim.add_argument("--observer-init", type=float, default=2.0e5, help="observer start, Pa")
+    sim.add_argument(
+        "--observer-init", type=float, default=OBSERVER_INIT, help="observer start, Pa"
+    )
     sim.add_argument("--json", action="store_true", help="print the metrics as JSON")
     rep = sub.add_parser("reproduce", help="reproduce the paper's Fig. 4-9 and write a report")
-    rep.add_argument("--out", default="out", help="output directory (default: out/)")
-    rep.add_argument("--quick", action="store_true", help="shortened runs (duration_scale 0.3)")
+    from .reproduce import add_arguments as reproduce_arguments
+
+    reproduce_arguments(rep)
     swp = sub.add_parser(
         "sweep",
         help="run a grid or Monte Carlo sweep described by a TOML file",

@@ -6,6 +6,7 @@ reproduction report, the tuner and the benchmarks read one source. Units are SI 
 
 - ``REFERENCES``: the named references, in report order; ``TRACKING`` the three tracking
   references of the paper's Fig. 5-8 (the ones with experimental figures).
+- ``TITLES``: a short title of each named reference, for figures and tables.
 - ``DURATIONS``: run length of each named reference, s.
 - ``DISTURBANCE_STEP``: ``(start, end, offset)`` of the paper's Fig. 9 sensor step (s, s, m).
 - ``PAPER_TARGETS``: reference -> ``{"max_abs_error": m, "steady_error": m}``, the figures the
@@ -24,6 +25,7 @@ from . import _core
 _S = _core.SCENARIOS
 
 REFERENCES: tuple[str, ...] = tuple(_S["references"])
+TITLES: dict[str, str] = {name: s["title"] for name, s in _S["references"].items()}
 DURATIONS: dict[str, float] = {name: float(s["duration"]) for name, s in _S["references"].items()}
 TRACKING: tuple[str, ...] = tuple(n for n, s in _S["references"].items() if s["paper"] is not None)
 PAPER_TARGETS: dict[str, dict[str, float]] = {
@@ -48,5 +50,6 @@ __all__ = [
     "REFERENCES",
     "SATURATION_LIMIT",
     "STEADY_START",
+    "TITLES",
     "TRACKING",
 ]

@@ -871,6 +871,7 @@ pub struct PyPlant {
     plant: core::LumpedPlant,
     state: core::PlantState,
     dt: f64,
+    warnings: core::Warnings,
 }
 
 /// Rebuilds a pickled `Controller` (configuration + state bytes).
@@ -943,7 +944,12 @@ impl PyPlant {
             }
             None => plant.rest_state(0.0).map_err(pe)?,
         };
-        Ok(Self { plant, state, dt })
+        Ok(Self {
+            plant,
+            state,
+            dt,
+            warnings: core::Warnings::default(),
+        })
     }
 
     /// The state as bytes (`pneu_core::checkpoint` layout, also readable from Rust).
@@ -987,9 +993,11 @@ impl PyPlant {
             ));
         }
         let mut s = self.state;
-        self.plant
+        let info = self
+            .plant
             .step(&mut s, u, self.dt)
             .map_err(|e| simulation_error(py, &e, None))?;
+        self.warnings.add(info);
         self.state = s;
         let m = self.plant.measure(&s);
         Ok((m.x, m.p_v))
@@ -1005,6 +1013,13 @@ impl PyPlant {
     #[getter]
     fn t(&self) -> f64 {
         self.state.t
+    }
+
+    /// Counters of numerical trouble since this plant was built: `substep_cap`,
+    /// `max_substeps`, `total_substeps` (as a run's `warnings`).
+    #[getter]
+    fn warnings<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        warnings_dict(py, &self.warnings)
     }
 
     /// The sensor readings `(x, p_v)` of the current state.

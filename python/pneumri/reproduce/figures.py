@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import _core
 from .._core import DscGains, PlantParams
 from ..scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT, OBSERVER_START, STEADY_START, TRACKING
+from ..scenarios import TITLES as SCENARIO_TITLES
 from .experiments import CONTROLLER_LABELS, CONTROLLERS, HIFI_LABELS, PAPER, sensor_offset
 
 FIGURES = (
@@ -28,7 +28,7 @@ FIGURES = (
 )
 
 #: Plot title of each reference (the core's scenario table).
-TITLES = {name: s["title"] for name, s in _core.SCENARIOS["references"].items()}
+TITLES = SCENARIO_TITLES
 
 COLORS = {
     "ref": "0.2",
