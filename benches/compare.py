@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 
 import pneumri
+from pneumri import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT / "benches") not in sys.path:
@@ -54,9 +55,9 @@ if str(ROOT / "benches") not in sys.path:
 import replica  # benches/replica.py, beside this file
 
 #: Control period, s.
-DT = 1e-3
-#: Length of the benchmarked run, s.
-DURATION = 10.0
+DT = scenarios.DT
+#: Length of the benchmarked run (the ``sine`` scenario's), s.
+DURATION = scenarios.DURATIONS["sine"]
 #: RK4 substeps per period of the Python baselines.
 N_SUB = 20
 #: Substeps of the fine pneumri run the closed-loop metrics are compared with.
@@ -65,7 +66,7 @@ FINE_SUB = 10 * N_SUB
 SINE_AMPLITUDE = 0.0625
 SINE_FREQ = 0.5
 #: Observer start for both pressures, Pa.
-OBSERVER_INIT = 2.0e5
+OBSERVER_INIT = scenarios.OBSERVER_INIT
 #: Start of the steady-state window of ``steady_error``, s.
 STEADY_START = replica.STEADY_START
 #: Tolerances of the solve_ivp based plants; atol of (x, v, p_a, p_l) in m, m/s, Pa, Pa.

@@ -30,8 +30,7 @@ import importlib.util
 import math
 from collections import namedtuple
 
-#: Start of the steady-state window of ``steady_error`` (SCENARIOS.md), s.
-STEADY_START = 5.0
+from pneumri.scenarios import STEADY_START  # start of the steady_error window, s
 
 #: Plant and valve parameters (MODEL.md section 3) with three derived constants:
 #: ``RT = R T_s``, ``c_a`` of the line conductance ``a(p_v) = c_a p_v`` (Eq. 3 with E2,

@@ -225,13 +225,7 @@ impl Controller {
     ) -> Result<Self, ParameterError> {
         params.validate()?;
         gains.validate()?;
-        if !(dt.is_finite() && dt > 0.0 && dt <= 0.01) {
-            return Err(ParameterError::new(
-                "dt",
-                dt,
-                "a control period in (0, 0.01] s",
-            ));
-        }
+        crate::scenario::check_dt("dt", dt)?;
         Ok(Self {
             notch: Notch::new(gains.notch_freq, gains.notch_q, dt)?,
             velocity: VelocityEstimator::new(gains.omega_v, dt)?,
