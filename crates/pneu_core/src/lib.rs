@@ -5,10 +5,13 @@
 //! Actuator with Long Transmission Lines" with the corrections of the project's MODEL.md.
 //!
 //! The shape follows model/data/step: immutable, validated models ([`LumpedPlant`],
-//! [`Controller`]) built once from parameter structs ([`PlantParams`], [`DscGains`]),
-//! plain mutable state structs ([`PlantState`], [`ControllerState`]) that one call updates
-//! in place. The controller step and the plant step are separate, so a real-time host or a
-//! real rig can sit in between:
+//! [`Controller`] and its parts [`Observer`], [`VelocityEstimator`], [`Notch`]) built once
+//! from parameter structs ([`PlantParams`], [`DscGains`]), plain mutable state structs
+//! ([`PlantState`], [`ControllerState`] with [`ObserverState`], [`VelocityState`],
+//! [`NotchState`]) that one call updates in place. The controller step and the plant step
+//! are separate, so a real-time host or a real rig can sit in between. The controller reads
+//! one pressure, [`Controller::measured_pressure`]: `p_v` for the DSC, `p_a` for the
+//! comparison law; the other field of [`ControllerInput`] is ignored and may be NaN:
 //!
 //! ```
 //! use pneu_core::*;
