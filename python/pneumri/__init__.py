@@ -15,9 +15,11 @@ Quick start::
 
 from ._api import (
     FAULTS,
+    FrequencyResponse,
     OpenLoopResult,
     Reference,
     SimulationResult,
+    frequency_response,
     open_loop,
     simulate,
     simulate_many,
@@ -43,6 +45,7 @@ __all__ = [
     "CONTROLLER_NAMES",
     "FAULTS",
     "FAULT_FLAGS",
+    "FrequencyResponse",
     "HIFI_DEFAULTS",
     "HIFI_FIELDS",
     "PLANT_NAMES",
@@ -58,6 +61,7 @@ __all__ = [
     "Reference",
     "SimulationError",
     "SimulationResult",
+    "frequency_response",
     "open_loop",
     "simulate",
     "simulate_many",

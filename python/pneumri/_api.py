@@ -154,15 +154,33 @@ class SimulationResult:
 
 @dataclass
 class OpenLoopResult:
-    """An open-loop run: ``len(u) + 1`` samples of ``t, x, v, p_a, p_l`` (SI units)."""
+    """An open-loop run: ``len(u) + 1`` samples (SI units: s, m, m/s, Pa) of the true
+    ``t, x, v, p_a, p_l`` (``p_l`` the mean line pressure) and ``p_v`` (the valve port's),
+    and of the sensor readings ``x_sensor, p_v_sensor`` (noisy and quantized on the
+    high-fidelity plant, exact on the lumped one)."""
 
     t: np.ndarray
     x: np.ndarray
     v: np.ndarray
     p_a: np.ndarray
     p_l: np.ndarray
+    p_v: np.ndarray
+    x_sensor: np.ndarray
+    p_v_sensor: np.ndarray
     #: Counters of numerical trouble, as in :attr:`SimulationResult.warnings`.
     warnings: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class FrequencyResponse:
+    """The line's frequency response ``p_a/p_v`` (true pressures) at ``freqs`` (Hz):
+    ``gain`` (dimensionless ``|p_a/p_v|``) and ``phase`` (rad, in (-pi, pi]; negative: the
+    chamber lags the valve port)."""
+
+    freqs: np.ndarray
+    gain: np.ndarray
+    phase: np.ndarray
+    plant: str
 
 
 #: Fault options of ``simulate(faults=...)``: name -> the tuple it takes.
@@ -459,22 +477,22 @@ def open_loop(
     *,
     params: PlantParams | Mapping[str, float] | None = None,
     state0: Sequence[float] | None = None,
+    x0: float = 0.0,
     plant: str = "lumped",
+    hifi: Mapping[str, float] | None = None,
     dt: float = DT,
     integrator=None,
 ) -> OpenLoopResult:
-    """Drives the plant with valve voltages ``u`` (V, each held for one period ``dt``), the
-    way a voltage log recorded on a rig is replayed. ``state0 = (x, v, p_a, p_l)``
-    defaults to rest at mid-stroke in force balance. Returns ``t, x, v, p_a, p_l`` at
-    ``len(u) + 1`` samples."""
-    if plant not in _core.PLANT_NAMES:
+    """Drives a plant with valve voltages ``u`` (V, each held for one period ``dt``, s), the
+    way a voltage log recorded on a rig is replayed. ``plant`` is ``"lumped"`` or
+    ``"high-fidelity"`` (with its options ``hifi``, as in :func:`simulate`, sensor noise
+    included). ``state0 = (x, v, p_a, p_l)`` (m, m/s, Pa, Pa; on the high-fidelity plant a
+    uniform line at ``p_l``) or, when None, at rest in force balance at ``x0`` (m). Returns
+    :class:`OpenLoopResult` at ``len(u) + 1`` samples; the sensors are read once per
+    sample, as the closed loop reads them, so replaying a run's ``u`` from its start state
+    reproduces its plant trajectory."""
+    if not isinstance(plant, str) or plant not in _core.PLANT_NAMES:
         raise _error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
-    if plant != "lumped":
-        raise _error(
-            "plant",
-            plant,
-            "lumped (open-loop replays run on the lumped plant only, so far)",
-        )
     u = _float_array("u", u)
     params = _plant_params("params", params)
     if state0 is not None:
@@ -482,8 +500,53 @@ def open_loop(
         if s.shape != (4,):
             raise _error("state0", state0, "a tuple (x, v, p_a, p_l)")
         state0 = tuple(float(v) for v in s)
-    out = _core.open_loop(u, params, state0, float(dt), _integrator(integrator))
+    for name, value in (("dt", dt), ("x0", x0)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _error(name, value, "a finite real number")
+    out = _core.open_loop(
+        u,
+        params,
+        state0,
+        float(dt),
+        _integrator(integrator),
+        plant=plant,
+        hifi=_hifi(hifi),
+        x0=float(x0),
+    )
     return OpenLoopResult(**out)
+
+
+def frequency_response(
+    freqs: Sequence[float] | np.ndarray,
+    *,
+    plant: str = "high-fidelity",
+    params: PlantParams | Mapping[str, float] | None = None,
+    hifi: Mapping[str, float] | None = None,
+    amplitude_u: float = 0.3,
+) -> FrequencyResponse:
+    """Measures the line's frequency response ``p_a/p_v`` on a plant, in simulation, the way
+    one would on a rig: for each frequency ``f`` in ``freqs`` (Hz, in (0, 1000]) the plant
+    starts at rest at mid-stroke and the valve is driven with ``u = 5 + amplitude_u
+    w(sin(2 pi f t))`` V (``amplitude_u`` in (0, 5] V; the exhaust half of the swing is
+    scaled so that the mean valve flow is zero), and after ``max(3, ceil(f * 1 s))``
+    settling periods the fundamentals of the true ``p_a`` and ``p_v`` are fitted by least
+    squares over ``max(3, ceil(f * 0.5 s))`` periods. ``plant`` is ``"high-fidelity"``
+    (options ``hifi``) or ``"lumped"`` (where ``p_v = p_l``). To compare with a line model
+    that closes the line with a fixed volume, hold the piston still with a very large
+    ``m`` in ``params``."""
+    f = _float_array("freqs", freqs)
+    if not isinstance(plant, str) or plant not in _core.PLANT_NAMES:
+        raise _error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
+    if isinstance(amplitude_u, bool) or not isinstance(amplitude_u, (int, float)):
+        raise _error("amplitude_u", amplitude_u, "a voltage amplitude in (0, 5] V")
+    gain, phase = _core.frequency_response(
+        f,
+        plant=plant,
+        hifi=_hifi(hifi),
+        params=_plant_params("params", params),
+        amplitude_u=float(amplitude_u),
+    )
+    return FrequencyResponse(freqs=f, gain=gain, phase=phase, plant=plant)
 
 
 #: The keyword arguments of :func:`simulate` (what a run dict of :func:`simulate_many` and a

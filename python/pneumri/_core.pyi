@@ -198,7 +198,11 @@ class Plant:
         state0: tuple[float, float, float, float] | None = None,
         *,
         dt: float = 1e-3,
+        plant: str = "lumped",
+        hifi: dict[str, float] | None = None,
     ) -> Plant: ...
+    @property
+    def plant(self) -> str: ...
     @property
     def warnings(self) -> dict[str, int]: ...
     def step(self, u: float) -> tuple[float, float]: ...
@@ -218,6 +222,10 @@ def open_loop(
     state0: tuple[float, float, float, float] | None = None,
     dt: float = 1e-3,
     integrator: _IntegratorArg | None = None,
+    *,
+    plant: str = "lumped",
+    hifi: dict[str, float] | None = None,
+    x0: float = 0.0,
 ) -> dict[str, Any]: ...
 def frequency_response(
     freqs: npt.NDArray[np.float64],
@@ -239,4 +247,10 @@ def _restore_controller(
     strict: bool,
     state: bytes,
 ) -> Controller: ...
-def _restore_plant(params: PlantParams, dt: float, state: bytes) -> Plant: ...
+def _restore_plant(
+    params: PlantParams,
+    dt: float,
+    state: bytes,
+    plant: str = "lumped",
+    hifi: dict[str, float] | None = None,
+) -> Plant: ...

@@ -24,6 +24,18 @@ fn quiet() -> HiFiParams {
     }
 }
 
+/// The plain ladder (steady laminar friction, isothermal segments, no turbulence) with every
+/// sensor imperfection off: the line whose wave physics the older tests check in closed
+/// form.
+fn ladder() -> HiFiParams {
+    HiFiParams {
+        wall_modes: 0.0,
+        heat_transfer: 0.0,
+        turbulence: 0.0,
+        ..quiet()
+    }
+}
+
 /// Isothermal chamber (all polytropic coefficients 1).
 fn isothermal(h: HiFiParams) -> HiFiParams {
     HiFiParams {
@@ -32,13 +44,6 @@ fn isothermal(h: HiFiParams) -> HiFiParams {
         alpha_work: 1.0,
         ..h
     }
-}
-
-/// Gas mass in the line and chamber A, `(sum p_i V_l/N + p_a V_a(x))/(R T_s)`, kg.
-fn gas_mass(p: &PlantParams, s: &HiFiState) -> f64 {
-    let n = s.pressures().len() as f64;
-    let line: f64 = s.pressures().iter().sum::<f64>() * p.V_l / n;
-    (line + s.p_a() * p.chamber_volume(s.x())) / (p.R * p.T_s)
 }
 
 /// Mean period of `y` (sampled every `dt`) from its upward zero crossings after removing a
@@ -136,15 +141,39 @@ fn line_response(p: &PlantParams, f: f64) -> Cx {
 #[test]
 fn closed_valve_conserves_mass() {
     let p = PlantParams::default();
-    for inertance in [1.0, 0.0] {
-        let h = isothermal(HiFiParams {
-            inertance,
-            n_segments: 10.0,
-            ..quiet()
-        });
-        let pl = HiFiPlant::new(p, h).unwrap();
+    let dissipative = HiFiParams {
+        n_segments: 10.0,
+        ..quiet()
+    };
+    for (name, h) in [
+        (
+            "ladder",
+            HiFiParams {
+                n_segments: 10.0,
+                ..ladder()
+            },
+        ),
+        (
+            "rc ladder",
+            HiFiParams {
+                n_segments: 10.0,
+                inertance: 0.0,
+                ..ladder()
+            },
+        ),
+        ("dissipative", dissipative),
+        (
+            "dissipative, laminar",
+            HiFiParams {
+                turbulence: 0.0,
+                ..dissipative
+            },
+        ),
+    ] {
+        let pl = HiFiPlant::new(p, isothermal(h)).unwrap();
         let nodes: Vec<f64> = (0..10).map(|i| 4e5 - 1.5e5 * i as f64 / 9.0).collect();
         let mut s = pl.initial_state(-0.02, 0.05, 2.5e5, &nodes).unwrap();
+        let gas_mass = |_: &PlantParams, s: &HiFiState| pl.gas_mass(s);
         let m0 = gas_mass(&p, &s);
         let (mut drift, mut moved, mut spread) = (0.0f64, 0.0f64, 0.0f64);
         for _ in 0..1000 {
@@ -157,7 +186,7 @@ fn closed_valve_conserves_mass() {
         assert!(spread > 1e4, "the line must move gas ({spread} Pa)");
         // RK4 keeps the line's linear mass sums exactly; only p_a V_a(x) (a product of two
         // states) carries integration error.
-        assert!(drift < 1e-9, "inertance {inertance}: drift {drift:e}");
+        assert!(drift < 1e-9, "{name}: drift {drift:e}");
     }
 }
 
@@ -171,11 +200,11 @@ fn polytropic_chamber_does_not_conserve_pv() {
     let mut s = pl
         .initial_state(0.05, -0.5, p.rest_pressure(), &[p.rest_pressure(); 20])
         .unwrap();
-    let m0 = gas_mass(&p, &s);
+    let m0 = pl.gas_mass(&s);
     for _ in 0..50 {
         pl.step(&mut s, 5.0, 1e-3).unwrap();
     }
-    assert!(gas_mass(&p, &s) / m0 - 1.0 > 1e-4);
+    assert!(pl.gas_mass(&s) / m0 - 1.0 > 1e-4);
 }
 
 /// Closed-form chamber law: at the end stop, with the valve closed and a uniform line,
@@ -187,12 +216,13 @@ fn rest_state_is_an_equilibrium() {
         HiFiParams::default(),
         HiFiParams {
             friction_correction: 1.0,
-            ..HiFiParams::default()
+            ..HiFiParams::laminar_ladder()
         },
+        HiFiParams::laminar_ladder(),
         HiFiParams {
             inertance: 0.0,
             n_segments: 5.0,
-            ..HiFiParams::default()
+            ..HiFiParams::laminar_ladder()
         },
         HiFiParams::lumped_equivalent(),
     ] {
@@ -262,11 +292,14 @@ fn one_resistive_segment_is_the_lumped_plant() {
 fn slow_commands_track_the_lumped_plant() {
     let p = PlantParams::default();
     let lp = LumpedPlant::new(p, Integrator::default()).unwrap();
+    // The plain ladder: with the wall's heat exchange the line is not yet isothermal at
+    // 0.2 Hz (its slowest thermal mode relaxes at about 1 Hz), a physical difference from
+    // the lumped model's isothermal line.
     let hp = HiFiPlant::new(
         p,
         isothermal(HiFiParams {
             spool_tau: 0.0,
-            ..quiet()
+            ..ladder()
         }),
     )
     .unwrap();
@@ -310,7 +343,7 @@ fn pressure_front_arrives_after_the_line_delay() {
             p,
             HiFiParams {
                 n_segments: n,
-                ..quiet()
+                ..ladder()
             },
         )
         .unwrap();
@@ -353,8 +386,8 @@ fn echoes_and_ringing_periods() {
     let c = wave_speed(&p);
     let trip = 2.0 * p.L_l / c;
 
-    // Echo arrivals at node 1 after a valve step.
-    let pl = HiFiPlant::new(p, quiet()).unwrap();
+    // Echo arrivals at node 1 after a valve step (the plain ladder: isothermal speed).
+    let pl = HiFiPlant::new(p, ladder()).unwrap();
     let mut s = pl.rest_state(0.0).unwrap();
     let dt = 1e-4;
     let mut p1 = vec![s.p_v()];
@@ -397,7 +430,7 @@ fn echoes_and_ringing_periods() {
         A_max: 10.0 * p.A_max,
         ..p
     };
-    let pl = HiFiPlant::new(big, quiet()).unwrap();
+    let pl = HiFiPlant::new(big, ladder()).unwrap();
     let mut s = pl.rest_state(0.5 * p.L_c).unwrap();
     let mut pa = Vec::new();
     for k in 0..600 {
@@ -426,7 +459,7 @@ fn frequency_dependent_friction_damps_the_resonance_more() {
             p,
             HiFiParams {
                 friction_correction: correction,
-                ..quiet()
+                ..ladder()
             },
         )
         .unwrap();
@@ -507,7 +540,7 @@ fn frequency_response_shows_the_quarter_wave_peak() {
     let p = PlantParams::default();
     let f_qw = wave_speed(&p) / (4.0 * p.L_l);
     let freqs: Vec<f64> = (2..=14).map(f64::from).collect();
-    let hifi = frequency_response(p, HiFiParams::default(), &freqs, 0.2).unwrap();
+    let hifi = frequency_response(p, HiFiParams::laminar_ladder(), &freqs, 0.2).unwrap();
     let peak = hifi
         .iter()
         .max_by(|a, b| a.gain.total_cmp(&b.gain))
@@ -535,7 +568,7 @@ fn frequency_response_matches_the_transmission_line() {
     for (n, gain_tol, phase_tol) in [(20.0, 0.15, 0.25), (80.0, 0.06, 0.1)] {
         let h = isothermal(HiFiParams {
             n_segments: n,
-            ..HiFiParams::default()
+            ..HiFiParams::laminar_ladder()
         });
         let r = frequency_response(p, h, &freqs, 0.2).unwrap();
         let mut sq = 0.0;
@@ -731,7 +764,7 @@ fn cloned_state_resumes_identically() {
         p,
         HiFiParams {
             friction_correction: 1.0,
-            ..HiFiParams::default()
+            ..HiFiParams::laminar_ladder()
         },
     )
     .unwrap();
@@ -804,9 +837,40 @@ fn bad_options_name_the_field() {
         assert_eq!(err.field, name, "{name} = {value}: {err}");
     }
     // The friction correction acts on the flows' inertia.
-    let err =
-        HiFiParams::with_overrides([("inertance", 0.0), ("friction_correction", 1.0)]).unwrap_err();
+    let err = HiFiParams::with_overrides([
+        ("inertance", 0.0),
+        ("wall_modes", 0.0),
+        ("heat_transfer", 0.0),
+        ("turbulence", 0.0),
+        ("friction_correction", 1.0),
+    ])
+    .unwrap_err();
     assert_eq!(err.field, "friction_correction");
+    // The wall modes are the flows' own dynamics, and they already are unsteady friction.
+    let err = HiFiParams::with_overrides([("inertance", 0.0)]).unwrap_err();
+    assert_eq!(err.field, "wall_modes");
+    let err = HiFiParams::with_overrides([("friction_correction", 1.0)]).unwrap_err();
+    assert_eq!(err.field, "friction_correction");
+    for (name, value) in [
+        ("wall_modes", 2.5),
+        ("wall_modes", 21.0),
+        ("heat_transfer", 0.5),
+        ("turbulence", 2.0),
+        ("gamma", 1.0),
+        ("gamma", 1.7),
+        ("prandtl", 0.0),
+    ] {
+        let err = HiFiParams::with_overrides([(name, value)]).unwrap_err();
+        assert_eq!(err.field, name, "{name} = {value}: {err}");
+    }
+    for (name, other) in [
+        ("heat_transfer", "turbulence"),
+        ("turbulence", "heat_transfer"),
+    ] {
+        let err = HiFiParams::with_overrides([("wall_modes", 0.0), (other, 0.0), (name, 1.0)])
+            .unwrap_err();
+        assert_eq!(err.field, name);
+    }
     let err = HiFiParams::with_overrides([("n_segment", 3.0)]).unwrap_err();
     assert!(err.allowed.contains("n_segments"));
     // The plant validates both sets; states are checked.
@@ -871,16 +935,22 @@ fn step_and_measure_do_not_allocate() {
     let p = PlantParams::default();
     for h in [
         HiFiParams {
-            friction_correction: 1.0,
             leakage_area: 1e-8,
             dead_band: 0.05,
             needle_entry: 0.0,
             ..HiFiParams::default()
         },
         HiFiParams {
+            friction_correction: 1.0,
+            leakage_area: 1e-8,
+            dead_band: 0.05,
+            needle_entry: 0.0,
+            ..HiFiParams::laminar_ladder()
+        },
+        HiFiParams {
             inertance: 0.0,
             n_segments: 4.0,
-            ..HiFiParams::default()
+            ..HiFiParams::laminar_ladder()
         },
     ] {
         let pl = HiFiPlant::new(p, h).unwrap();

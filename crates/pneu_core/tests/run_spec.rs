@@ -1,6 +1,8 @@
 //! The run specification: the controller's model apart from the truth, the plant's
 //! integrator, options refused where they cannot take effect, and the warning counters.
 
+#![allow(clippy::unwrap_used, clippy::indexing_slicing, clippy::panic)]
+
 use pneu_core::*;
 
 fn sine(duration: f64) -> RunSpec {

@@ -466,6 +466,7 @@ fn metrics_dict<'py>(py: Python<'py>, m: &core::Metrics) -> PyResult<Bound<'py, 
     d.set_item("valve_saturation", m.valve_saturation)?;
     d.set_item("observer_error", m.observer_error)?;
     d.set_item("observer_error_p_l", m.observer_error_p_l)?;
+    d.set_item("command_variation", m.command_variation)?;
     if m.steady_error_excl_edges.is_some() {
         d.set_item("steady_error_excl_edges", m.steady_error_excl_edges)?;
     }
@@ -538,9 +539,13 @@ fn simulate_many<'py>(
     Ok(out)
 }
 
-/// Drives the plant open loop; returns a dict of float64 arrays `t, x, v, p_a, p_l`.
+/// Drives a plant open loop (the lumped one, or the high-fidelity one with `hifi`
+/// options) from `state0` (`(x, v, p_a, p_l)`; a uniform line at `p_l` on the
+/// high-fidelity plant) or at rest at `x0`; returns a dict of float64 arrays `t, x, v,
+/// p_a, p_l, p_v, x_sensor, p_v_sensor` and the `warnings`.
 #[pyfunction]
-#[pyo3(signature = (u, params=None, state0=None, dt=1e-3, integrator=None))]
+#[pyo3(signature = (u, params=None, state0=None, dt=1e-3, integrator=None, *, plant="lumped", hifi=None, x0=0.0))]
+#[allow(clippy::too_many_arguments)]
 fn open_loop<'py>(
     py: Python<'py>,
     u: PyReadonlyArray1<'py, f64>,
@@ -548,26 +553,65 @@ fn open_loop<'py>(
     state0: Option<(f64, f64, f64, f64)>,
     dt: f64,
     integrator: IntegratorArg<'_>,
+    plant: &str,
+    hifi: Option<&Bound<'_, PyDict>>,
+    x0: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let integrator = parse_integrator(py, integrator, core::PlantKind::Lumped)?.unwrap_or_default();
+    let pe = |e: core::ParameterError| parameter_error(py, &e);
+    let kind = core::PlantKind::from_name(plant).map_err(pe)?;
+    let integrator =
+        parse_integrator(py, integrator, kind)?.unwrap_or_else(|| kind.default_integrator());
+    let hifi = parse_hifi(py, hifi)?;
     let u = u.as_slice()?.to_vec();
     let params = params.map(|p| p.inner).unwrap_or_default();
-    let s0 = state0.map(|(x, v, p_a, p_l)| core::PlantState {
-        t: 0.0,
-        x,
-        v,
-        p_a,
-        p_l,
-    });
-    let tr = py
-        .detach(move || core::open_loop(params, integrator, s0, &u, dt))
-        .map_err(|e| to_py(py, &e, None))?;
+    let tr = match kind {
+        core::PlantKind::Lumped => {
+            if hifi.is_some() {
+                return Err(pe(core::ParameterError::other(
+                    "hifi",
+                    "options",
+                    "None with plant = lumped (high-fidelity options need plant = high-fidelity)",
+                )));
+            }
+            let pl = core::LumpedPlant::new(params, integrator).map_err(pe)?;
+            let s0 = match state0 {
+                Some((x, v, p_a, p_l)) => {
+                    let s = core::PlantState {
+                        t: 0.0,
+                        x,
+                        v,
+                        p_a,
+                        p_l,
+                    };
+                    pl.validate_state(&s).map_err(pe)?;
+                    s
+                }
+                None => pl.rest_state(x0).map_err(pe)?,
+            };
+            py.detach(move || core::sim::open_loop_plant(&pl, s0, &u, dt))
+        }
+        core::PlantKind::HighFidelity => {
+            let pl = core::HiFiPlant::with_integrator(params, hifi.unwrap_or_default(), integrator)
+                .map_err(pe)?;
+            let s0 = match state0 {
+                Some((x, v, p_a, p_l)) => pl
+                    .initial_state(x, v, p_a, &vec![p_l; pl.n_segments()])
+                    .map_err(pe)?,
+                None => pl.rest_state(x0).map_err(pe)?,
+            };
+            py.detach(move || core::sim::open_loop_plant(&pl, s0, &u, dt))
+        }
+    }
+    .map_err(|e| to_py(py, &e, None))?;
     let d = PyDict::new(py);
     d.set_item("t", tr.t.into_pyarray(py))?;
     d.set_item("x", tr.x.into_pyarray(py))?;
     d.set_item("v", tr.v.into_pyarray(py))?;
     d.set_item("p_a", tr.p_a.into_pyarray(py))?;
     d.set_item("p_l", tr.p_l.into_pyarray(py))?;
+    d.set_item("p_v", tr.p_v.into_pyarray(py))?;
+    d.set_item("x_sensor", tr.x_sensor.into_pyarray(py))?;
+    d.set_item("p_v_sensor", tr.p_v_sensor.into_pyarray(py))?;
     d.set_item("warnings", warnings_dict(py, &tr.warnings)?)?;
     Ok(d)
 }
@@ -865,15 +909,6 @@ impl PyController {
     }
 }
 
-/// The lumped plant, stepped one control period at a time.
-#[pyclass(module = "pneumri._core", name = "Plant")]
-pub struct PyPlant {
-    plant: core::LumpedPlant,
-    state: core::PlantState,
-    dt: f64,
-    warnings: core::Warnings,
-}
-
 /// Rebuilds a pickled `Controller` (configuration + state bytes).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
@@ -900,15 +935,55 @@ fn _restore_controller(
     Ok(c)
 }
 
+/// A plant's model and state, of either kind.
+enum PlantKindState {
+    Lumped(Box<core::LumpedPlant>, core::PlantState),
+    HiFi(Box<core::HiFiPlant>, core::HiFiState),
+}
+
+/// A plant stepped one control period at a time: the lumped plant or the high-fidelity one
+/// (`plant="high-fidelity"`, options `hifi`).
+#[pyclass(module = "pneumri._core", name = "Plant")]
+pub struct PyPlant {
+    inner: PlantKindState,
+    dt: f64,
+    warnings: core::Warnings,
+}
+
+impl PyPlant {
+    fn params(&self) -> core::PlantParams {
+        match &self.inner {
+            PlantKindState::Lumped(p, _) => *p.params(),
+            PlantKindState::HiFi(p, _) => *p.params(),
+        }
+    }
+
+    fn hifi_dict<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        match &self.inner {
+            PlantKindState::Lumped(..) => Ok(None),
+            PlantKindState::HiFi(p, _) => {
+                let d = PyDict::new(py);
+                for (k, v) in p.hifi().to_pairs() {
+                    d.set_item(k, v)?;
+                }
+                Ok(Some(d))
+            }
+        }
+    }
+}
+
 /// Rebuilds a pickled `Plant` (configuration + state bytes).
 #[pyfunction]
+#[pyo3(signature = (params, dt, state, plant="lumped", hifi=None))]
 fn _restore_plant(
     py: Python<'_>,
     params: PyPlantParams,
     dt: f64,
     state: &[u8],
+    plant: &str,
+    hifi: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<PyPlant> {
-    let mut p = PyPlant::new(py, Some(params), None, dt)?;
+    let mut p = PyPlant::new(py, Some(params), None, dt, plant, hifi)?;
     p.restore(py, state)?;
     Ok(p)
 }
@@ -916,54 +991,97 @@ fn _restore_plant(
 #[pymethods]
 impl PyPlant {
     #[new]
-    #[pyo3(signature = (params=None, state0=None, *, dt=1e-3))]
+    #[pyo3(signature = (params=None, state0=None, *, dt=1e-3, plant="lumped", hifi=None))]
     fn new(
         py: Python<'_>,
         params: Option<PyPlantParams>,
         state0: Option<(f64, f64, f64, f64)>,
         dt: f64,
+        plant: &str,
+        hifi: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let pe = |e: core::ParameterError| parameter_error(py, &e);
         core::scenario::check_dt("dt", dt).map_err(pe)?;
-        let plant = core::LumpedPlant::new(
-            params.map(|p| p.inner).unwrap_or_default(),
-            core::Integrator::default(),
-        )
-        .map_err(pe)?;
-        let state = match state0 {
-            Some((x, v, p_a, p_l)) => {
-                let s = core::PlantState {
-                    t: 0.0,
-                    x,
-                    v,
-                    p_a,
-                    p_l,
+        let params = params.map(|p| p.inner).unwrap_or_default();
+        let kind = core::PlantKind::from_name(plant).map_err(pe)?;
+        let hifi = parse_hifi(py, hifi)?;
+        let inner = match kind {
+            core::PlantKind::Lumped => {
+                if hifi.is_some() {
+                    return Err(pe(core::ParameterError::other(
+                        "hifi",
+                        "options",
+                        "None with plant = lumped (high-fidelity options need plant = high-fidelity)",
+                    )));
+                }
+                let pl = core::LumpedPlant::new(params, core::Integrator::default()).map_err(pe)?;
+                let st = match state0 {
+                    Some((x, v, p_a, p_l)) => {
+                        let st = core::PlantState {
+                            t: 0.0,
+                            x,
+                            v,
+                            p_a,
+                            p_l,
+                        };
+                        pl.validate_state(&st).map_err(pe)?;
+                        st
+                    }
+                    None => pl.rest_state(0.0).map_err(pe)?,
                 };
-                plant.validate_state(&s).map_err(pe)?;
-                s
+                PlantKindState::Lumped(Box::new(pl), st)
             }
-            None => plant.rest_state(0.0).map_err(pe)?,
+            core::PlantKind::HighFidelity => {
+                let pl = core::HiFiPlant::new(params, hifi.unwrap_or_default()).map_err(pe)?;
+                let st = match state0 {
+                    // A uniform line at p_l, at rest.
+                    Some((x, v, p_a, p_l)) => {
+                        let nodes = vec![p_l; pl.n_segments()];
+                        pl.initial_state(x, v, p_a, &nodes).map_err(pe)?
+                    }
+                    None => pl.rest_state(0.0).map_err(pe)?,
+                };
+                PlantKindState::HiFi(Box::new(pl), st)
+            }
         };
         Ok(Self {
-            plant,
-            state,
+            inner,
             dt,
             warnings: core::Warnings::default(),
         })
     }
 
-    /// The state as bytes (`pneu_core::checkpoint` layout, also readable from Rust).
-    fn state_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
-        pyo3::types::PyBytes::new(py, &self.state.to_bytes())
+    /// The plant's kind: `"lumped"` or `"high-fidelity"`.
+    #[getter]
+    fn plant(&self) -> &'static str {
+        match &self.inner {
+            PlantKindState::Lumped(..) => "lumped",
+            PlantKindState::HiFi(..) => "high-fidelity",
+        }
     }
 
-    /// Restores a state written by `state_bytes`.
+    /// The state as bytes (`pneu_core::checkpoint` layout for the lumped plant,
+    /// `HiFiState::to_bytes` for the high-fidelity one, noise generator included).
+    fn state_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
+        match &self.inner {
+            PlantKindState::Lumped(_, st) => pyo3::types::PyBytes::new(py, &st.to_bytes()),
+            PlantKindState::HiFi(_, st) => pyo3::types::PyBytes::new(py, &st.to_bytes()),
+        }
+    }
+
+    /// Restores a state written by `state_bytes` of a plant of the same kind and options.
     fn restore(&mut self, py: Python<'_>, data: &[u8]) -> PyResult<()> {
-        let s = core::PlantState::from_bytes(data).map_err(|e| parameter_error(py, &e))?;
-        self.plant
-            .validate_state(&s)
-            .map_err(|e| parameter_error(py, &e))?;
-        self.state = s;
+        let pe = |e: core::ParameterError| parameter_error(py, &e);
+        match &mut self.inner {
+            PlantKindState::Lumped(pl, st) => {
+                let s = core::PlantState::from_bytes(data).map_err(pe)?;
+                pl.validate_state(&s).map_err(pe)?;
+                *st = s;
+            }
+            PlantKindState::HiFi(pl, st) => {
+                *st = pl.state_from_bytes(data).map_err(pe)?;
+            }
+        }
         Ok(())
     }
 
@@ -975,16 +1093,18 @@ impl PyPlant {
         let restore = py.import("pneumri._core")?.getattr("_restore_plant")?;
         let args = (
             PyPlantParams {
-                inner: *this.plant.params(),
+                inner: this.params(),
             },
             this.dt,
-            pyo3::types::PyBytes::new(py, &this.state.to_bytes()),
+            this.state_bytes(py),
+            this.plant(),
+            this.hifi_dict(py)?,
         );
         Ok((restore, args.into_pyobject(py)?))
     }
 
     /// Advances one period with valve voltage `u` (V) held; returns the sensor readings
-    /// `(x, p_v)`.
+    /// `(x, p_v)` (on the high-fidelity plant with its sensor noise and quantization).
     fn step(&mut self, py: Python<'_>, u: f64) -> PyResult<(f64, f64)> {
         if !(u.is_finite() && (0.0..=10.0).contains(&u)) {
             return Err(parameter_error(
@@ -992,27 +1112,45 @@ impl PyPlant {
                 &core::ParameterError::new("u", u, "a valve voltage in [0, 10] V"),
             ));
         }
-        let mut s = self.state;
-        let info = self
-            .plant
-            .step(&mut s, u, self.dt)
-            .map_err(|e| simulation_error(py, &e, None))?;
+        let dt = self.dt;
+        let (info, m) = match &mut self.inner {
+            PlantKindState::Lumped(pl, st) => {
+                let mut s = *st;
+                let info = pl
+                    .step(&mut s, u, dt)
+                    .map_err(|e| simulation_error(py, &e, None))?;
+                *st = s;
+                (info, pl.measure(&s))
+            }
+            PlantKindState::HiFi(pl, st) => {
+                let mut s = st.clone();
+                let info = pl
+                    .step(&mut s, u, dt)
+                    .map_err(|e| simulation_error(py, &e, None))?;
+                *st = s;
+                (info, pl.measure(st))
+            }
+        };
         self.warnings.add(info);
-        self.state = s;
-        let m = self.plant.measure(&s);
         Ok((m.x, m.p_v))
     }
 
-    /// The state `(x, v, p_a, p_l)`.
+    /// The state `(x, v, p_a, p_l)` (`p_l` the mean line pressure).
     #[getter]
     fn state(&self) -> (f64, f64, f64, f64) {
-        (self.state.x, self.state.v, self.state.p_a, self.state.p_l)
+        match &self.inner {
+            PlantKindState::Lumped(_, s) => (s.x, s.v, s.p_a, s.p_l),
+            PlantKindState::HiFi(_, s) => (s.x(), s.v(), s.p_a(), s.p_l()),
+        }
     }
 
     /// Simulated time, s.
     #[getter]
     fn t(&self) -> f64 {
-        self.state.t
+        match &self.inner {
+            PlantKindState::Lumped(_, s) => s.t,
+            PlantKindState::HiFi(_, s) => s.t,
+        }
     }
 
     /// Counters of numerical trouble since this plant was built: `substep_cap`,
@@ -1022,9 +1160,13 @@ impl PyPlant {
         warnings_dict(py, &self.warnings)
     }
 
-    /// The sensor readings `(x, p_v)` of the current state.
-    fn measure(&self) -> (f64, f64) {
-        let m = self.plant.measure(&self.state);
+    /// The sensor readings `(x, p_v)` of the current state (on the high-fidelity plant each
+    /// reading draws new sensor noise).
+    fn measure(&mut self) -> (f64, f64) {
+        let m = match &mut self.inner {
+            PlantKindState::Lumped(pl, s) => pl.measure(s),
+            PlantKindState::HiFi(pl, s) => pl.measure(s),
+        };
         (m.x, m.p_v)
     }
 }

@@ -392,6 +392,9 @@ impl Plant for LumpedPlant {
     fn sense(&self, s: &mut PlantState) -> Measurement {
         self.measure(s)
     }
+    fn time(&self, s: &PlantState) -> f64 {
+        s.t
+    }
     #[inline(always)]
     fn truth(&self, s: &PlantState) -> Truth {
         Truth {

@@ -59,6 +59,8 @@ pub trait Plant {
     fn sense(&self, s: &mut Self::State) -> Measurement;
     /// The true signals of a state.
     fn truth(&self, s: &Self::State) -> Truth;
+    /// Simulated time of a state, s.
+    fn time(&self, s: &Self::State) -> f64;
     /// One control period `dt` with voltage `u` held, the supply at `p_s` when given.
     fn advance(
         &self,

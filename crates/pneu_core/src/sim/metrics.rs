@@ -23,6 +23,10 @@ pub struct Metrics {
     pub observer_error_p_l: Option<f64>,
     /// With a sensor step: max |x - x_d| over t >= 5 s outside 0.5 s after each edge, m.
     pub steady_error_excl_edges: Option<f64>,
+    /// How busy the valve command is: mean `|u_k - u_{k-1}| / T` over t >= 5 s, V/s (a
+    /// smooth command that follows the 0.5 Hz sine needs some tens of V/s; one that
+    /// switches between the valve's limits every step, 10^4).
+    pub command_variation: Option<f64>,
     /// Control steps taken.
     pub steps: usize,
     /// Control steps on which the controller flagged a fault (neutral valve).
@@ -63,6 +67,9 @@ pub(crate) struct MetricsAcc {
     obs_l: Option<f64>,
     excl: Option<f64>,
     n: usize,
+    u_prev: f64,
+    var_sum: f64,
+    var_n: usize,
 }
 
 fn fold_max(acc: Option<f64>, v: f64) -> Option<f64> {
@@ -80,7 +87,21 @@ impl MetricsAcc {
             obs_l: None,
             excl: None,
             n: 0,
+            u_prev: f64::NAN,
+            var_sum: 0.0,
+            var_n: 0,
         }
+    }
+
+    /// Adds the valve command `u` (V) applied at `t`, period `dt`, to `command_variation`:
+    /// the pairs `(u_{k-1}, u_k)` with `t_k` in the steady window count.
+    #[inline]
+    pub(crate) fn add_command(&mut self, t: f64, u: f64, dt: f64, eps: f64) {
+        if t >= STEADY_START - eps && self.u_prev.is_finite() {
+            self.var_sum += (u - self.u_prev).abs() / dt;
+            self.var_n += 1;
+        }
+        self.u_prev = u;
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -124,27 +145,33 @@ impl MetricsAcc {
             observer_error: self.obs_a,
             observer_error_p_l: self.obs_l,
             steady_error_excl_edges: step.and(self.excl),
+            command_variation: (self.var_n > 0).then(|| self.var_sum / self.var_n as f64),
             steps: self.n,
             fault_steps: 0,
         }
     }
 }
 
-/// Metrics of recorded signals (the same definitions as the streaming ones): `t`, true `x`,
-/// `x_d`, per-step saturation flags and observer errors.
+/// Metrics of recorded signals (the same definitions as the streaming ones): `t`, the error
+/// `e = x - x_d` (true `x`), per-step saturation flags, observer errors and the valve
+/// commands `u`, V.
+#[allow(clippy::too_many_arguments)]
 pub fn metrics_of(
     t: &[f64],
     e: &[f64],
     saturated: &[bool],
     obs_a: &[f64],
     obs_l: &[f64],
+    u: &[f64],
     sensor_step: Option<SensorStep>,
     dt: f64,
 ) -> Metrics {
     let mut acc = MetricsAcc::new();
     let eps = 1e-9 * dt;
-    for ((((&t, &e), &s), &a), &l) in t.iter().zip(e).zip(saturated).zip(obs_a).zip(obs_l) {
+    let samples = t.iter().zip(e).zip(saturated).zip(obs_a).zip(obs_l).zip(u);
+    for (((((&t, &e), &s), &a), &l), &u) in samples {
         acc.add(t, e, s, a, l, sensor_step, eps);
+        acc.add_command(t, u, dt, eps);
     }
     acc.finish(sensor_step)
 }
@@ -168,7 +195,10 @@ mod tests {
             .map(|&t| if t < 1.0 { 1e5 } else { -100.0 })
             .collect();
         let ol = vec![7.0; 20];
-        let m = metrics_of(&t, &e, &sat, &oa, &ol, None, dt);
+        let u: Vec<f64> = (0..20)
+            .map(|k| if k % 2 == 0 { 4.0 } else { 6.0 })
+            .collect();
+        let m = metrics_of(&t, &e, &sat, &oa, &ol, &u, None, dt);
         assert_eq!(m.max_abs_error, 1e-3);
         assert_eq!(m.steady_error, Some(0.5e-3));
         let rms = ((10.0 * 1e-6 + 10.0 * 0.25e-6) / 20.0f64).sqrt();
@@ -177,8 +207,19 @@ mod tests {
         assert_eq!(m.observer_error, Some(100.0));
         assert_eq!(m.observer_error_p_l, Some(7.0));
         assert_eq!(m.steady_error_excl_edges, None);
+        // Every step swings 2 V: 2 V / 0.5 s over the steady window (t >= 5 s, 10 pairs).
+        assert_eq!(m.command_variation, Some(4.0));
         // A short run has no steady window.
-        let m = metrics_of(&t[..4], &e[..4], &sat[..4], &oa[..4], &ol[..4], None, dt);
+        let m = metrics_of(
+            &t[..4],
+            &e[..4],
+            &sat[..4],
+            &oa[..4],
+            &ol[..4],
+            &u[..4],
+            None,
+            dt,
+        );
         assert_eq!(m.steady_error, None);
     }
 
@@ -203,7 +244,8 @@ mod tests {
             end: 8.0,
             offset: 0.01,
         });
-        let m = metrics_of(&t, &e, &[false; 100], &z, &z, step, dt);
+        let m = metrics_of(&t, &e, &[false; 100], &z, &z, &z, step, dt);
+        assert_eq!(m.command_variation, Some(0.0));
         assert_eq!(m.steady_error, Some(5e-3));
         assert_eq!(m.steady_error_excl_edges, Some(1e-3));
     }

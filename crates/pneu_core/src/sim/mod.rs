@@ -12,6 +12,8 @@ mod trace;
 pub use crate::scenario::{EDGE_EXCLUSION, OBSERVER_START, STEADY_START};
 pub use faults::{Faults, SensorStep, Window};
 pub use metrics::{metrics_of, Metrics, Warnings};
-pub use run::{open_loop, run_loop, simulate, simulate_many, OpenLoopTrace, RunResult};
+pub use run::{
+    open_loop, open_loop_plant, run_loop, simulate, simulate_many, OpenLoopTrace, RunResult,
+};
 pub use spec::{PlantKind, RunSpec};
 pub use trace::{Trace, SIGNALS};

@@ -111,6 +111,7 @@ pub fn run_loop<P: Plant>(spec: &RunSpec, plant: &P) -> Result<RunResult, PneuEr
             Some(w) if w.contains(t, eps) => u = u_held,
             _ => u_held = u,
         }
+        acc.add_command(t, u, dt, eps);
         let a_u = plant.valve().area_from_voltage(u);
         acc.add(
             t,
@@ -176,14 +177,20 @@ pub struct OpenLoopTrace {
     pub v: Vec<f64>,
     /// Chamber pressures, Pa.
     pub p_a: Vec<f64>,
-    /// Line pressures, Pa.
+    /// Line pressures, Pa (the mean over the line's nodes on the high-fidelity plant).
     pub p_l: Vec<f64>,
+    /// Valve-port pressures, Pa (true values; `p_l` on the lumped plant).
+    pub p_v: Vec<f64>,
+    /// Position sensor readings, m (the true position on the lumped plant).
+    pub x_sensor: Vec<f64>,
+    /// Valve-port pressure sensor readings, Pa (exact on the lumped plant).
+    pub p_v_sensor: Vec<f64>,
     /// Counters of numerical trouble over the replay.
     pub warnings: Warnings,
 }
 
-/// Drives the plant with valve voltages `u` (each held for one period `dt`) from `state0`
-/// (default: at rest at mid-stroke in force balance).
+/// Drives the lumped plant with valve voltages `u` (each held for one period `dt`) from
+/// `state0` (default: at rest at mid-stroke in force balance); see [`open_loop_plant`].
 pub fn open_loop(
     params: PlantParams,
     integrator: Integrator,
@@ -192,6 +199,26 @@ pub fn open_loop(
     dt: f64,
 ) -> Result<OpenLoopTrace, PneuError> {
     let plant = LumpedPlant::new(params, integrator)?;
+    let s = match state0 {
+        Some(s) => {
+            plant.validate_state(&s)?;
+            s
+        }
+        None => plant.rest_state(0.0)?,
+    };
+    open_loop_plant(&plant, s, u, dt)
+}
+
+/// Drives any plant with valve voltages `u` (each held for one period `dt`) from `state0`:
+/// `len(u) + 1` samples of the true signals and of the sensor readings, the sensors read
+/// once per sample as the closed loop reads them (so a replay of a run's voltages from
+/// the run's start state reproduces its plant trajectory and noise).
+pub fn open_loop_plant<P: Plant>(
+    plant: &P,
+    state0: P::State,
+    u: &[f64],
+    dt: f64,
+) -> Result<OpenLoopTrace, PneuError> {
     check_dt("dt", dt)?;
     if let Some(i) = u
         .iter()
@@ -204,37 +231,39 @@ pub fn open_loop(
         )
         .into());
     }
-    let mut s = match state0 {
-        Some(s) => {
-            plant.validate_state(&s)?;
-            s
-        }
-        None => plant.rest_state(0.0)?,
-    };
+    let mut s = state0;
     let cap = u.len() + 1;
+    let column = || Vec::with_capacity(cap);
     let mut out = OpenLoopTrace {
-        t: Vec::with_capacity(cap),
-        x: Vec::with_capacity(cap),
-        v: Vec::with_capacity(cap),
-        p_a: Vec::with_capacity(cap),
-        p_l: Vec::with_capacity(cap),
+        t: column(),
+        x: column(),
+        v: column(),
+        p_a: column(),
+        p_l: column(),
+        p_v: column(),
+        x_sensor: column(),
+        p_v_sensor: column(),
         warnings: Warnings::default(),
     };
-    let mut warnings = Warnings::default();
-    let t0 = s.t;
-    let mut push = |s: &PlantState, k: usize| {
+    let record = |out: &mut OpenLoopTrace, s: &mut P::State, k: usize, t0: f64| {
+        let m = plant.sense(s);
+        let tr = plant.truth(s);
         out.t.push(t0 + k as f64 * dt);
-        out.x.push(s.x);
-        out.v.push(s.v);
-        out.p_a.push(s.p_a);
-        out.p_l.push(s.p_l);
+        out.x.push(tr.x);
+        out.v.push(tr.v);
+        out.p_a.push(tr.p_a);
+        out.p_l.push(tr.p_l);
+        out.p_v.push(tr.p_v);
+        out.x_sensor.push(m.x);
+        out.p_v_sensor.push(m.p_v);
     };
-    push(&s, 0);
+    let t0 = plant.time(&s);
+    record(&mut out, &mut s, 0, t0);
     for (k, &uk) in u.iter().enumerate() {
-        warnings.add(plant.step(&mut s, uk, dt)?);
-        push(&s, k + 1);
+        let info = plant.advance(&mut s, uk, dt, None)?;
+        out.warnings.add(info);
+        record(&mut out, &mut s, k + 1, t0);
     }
-    out.warnings = warnings;
     Ok(out)
 }
 

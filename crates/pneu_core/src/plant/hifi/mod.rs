@@ -200,12 +200,13 @@ impl HiFiState {
         self.y.get(3..3 + self.n).unwrap_or(&[])
     }
 
-    /// Link mass flows `mdot_1..mdot_N` (link `N` into chamber A), kg/s, when the line has
-    /// inertance (they are states); empty without inertance (they are algebraic, see
-    /// [`HiFiPlant::link_flows`]).
+    /// The line's states after the node pressures: the link flows of the plain ladder with
+    /// inertance (then Zielke's weighting states), or the modal flows (then the thermal
+    /// modes) of the dissipative line; the link flows themselves are
+    /// [`HiFiPlant::link_flows`].
     #[inline]
-    pub fn flows(&self) -> &[f64] {
-        self.y.get(3 + self.n..3 + 2 * self.n).unwrap_or(&[])
+    pub fn line_states(&self) -> &[f64] {
+        self.y.get(3 + self.n..).unwrap_or(&[])
     }
 
     /// Valve port pressure `p_v = p_1`, Pa (true value; the sensor is [`HiFiPlant::measure`]).
@@ -277,6 +278,31 @@ impl HiFiState {
             });
         }
         Ok(())
+    }
+}
+
+/// Tag and version of a high-fidelity plant checkpoint ([`HiFiState::to_bytes`]).
+pub const HIFI_MAGIC: [u8; 8] = *b"PNEUHF01";
+
+impl HiFiState {
+    /// The state as bytes (little-endian): the tag, the number of segments and of states,
+    /// time, spool position and area, the sensor generator's 256 bits, then the state
+    /// vector. Restoring needs a plant of the same layout ([`HiFiPlant::state_from_bytes`]).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(8 * (10 + self.y.len()));
+        out.extend_from_slice(&HIFI_MAGIC);
+        out.extend_from_slice(&(self.n as u64).to_le_bytes());
+        out.extend_from_slice(&(self.y.len() as u64).to_le_bytes());
+        for v in [self.t, self.spool, self.spool_area] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for w in self.rng.state() {
+            out.extend_from_slice(&w.to_le_bytes());
+        }
+        for v in &self.y {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out
     }
 }
 
@@ -414,6 +440,7 @@ impl HiFiPlant {
         if let Some(x) = s.y.first_mut() {
             *x = x0;
         }
+        self.rest_line(&mut s);
         Ok(s)
     }
 
@@ -443,7 +470,18 @@ impl HiFiPlant {
         for (dst, src) in s.y.iter_mut().zip([x, v, p_a].iter().chain(p_nodes.iter())) {
             *dst = *src;
         }
+        self.rest_line(&mut s);
         Ok(s)
+    }
+
+    /// No line flow, the wall's thermal modes in equilibrium with the node pressures.
+    fn rest_line(&self, s: &mut HiFiState) {
+        if let Some((nodes, rest)) =
+            s.y.get_mut(3..)
+                .and_then(|t| t.split_at_mut_checked(self.line.n))
+        {
+            self.line.rest_extra(nodes, rest);
+        }
     }
 
     fn blank_state(&self) -> HiFiState {
@@ -459,6 +497,64 @@ impl HiFiPlant {
         }
     }
 
+    /// A state from [`HiFiState::to_bytes`], checked against this plant's layout (number
+    /// of segments and states), the sensor generator (never all zero) and the values
+    /// (finite, positive pressures, inside the stroke).
+    pub fn state_from_bytes(&self, bytes: &[u8]) -> Result<HiFiState, ParameterError> {
+        let words: Vec<[u8; 8]> = bytes
+            .get(8..)
+            .unwrap_or(&[])
+            .chunks_exact(8)
+            .filter_map(|c| c.try_into().ok())
+            .collect();
+        let bad = |what: String| {
+            ParameterError::other("state", what, "bytes written by Plant.state_bytes() of a high-fidelity plant with the same options")
+        };
+        if bytes.get(..8) != Some(&HIFI_MAGIC[..]) || (bytes.len() - 8) % 8 != 0 {
+            return Err(bad(format!(
+                "{} bytes without the PNEUHF01 tag",
+                bytes.len()
+            )));
+        }
+        let u = |i: usize| words.get(i).map(|w| u64::from_le_bytes(*w)).unwrap_or(0);
+        let f = |i: usize| {
+            words
+                .get(i)
+                .map(|w| f64::from_le_bytes(*w))
+                .unwrap_or(f64::NAN)
+        };
+        let (n, dim) = (u(0) as usize, u(1) as usize);
+        if n != self.line.n || dim != self.dim() || words.len() != 9 + dim {
+            return Err(bad(format!(
+                "a state of {n} segments and {dim} values (this plant: {} and {})",
+                self.line.n,
+                self.dim()
+            )));
+        }
+        let rng = SensorRng::from_state([u(5), u(6), u(7), u(8)])
+            .ok_or_else(|| bad("an all-zero noise generator".into()))?;
+        let mut s = self.blank_state();
+        s.t = f(2);
+        s.spool = f(3);
+        s.spool_area = f(4);
+        s.rng = rng;
+        for (k, v) in s.y.iter_mut().enumerate() {
+            *v = f(9 + k);
+        }
+        finite("t", s.t)?;
+        if !(s.spool.is_finite() && s.spool.abs() <= 1.0) {
+            return Err(ParameterError::new(
+                "spool",
+                s.spool,
+                "a spool position in [-1, 1]",
+            ));
+        }
+        finite("spool_area", s.spool_area)?;
+        check_position(&self.params, "x", s.x())?;
+        s.check().map_err(|e| bad(e.to_string()))?;
+        Ok(s)
+    }
+
     /// The sensor readings of a state ([`SensorModel::read`] of the true `x` and `p_1`).
     #[inline]
     pub fn measure(&self, s: &mut HiFiState) -> Measurement {
@@ -471,7 +567,18 @@ impl HiFiPlant {
     /// Hagen-Poiseuille of the node pressures without), kg/s. `out` shorter than `N` gets
     /// the first links only.
     pub fn link_flows(&self, s: &HiFiState, out: &mut [f64]) {
-        self.line.link_flows(s.pressures(), s.flows(), s.p_a(), out);
+        self.line
+            .link_flows(s.pressures(), s.line_states(), s.p_a(), out);
+    }
+
+    /// Gas mass in the line and chamber A, kg: the line's (see [`line`]) plus `p_a V_a/(R
+    /// T_s)` (the chamber's mass when it is isothermal, all alphas 1). With the valve closed
+    /// and no leakage an isothermal chamber keeps it constant.
+    pub fn gas_mass(&self, s: &HiFiState) -> f64 {
+        let p = &self.params;
+        let rt = p.R * p.T_s;
+        self.line.mass(s.pressures(), s.line_states(), p.V_l, rt)
+            + s.p_a() * p.chamber_volume(s.x()) / rt
     }
 
     /// Time derivative `dy` of the state vector `y` with the spool area `area` (see the
@@ -507,10 +614,19 @@ impl HiFiPlant {
     /// Largest rate of the state that RK4 must resolve, 1/s (see the module docs), with the
     /// spool area moving between `area_0` and `area_1` over the period.
     pub fn stiffness(&self, s: &HiFiState, area_0: f64, area_1: f64) -> f64 {
-        self.stiffness_with(&self.valve, s, area_0, area_1)
+        self.stiffness_with(&self.valve, s, area_0, area_1, 0.0)
     }
 
-    fn stiffness_with(&self, valve: &Valve, s: &HiFiState, area_0: f64, area_1: f64) -> f64 {
+    /// `stiffness` for a period of length `dt` (which sets how far the valve can move the
+    /// port's pressure within it).
+    fn stiffness_with(
+        &self,
+        valve: &Valve,
+        s: &HiFiState,
+        area_0: f64,
+        area_1: f64,
+        dt: f64,
+    ) -> f64 {
         let p = &self.params;
         let h = &self.hifi;
         let nodes = s.pressures();
@@ -522,14 +638,40 @@ impl HiFiPlant {
         let v_a = p.chamber_volume(s.x()).max(p.V_a0);
         let alpha_mass = self.chamber.alpha_mass();
         let k_a = alpha_mass * self.chamber.rt / v_a;
-        let (wave, mut real) = self.line.stiffness(k_a, p_min, p_max);
-        // The valve's slope is large only near equal pressures (infinite at p_d = p_u).
-        let p_1 = s.p_v();
-        let near = |a: f64, b: f64| (a - b).abs() < 0.05 * a.max(b);
-        if near(valve.p_s, p_1) || near(p_1, valve.p_0) {
-            let sl = self.spool.port_slope(valve, area_0, area_1, p_1);
-            real = real.max(self.line.k_node * sl);
+        // The largest link flow sets the turbulent friction's rate (dissipative line only).
+        let mut q_max = 0.0f64;
+        if self.line.modes.is_some() {
+            let mut q = [0.0f64; 1];
+            for j in 0..self.line.n {
+                self.line
+                    .link_flow_at(s.pressures(), s.line_states(), p_a, j, &mut q);
+                q_max = q_max.max(q[0].abs());
+            }
         }
+        let (wave, mut real) = self.line.stiffness(k_a, p_min, p_max, q_max);
+        // The valve's pressure sensitivity on node 1 (steep near equal pressures, infinite
+        // at p_d = p_u; a large orifice makes it the fastest rate of the plant well away
+        // from them, so it is always taken into account).
+        let p_1 = s.p_v();
+        let kn1 = self.line.port_node_rate();
+        let mut sl = self.spool.port_slope(valve, area_0, area_1, p_1);
+        // Look ahead: the slope grows (to the laminar band's finite value) as the port
+        // approaches the pressure the valve drives it to. Where one period of the valve's
+        // flow could bring the port there, the slope at the band's edge sets the rate (a
+        // large orifice otherwise overshoots on the first substeps).
+        for area in [area_0, area_1] {
+            if area == 0.0 {
+                continue;
+            }
+            let target = if area > 0.0 { valve.p_s } else { valve.p_0 };
+            let reach = dt * kn1 * self.spool.port_flow(valve, area, p_1).abs();
+            let band = self.spool.band.max(1e-3) * target;
+            if (target - p_1).abs() <= reach + band {
+                let near = target + (p_1 - target).signum() * band;
+                sl = sl.max(self.spool.port_slope(valve, area, area, near));
+            }
+        }
+        real = real.max(kn1 * sl);
         // Piston: friction near zero velocity, needle spring, gas spring, piston work.
         let spring = ((h.needle_k + alpha_mass * p_a * p.A_a * p.A_a / v_a) * self.inv_m)
             .max(0.0)
@@ -544,7 +686,7 @@ impl HiFiPlant {
         let target = self.spool.target(u);
         let end = self.spool.after(s.spool, target, dt);
         let (area_0, area_1) = (self.spool.area(s.spool), self.spool.area(end));
-        let lambda = self.stiffness_with(&self.valve, s, area_0, area_1);
+        let lambda = self.stiffness_with(&self.valve, s, area_0, area_1, dt);
         self.integrator.substeps(dt, lambda).substeps
     }
 
@@ -605,7 +747,7 @@ impl HiFiPlant {
             target
         };
         let s_end = self.spool.after(s0, target, dt);
-        let lambda = self.stiffness_with(valve, s, self.spool.area(s0), self.spool.area(s_end));
+        let lambda = self.stiffness_with(valve, s, self.spool.area(s0), self.spool.area(s_end), dt);
         let info = self.integrator.substeps(dt, lambda);
         let n = info.substeps;
         let h = dt / n as f64;
@@ -681,6 +823,9 @@ impl Plant for HiFiPlant {
     }
     fn sense(&self, s: &mut HiFiState) -> Measurement {
         self.measure(s)
+    }
+    fn time(&self, s: &HiFiState) -> f64 {
+        s.t
     }
     fn truth(&self, s: &HiFiState) -> Truth {
         Truth {

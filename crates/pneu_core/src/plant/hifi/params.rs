@@ -6,6 +6,8 @@ use crate::params::named_fields;
 
 /// Largest number of line segments accepted.
 const MAX_SEGMENTS: f64 = 10_000.0;
+/// Largest number of wall modes accepted.
+const MAX_WALL_MODES: f64 = 20.0;
 
 named_fields! {
     /// Options of the high-fidelity plant (MODEL.md section 8), SI units. The physical
@@ -18,8 +20,28 @@ named_fields! {
         n_segments = 20.0;
         /// Gas inertance of the line: 1 = on (waves), 0 = off (resistive RC ladder).
         inertance = 1.0;
-        /// Wall friction: 0 = steady laminar, 1 = frequency dependent (Zielke/Trikha,
-        /// needs `inertance = 1`).
+        /// Wall exchange modes `M` of the dissipative line, an integer in [0, 20]: the
+        /// unsteady laminar wall shear and the heat exchange with the wall, each in the
+        /// exact modal (Bessel-zero) form of the dissipative line model with `M` modes
+        /// per segment and a quasi-static remainder (see [`super::line`]); 0 = steady
+        /// laminar friction and isothermal segments (the plain ladder). Needs
+        /// `inertance = 1`.
+        wall_modes = 6.0;
+        /// Heat exchange between the gas and the line's wall: 1 = on (the segments'
+        /// compressions are adiabatic at high frequency, isothermal when slow; needs
+        /// `wall_modes >= 1`), 0 = isothermal segments.
+        heat_transfer = 1.0;
+        /// Turbulent wall friction above the laminar range: 1 = on (Blasius friction factor
+        /// blended in between Reynolds numbers 2300 and 4000; needs `wall_modes >= 1`),
+        /// 0 = laminar at every flow.
+        turbulence = 1.0;
+        /// Heat capacity ratio of the gas in the line, in (1, 5/3] (air: 1.4).
+        gamma = 1.4;
+        /// Prandtl number of the gas, in (0, 10] (air: 0.71).
+        prandtl = 0.71;
+        /// The older frequency-dependent friction of the plain ladder: 1 = Zielke's
+        /// weighting in Trikha's three-exponential form (no heat exchange; needs
+        /// `inertance = 1` and `wall_modes = 0`), 0 = off.
         friction_correction = 0.0;
         /// Polytropic coefficient while charging, in [1, 5/3] (Richer & Hurmuzlu: 1.4).
         alpha_in = 1.4;
@@ -35,6 +57,10 @@ named_fields! {
         /// Leakage orifice area, m^2, >= 0: always open from the supply to the port and
         /// from the port to the exhaust.
         leakage_area = 0.0;
+        /// Half-width of the valve's laminar band, relative, in [0, 0.05]: within it of
+        /// equal pressures the orifice flow is linearized (Eq. 5's slope is infinite there,
+        /// which no explicit step can follow); 0 = Eq. 5 everywhere.
+        laminar_band = 1e-3;
         /// Position sensor resolution, m, >= 0 (0: not quantized).
         x_quantum = 1e-6;
         /// Position sensor noise, standard deviation, m, >= 0.
@@ -72,6 +98,9 @@ impl HiFiParams {
         Self {
             n_segments: 1.0,
             inertance: 0.0,
+            wall_modes: 0.0,
+            heat_transfer: 0.0,
+            turbulence: 0.0,
             friction_correction: 0.0,
             alpha_in: 1.0,
             alpha_out: 1.0,
@@ -79,10 +108,23 @@ impl HiFiParams {
             spool_tau: 0.0,
             dead_band: 0.0,
             leakage_area: 0.0,
+            laminar_band: 0.0,
             x_quantum: 0.0,
             x_noise: 0.0,
             p_noise: 0.0,
             needle_entry: f64::INFINITY,
+            ..Self::default()
+        }
+    }
+
+    /// The defaults with the plain ladder instead of the dissipative line: steady laminar
+    /// friction, isothermal segments, no turbulence (the line of earlier versions; its
+    /// ringing is about twice too strong, see [`super::line`]).
+    pub fn laminar_ladder() -> Self {
+        Self {
+            wall_modes: 0.0,
+            heat_transfer: 0.0,
+            turbulence: 0.0,
             ..Self::default()
         }
     }
@@ -100,10 +142,67 @@ impl HiFiParams {
         for (name, value) in [
             ("inertance", self.inertance),
             ("friction_correction", self.friction_correction),
+            ("heat_transfer", self.heat_transfer),
+            ("turbulence", self.turbulence),
         ] {
             if !(value == 0.0 || value == 1.0) {
                 return Err(ParameterError::new(name, value, "0 (off) or 1 (on)"));
             }
+        }
+        let m = self.wall_modes;
+        if !(m.is_finite() && m.fract() == 0.0 && (0.0..=MAX_WALL_MODES).contains(&m)) {
+            return Err(ParameterError::new(
+                "wall_modes",
+                m,
+                "an integer in [0, 20] (0: steady laminar friction, isothermal segments)",
+            ));
+        }
+        if m > 0.0 && self.inertance == 0.0 {
+            return Err(ParameterError::new(
+                "wall_modes",
+                m,
+                "0 when inertance = 0 (the wall modes are the flow's own dynamics)",
+            ));
+        }
+        if m > 0.0 && self.friction_correction == 1.0 {
+            return Err(ParameterError::new(
+                "friction_correction",
+                1.0,
+                "0 while wall_modes >= 1 (the modes already are the frequency-dependent friction)",
+            ));
+        }
+        for (name, value) in [
+            ("heat_transfer", self.heat_transfer),
+            ("turbulence", self.turbulence),
+        ] {
+            if value == 1.0 && m == 0.0 {
+                return Err(ParameterError::new(
+                    name,
+                    value,
+                    "0 while wall_modes = 0 (it acts through the wall modes)",
+                ));
+            }
+        }
+        if !(self.laminar_band.is_finite() && (0.0..=0.05).contains(&self.laminar_band)) {
+            return Err(ParameterError::new(
+                "laminar_band",
+                self.laminar_band,
+                "a relative half-width in [0, 0.05]",
+            ));
+        }
+        if !(self.gamma.is_finite() && self.gamma > 1.0 && self.gamma <= 5.0 / 3.0) {
+            return Err(ParameterError::new(
+                "gamma",
+                self.gamma,
+                "a heat capacity ratio in (1, 5/3]",
+            ));
+        }
+        if !(self.prandtl.is_finite() && self.prandtl > 0.0 && self.prandtl <= 10.0) {
+            return Err(ParameterError::new(
+                "prandtl",
+                self.prandtl,
+                "a Prandtl number in (0, 10]",
+            ));
         }
         if self.friction_correction == 1.0 && self.inertance == 0.0 {
             return Err(ParameterError::new(

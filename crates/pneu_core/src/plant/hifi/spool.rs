@@ -17,6 +17,8 @@ pub(crate) struct Spool {
     pub a_max: f64,
     /// Leakage orifice area, m^2.
     pub leakage_area: f64,
+    /// Relative half-width of the laminar band around equal pressures.
+    pub band: f64,
 }
 
 impl Spool {
@@ -27,6 +29,7 @@ impl Spool {
             dead_band: hifi.dead_band,
             a_max: valve.a_max,
             leakage_area: hifi.leakage_area,
+            band: hifi.laminar_band,
         }
     }
 
@@ -58,10 +61,11 @@ impl Spool {
     /// Valve and leakage flow into the port at `p_1`, kg/s, with the spool area `area`.
     #[inline]
     pub fn port_flow(&self, valve: &Valve, area: f64, p_1: f64) -> f64 {
-        let mut m = valve.flow(area, p_1);
+        let b = self.band;
+        let mut m = orifice_flow(valve, area, p_1, b);
         let leak = self.leakage_area;
         if leak > 0.0 {
-            m += valve.flow(leak, p_1) + valve.flow(-leak, p_1);
+            m += orifice_flow(valve, leak, p_1, b) + orifice_flow(valve, -leak, p_1, b);
         }
         m
     }
@@ -69,7 +73,7 @@ impl Spool {
     /// Largest pressure sensitivity `|d mdot/d p_1|` of the port flow over the areas
     /// `area_0` and `area_1`, kg/(s Pa).
     pub fn port_slope(&self, valve: &Valve, area_0: f64, area_1: f64, p_1: f64) -> f64 {
-        let slope = |a: f64| valve.flow_with_slope(a, p_1).1.abs();
+        let slope = |a: f64| orifice(valve, a, p_1, self.band).1.abs();
         let mut sl = slope(area_0).max(slope(area_1));
         let leak = self.leakage_area;
         if leak > 0.0 {
@@ -77,6 +81,43 @@ impl Spool {
         }
         sl
     }
+}
+
+/// The valve's flow (Eq. 5 with E3) and its slope `d mdot/d p_1` at the port pressure
+/// `p_1`, linearized within `band` (relative) of equal pressures (supply side for `area > 0`,
+/// exhaust side for `area < 0`): the straight line through the flows at the band's edges.
+/// Eq. 5's slope is infinite at equal pressures, which no explicit step can follow; the
+/// band keeps it finite (a real orifice is laminar there too) and changes the flow only
+/// where it is below 5 % of the choked flow.
+#[inline]
+fn orifice(valve: &Valve, area: f64, p_1: f64, band: f64) -> (f64, f64) {
+    match band_line(valve, area, p_1, band) {
+        Some(line) => line,
+        None => (valve.flow(area, p_1), valve.flow_with_slope(area, p_1).1),
+    }
+}
+
+/// `orifice`'s flow alone (no slope computed outside the band).
+#[inline]
+fn orifice_flow(valve: &Valve, area: f64, p_1: f64, band: f64) -> f64 {
+    match band_line(valve, area, p_1, band) {
+        Some((m, _)) => m,
+        None => valve.flow(area, p_1),
+    }
+}
+
+/// The linearized flow and slope within the laminar band, `None` outside it.
+#[inline]
+fn band_line(valve: &Valve, area: f64, p_1: f64, band: f64) -> Option<(f64, f64)> {
+    let p_eq = if area >= 0.0 { valve.p_s } else { valve.p_0 };
+    let half = band * p_eq;
+    if area == 0.0 || (p_1 - p_eq).abs() >= half {
+        return None;
+    }
+    let (lo, hi) = (p_eq - half, p_eq + half);
+    let (m_lo, m_hi) = (valve.flow(area, lo), valve.flow(area, hi));
+    let slope = (m_hi - m_lo) / (hi - lo);
+    Some((m_lo + (p_1 - lo) * slope, slope))
 }
 
 #[cfg(test)]
@@ -113,5 +154,29 @@ mod tests {
         // Two half periods compose to one period.
         let half = sp.after(sp.after(0.2, -0.6, 0.004), -0.6, 0.004);
         assert!((half - sp.after(0.2, -0.6, 0.008)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_laminar_band_is_continuous_and_keeps_the_slope_finite() {
+        const BAND: f64 = 1e-3;
+        let valve = Valve::new(&PlantParams::default());
+        for (area, p_eq) in [(2e-6, valve.p_s), (-2e-6, valve.p_0)] {
+            let half = BAND * p_eq;
+            for edge in [p_eq - half, p_eq + half] {
+                let (inside, _) = orifice(&valve, area, edge + 1e-6 * (p_eq - edge).signum(), BAND);
+                let outside = valve.flow(area, edge);
+                assert!((inside - outside).abs() < 1e-6 * outside.abs().max(1e-12));
+            }
+            let (m_eq, slope) = orifice(&valve, area, p_eq, BAND);
+            assert!(slope.is_finite() && slope < 0.0, "{slope}");
+            // Nearly no flow at equal pressures (the band's line crosses zero there).
+            assert!(
+                m_eq.abs() < 0.05 * valve.flow(area, 0.5 * p_eq).abs(),
+                "{m_eq}"
+            );
+            // Outside the band the flow is Eq. 5's.
+            let p = 0.9 * p_eq + 0.1 * if area > 0.0 { 3e5 } else { 2e5 };
+            assert_eq!(orifice_flow(&valve, area, p, BAND), valve.flow(area, p));
+        }
     }
 }
