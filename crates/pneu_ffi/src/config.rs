@@ -1,0 +1,272 @@
+//! `PneuConfig`: the plant model, the gains, the controller kind and the observer's
+//! initial pressure, addressed by name. Controllers and plants copy it at construction.
+
+use std::ffi::{c_char, c_int, CStr};
+
+use pneu_core::scenario::OBSERVER_INIT;
+use pneu_core::{ControllerKind, DscGains, PlantParams};
+
+use crate::error::{
+    fail, null, parameter, status, value, Failure, PNEU_ERR_ARGUMENT, PNEU_ERR_FIELD,
+    PNEU_ERR_RANGE,
+};
+
+/// Controller code of the paper's observer-based DSC through the line (measures `p_v`).
+pub const PNEU_CONTROLLER_DSC: c_int = 0;
+/// Controller code of the comparison law that counts the line as dead volume of chamber A
+/// (measures the chamber pressure `p_a`).
+pub const PNEU_CONTROLLER_NO_LINE_COMPENSATION: c_int = 1;
+
+/// Config name of the controller kind (its value a `PNEU_CONTROLLER_*` code).
+const CONTROLLER: &str = "controller";
+/// Config name of the observer's initial pressure, Pa.
+const OBSERVER_INIT_NAME: &str = "observer_init";
+
+/// A configuration: the plant model (every `PlantParams` field by its symbol), the gains
+/// (every `DscGains` field), the controller kind and the observer's initial pressure.
+/// Opaque to C.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PneuConfig {
+    pub(crate) params: PlantParams,
+    pub(crate) gains: DscGains,
+    pub(crate) kind: ControllerKind,
+    pub(crate) observer_init: f64,
+}
+
+impl Default for PneuConfig {
+    fn default() -> Self {
+        Self {
+            params: PlantParams::default(),
+            gains: DscGains::default(),
+            kind: ControllerKind::Dsc,
+            observer_init: OBSERVER_INIT,
+        }
+    }
+}
+
+/// The code of a controller kind.
+pub(crate) fn kind_code(kind: ControllerKind) -> c_int {
+    match kind {
+        ControllerKind::Dsc => PNEU_CONTROLLER_DSC,
+        ControllerKind::NoLineCompensation => PNEU_CONTROLLER_NO_LINE_COMPENSATION,
+    }
+}
+
+/// The kind of a controller code given as a config value.
+fn kind_from_code(code: f64) -> Result<ControllerKind, Failure> {
+    if code == PNEU_CONTROLLER_DSC as f64 {
+        Ok(ControllerKind::Dsc)
+    } else if code == PNEU_CONTROLLER_NO_LINE_COMPENSATION as f64 {
+        Ok(ControllerKind::NoLineCompensation)
+    } else {
+        Err(fail(
+            PNEU_ERR_RANGE,
+            format_args!(
+                "controller = {code} is not allowed: a code {PNEU_CONTROLLER_DSC} (dsc) or {PNEU_CONTROLLER_NO_LINE_COMPENSATION} (no-line-compensation)"
+            ),
+        ))
+    }
+}
+
+impl PneuConfig {
+    /// Sets one field by name, keeping the whole configuration valid (the old value stays
+    /// on failure).
+    pub(crate) fn set(&mut self, name: &str, v: f64) -> Result<(), Failure> {
+        if name == CONTROLLER {
+            self.kind = kind_from_code(v)?;
+        } else if name == OBSERVER_INIT_NAME {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(fail(
+                    PNEU_ERR_RANGE,
+                    format_args!("{name} = {v:e} is not allowed: a finite pressure > 0 Pa"),
+                ));
+            }
+            self.observer_init = v;
+        } else if PlantParams::FIELDS.contains(&name) {
+            // `replaced` keeps the line geometry consistent (D_l -> A_l, L_l -> V_l) and
+            // validates the whole set, as the Python API's PlantParams(**overrides) does.
+            self.params = self
+                .params
+                .replaced([(name, v)])
+                .map_err(|e| parameter(PNEU_ERR_RANGE, &e))?;
+        } else if DscGains::FIELDS.contains(&name) {
+            self.gains = DscGains::with_overrides(self.gains, [(name, v)])
+                .map_err(|e| parameter(PNEU_ERR_RANGE, &e))?;
+        } else {
+            return Err(unknown(name));
+        }
+        Ok(())
+    }
+
+    /// The value of a field by name.
+    pub(crate) fn get(&self, name: &str) -> Result<f64, Failure> {
+        if name == CONTROLLER {
+            Ok(kind_code(self.kind) as f64)
+        } else if name == OBSERVER_INIT_NAME {
+            Ok(self.observer_init)
+        } else if let Some(v) = self.params.get(name).or_else(|| self.gains.get(name)) {
+            Ok(v)
+        } else {
+            Err(unknown(name))
+        }
+    }
+}
+
+fn unknown(name: &str) -> Failure {
+    fail(
+        PNEU_ERR_FIELD,
+        format_args!(
+            "unknown config field \"{name}\": a plant field ({}), a gain field ({}), {CONTROLLER} or {OBSERVER_INIT_NAME}",
+            PlantParams::FIELDS.join(" "),
+            DscGains::FIELDS.join(" ")
+        ),
+    )
+}
+
+/// The UTF-8 text of a C string argument called `what`.
+///
+/// # Safety
+/// `p` is NULL or points to a NUL-terminated string valid for the call.
+pub(crate) unsafe fn text<'a>(p: *const c_char, what: &str) -> Result<&'a str, Failure> {
+    if p.is_null() {
+        return Err(null(what));
+    }
+    // SAFETY: non-null, and the caller guarantees a NUL-terminated string.
+    let s = unsafe { CStr::from_ptr(p) };
+    s.to_str()
+        .map_err(|_| fail(PNEU_ERR_ARGUMENT, format_args!("{what} is not valid UTF-8")))
+}
+
+/// The configuration behind `c`.
+///
+/// # Safety
+/// `c` is NULL or a pointer returned by `pneu_config_new` and not yet freed.
+pub(crate) unsafe fn config_ref<'a>(c: *const PneuConfig) -> Result<&'a PneuConfig, Failure> {
+    // SAFETY: the caller guarantees a live config or NULL; NULL maps to None.
+    unsafe { c.as_ref() }.ok_or_else(|| null("config"))
+}
+
+/// # Safety
+/// As `config_ref`, and no other reference to the config is in use during the call.
+unsafe fn config_mut<'a>(c: *mut PneuConfig) -> Result<&'a mut PneuConfig, Failure> {
+    // SAFETY: the caller guarantees a live, unaliased config or NULL.
+    unsafe { c.as_mut() }.ok_or_else(|| null("config"))
+}
+
+/// A new configuration with the defaults: `PlantParams` and `DscGains` defaults, the `dsc`
+/// controller, the observer starting at 2e5 Pa. Free it with `pneu_config_free`. Returns
+/// NULL only on an internal error.
+#[no_mangle]
+pub extern "C" fn pneu_config_new() -> *mut PneuConfig {
+    value(std::ptr::null_mut(), || {
+        Ok(Box::into_raw(Box::new(PneuConfig::default())))
+    })
+}
+
+/// A copy of `c` (for a controller whose model differs from the plant's truth: copy,
+/// change the copy). NULL (with the error set) if `c` is NULL.
+///
+/// # Safety
+/// `c` is NULL or a live config from `pneu_config_new` / `pneu_config_copy`.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_copy(c: *const PneuConfig) -> *mut PneuConfig {
+    value(std::ptr::null_mut(), || {
+        // SAFETY: forwarded from the caller's contract.
+        let c = unsafe { config_ref(c) }?;
+        Ok(Box::into_raw(Box::new(*c)))
+    })
+}
+
+/// Sets the field `name` to `value`: a plant field by its symbol (`m`, `A_a`, ..., `L_l`,
+/// `b`, `F_f`, `d_f`), a gain field (`k1`, ..., `stale_time`), `controller` (a
+/// `PNEU_CONTROLLER_*` code) or `observer_init` (Pa). The configuration stays valid: a value
+/// that would make it invalid is refused (`PNEU_ERR_RANGE`) and the old one kept. A new
+/// `D_l` also sets `A_l = pi D_l^2/4`, a new `L_l`, `A_l` or `D_l` sets `V_l = A_l L_l`;
+/// set `A_l` or `V_l` after them to override. Unknown name: `PNEU_ERR_FIELD`.
+///
+/// # Safety
+/// `c` is NULL or a live config not used by another thread during the call; `name` is NULL
+/// or a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_set(
+    c: *mut PneuConfig,
+    name: *const c_char,
+    value: f64,
+) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let (c, name) = unsafe { (config_mut(c)?, text(name, "name")?) };
+        c.set(name, value)
+    })
+}
+
+/// Reads the field `name` (any name `pneu_config_set` takes) into `*value`.
+///
+/// # Safety
+/// `c` is NULL or a live config; `name` is NULL or a NUL-terminated string; `value` is NULL
+/// or points to a writable double.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_get(
+    c: *const PneuConfig,
+    name: *const c_char,
+    value: *mut f64,
+) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let (c, name) = unsafe { (config_ref(c)?, text(name, "name")?) };
+        if value.is_null() {
+            return Err(null("value"));
+        }
+        let v = c.get(name)?;
+        // SAFETY: non-null and writable by the caller's contract.
+        unsafe { value.write(v) };
+        Ok(())
+    })
+}
+
+/// Replaces all the gains by the preset `preset`: `default`, `two-plant`, `paper-table1`
+/// or `tuned-paper-law` (unknown name: `PNEU_ERR_FIELD`). Gains set before are lost; set
+/// single gains after the preset.
+///
+/// # Safety
+/// As `pneu_config_set`.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_preset(c: *mut PneuConfig, preset: *const c_char) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let (c, preset) = unsafe { (config_mut(c)?, text(preset, "preset")?) };
+        c.gains = DscGains::preset(preset).map_err(|e| parameter(PNEU_ERR_FIELD, &e))?;
+        Ok(())
+    })
+}
+
+/// Selects the controller kind by name: `dsc` or `no-line-compensation` (unknown name:
+/// `PNEU_ERR_FIELD`). The same as `pneu_config_set(c, "controller", code)`.
+///
+/// # Safety
+/// As `pneu_config_set`.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_controller(c: *mut PneuConfig, name: *const c_char) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let (c, name) = unsafe { (config_mut(c)?, text(name, "controller name")?) };
+        c.kind = ControllerKind::from_name(name).map_err(|e| parameter(PNEU_ERR_FIELD, &e))?;
+        Ok(())
+    })
+}
+
+/// Frees a configuration; NULL is ignored. Controllers and plants built from it keep their
+/// own copy, so it may be freed right after construction.
+///
+/// # Safety
+/// `c` is NULL or a live config, not used again after this call.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_free(c: *mut PneuConfig) {
+    value((), || {
+        if !c.is_null() {
+            // SAFETY: a pointer from Box::into_raw in pneu_config_new/copy, freed once.
+            drop(unsafe { Box::from_raw(c) });
+        }
+        Ok(())
+    })
+}
