@@ -284,7 +284,7 @@ int pneu_controller_save(const PneuController *k, uint8_t *buf, size_t len);
  * Restores a state written by `pneu_controller_save`: `len` must be exactly
  * `pneu_controller_state_size` and the tag a controller checkpoint's (else
  * `PNEU_ERR_ARGUMENT`, the state unchanged). The controller then continues bit for bit as
- * the saved one would have, given the same config and period.
+ * the saved one would have, given the same config and period. Never allocates.
  *
  * # Safety
  * `k` is NULL or a live controller not used by another thread during the call; `buf` is

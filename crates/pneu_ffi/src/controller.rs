@@ -3,7 +3,7 @@
 
 use std::ffi::{c_char, c_int};
 
-use pneu_core::checkpoint::CONTROLLER_BYTES;
+use pneu_core::checkpoint::{CONTROLLER_BYTES, CONTROLLER_MAGIC};
 use pneu_core::{Controller, ControllerInput, ControllerState, MeasuredPressure};
 
 use crate::config::{config_ref, PneuConfig};
@@ -218,7 +218,7 @@ pub unsafe extern "C" fn pneu_controller_save(
 /// Restores a state written by `pneu_controller_save`: `len` must be exactly
 /// `pneu_controller_state_size` and the tag a controller checkpoint's (else
 /// `PNEU_ERR_ARGUMENT`, the state unchanged). The controller then continues bit for bit as
-/// the saved one would have, given the same config and period.
+/// the saved one would have, given the same config and period. Never allocates.
 ///
 /// # Safety
 /// `k` is NULL or a live controller not used by another thread during the call; `buf` is
@@ -237,6 +237,25 @@ pub unsafe extern "C" fn pneu_controller_restore(
         }
         // SAFETY: non-null with len readable bytes by the caller's contract.
         let bytes = unsafe { std::slice::from_raw_parts(buf, len) };
+        // Length and tag are checked here so that a refusal formats into the fixed message
+        // buffer (the core's error would allocate its strings).
+        if len != CONTROLLER_BYTES {
+            return Err(fail(
+                PNEU_ERR_ARGUMENT,
+                format_args!(
+                    "checkpoint of {len} bytes is not allowed: a controller checkpoint of {CONTROLLER_BYTES} bytes"
+                ),
+            ));
+        }
+        if bytes.get(..CONTROLLER_MAGIC.len()) != Some(&CONTROLLER_MAGIC[..]) {
+            return Err(fail(
+                PNEU_ERR_ARGUMENT,
+                format_args!(
+                    "checkpoint tag is not allowed: a controller checkpoint tagged {:?}",
+                    std::str::from_utf8(&CONTROLLER_MAGIC).unwrap_or("")
+                ),
+            ));
+        }
         k.state = ControllerState::from_bytes(bytes)
             .map_err(|e| crate::error::parameter(PNEU_ERR_ARGUMENT, &e))?;
         Ok(())

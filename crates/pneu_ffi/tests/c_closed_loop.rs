@@ -3,7 +3,12 @@
 //! 10 s `sine` closed loop; its trace equals the same loop run through `pneu_core` directly,
 //! bit for bit, with and without a checkpoint halfway (save, free, new, restore), for both
 //! controller kinds. `examples/c/embed.cpp` is compiled as C++17 and run.
-#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::indexing_slicing,
+    clippy::panic
+)]
 
 use pneu_core::scenario::OBSERVER_INIT;
 use pneu_core::*;
@@ -145,7 +150,12 @@ fn c_loop_of_the_comparison_controller_equals_the_core() {
     let rust = rust_trace(ControllerKind::NoLineCompensation);
     let args = ["--controller", "no-line-compensation"];
     assert_same(&c_trace(&args, "nlc.txt"), &rust, "no-line-compensation");
-    let args = ["--controller", "no-line-compensation", "--checkpoint", "4321"];
+    let args = [
+        "--controller",
+        "no-line-compensation",
+        "--checkpoint",
+        "4321",
+    ];
     assert_same(&c_trace(&args, "nlc_checkpoint.txt"), &rust, "resumed");
 }
 
@@ -157,7 +167,10 @@ fn the_latency_mode_runs() {
         .unwrap();
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.contains("pneu_controller_step") && text.contains("p99.9"), "{text}");
+    assert!(
+        text.contains("pneu_controller_step") && text.contains("p99.9"),
+        "{text}"
+    );
 }
 
 #[test]

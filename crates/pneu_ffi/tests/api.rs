@@ -1,0 +1,370 @@
+//! The C ABI's contract, called from Rust: return codes, NULL refusals, messages, config
+//! fields by name, presets and controller kinds, copy-at-construction, checkpoints.
+#![allow(clippy::unwrap_used, clippy::indexing_slicing, clippy::panic)]
+
+use pneu_core::{ControllerKind, DscGains, PlantParams};
+use pneu_ffi::*;
+use std::ffi::{c_char, CStr, CString};
+use std::ptr::{null, null_mut};
+
+fn last_error() -> String {
+    // SAFETY: pneu_last_error returns a NUL-terminated, thread-owned buffer.
+    unsafe { CStr::from_ptr(pneu_last_error()) }
+        .to_str()
+        .unwrap()
+        .to_owned()
+}
+
+fn name(s: &str) -> CString {
+    CString::new(s).unwrap()
+}
+
+fn set(c: *mut PneuConfig, field: &str, v: f64) -> i32 {
+    // SAFETY: c is a live config or NULL; the name a CString.
+    unsafe { pneu_config_set(c, name(field).as_ptr(), v) }
+}
+
+fn get(c: *const PneuConfig, field: &str) -> f64 {
+    let mut v = f64::NAN;
+    // SAFETY: as set, and v is writable.
+    let rc = unsafe { pneu_config_get(c, name(field).as_ptr(), &mut v) };
+    assert_eq!(rc, PNEU_OK);
+    v
+}
+
+#[test]
+fn every_plant_and_gain_field_is_reachable_by_name() {
+    let c = pneu_config_new();
+    let (p, g) = (PlantParams::default(), DscGains::default());
+    for f in PlantParams::FIELDS {
+        assert_eq!(get(c, f), p.get(f).unwrap(), "{f}");
+    }
+    for f in DscGains::FIELDS {
+        assert_eq!(get(c, f), g.get(f).unwrap(), "{f}");
+    }
+    assert_eq!(get(c, "controller"), PNEU_CONTROLLER_DSC as f64);
+    assert_eq!(get(c, "observer_init"), 2.0e5);
+    // A change within the domain is kept; derived line geometry follows.
+    assert_eq!(set(c, "b", 6.0), PNEU_OK);
+    assert_eq!(get(c, "b"), 6.0);
+    assert_eq!(set(c, "L_l", 5.0), PNEU_OK);
+    assert_eq!(get(c, "V_l"), get(c, "A_l") * 5.0);
+    assert_eq!(set(c, "k1", 20.0), PNEU_OK);
+    assert_eq!(get(c, "k1"), 20.0);
+    // SAFETY: c is live and freed once.
+    unsafe { pneu_config_free(c) };
+}
+
+#[test]
+fn bad_names_and_values_are_refused_with_their_codes() {
+    let c = pneu_config_new();
+    assert_eq!(set(c, "A_c", 1.0), PNEU_ERR_FIELD);
+    let msg = last_error();
+    assert!(
+        msg.contains("A_c") && msg.contains("A_a") && msg.contains("k1"),
+        "{msg}"
+    );
+    assert_eq!(pneu_last_error_code(), PNEU_ERR_FIELD);
+    for (field, v) in [
+        ("m", 0.0),
+        ("m", f64::NAN),
+        ("p_r", 1.0),
+        ("k1", -1.0),
+        ("friction_ref", 2.0),
+        ("observer_init", 0.0),
+        ("controller", 2.0),
+        ("controller", 0.5),
+    ] {
+        let before = get(c, field);
+        assert_eq!(set(c, field, v), PNEU_ERR_RANGE, "{field} = {v}");
+        assert!(last_error().contains(field), "{field}: {}", last_error());
+        assert_eq!(get(c, field).to_bits(), before.to_bits(), "{field} kept");
+    }
+    // SAFETY: live config; CStrings; a name that is not UTF-8.
+    unsafe {
+        assert_eq!(pneu_config_preset(c, name("nope").as_ptr()), PNEU_ERR_FIELD);
+        assert!(last_error().contains("paper-table1"));
+        assert_eq!(
+            pneu_config_controller(c, name("pid").as_ptr()),
+            PNEU_ERR_FIELD
+        );
+        assert!(last_error().contains("no-line-compensation"));
+        let latin1 = [0xE9u8, 0];
+        assert_eq!(
+            pneu_config_set(c, latin1.as_ptr().cast::<c_char>(), 1.0),
+            PNEU_ERR_ARGUMENT
+        );
+        pneu_config_free(c);
+    }
+}
+
+#[test]
+fn presets_and_controller_kinds_are_selectable() {
+    let c = pneu_config_new();
+    // SAFETY: live config, CStrings.
+    unsafe {
+        for preset in pneu_core::gains::PRESETS {
+            assert_eq!(pneu_config_preset(c, name(preset).as_ptr()), PNEU_OK);
+            let g = DscGains::preset(preset).unwrap();
+            assert_eq!(get(c, "k2"), g.k2, "{preset}");
+        }
+        for (code, kind) in ControllerKind::NAMES.iter().enumerate() {
+            assert_eq!(pneu_config_controller(c, name(kind).as_ptr()), PNEU_OK);
+            assert_eq!(get(c, "controller"), code as f64);
+            let k = pneu_controller_new(c, 1e-3);
+            let measures = CStr::from_ptr(pneu_controller_measures(k))
+                .to_str()
+                .unwrap();
+            let want = ControllerKind::from_name(kind)
+                .unwrap()
+                .measured_pressure()
+                .name();
+            assert_eq!(measures, want);
+            pneu_controller_free(k);
+        }
+        assert_eq!(set(c, "controller", PNEU_CONTROLLER_DSC as f64), PNEU_OK);
+        assert_eq!(get(c, "controller"), 0.0);
+        pneu_config_free(c);
+    }
+}
+
+#[test]
+fn null_pointers_are_refused_everywhere() {
+    let c = pneu_config_new();
+    let n = name("k1");
+    let mut v = 0.0;
+    let mut buf = [0u8; PNEU_CONTROLLER_STATE_BYTES];
+    // SAFETY: every pointer is NULL or valid; NULLs are the point of the test.
+    unsafe {
+        let k = pneu_controller_new(c, 1e-3);
+        let p = pneu_plant_new(c, null(), 1e-3);
+        assert!(!k.is_null() && !p.is_null());
+        let codes = [
+            pneu_config_set(null_mut(), n.as_ptr(), 1.0),
+            pneu_config_set(c, null(), 1.0),
+            pneu_config_get(null(), n.as_ptr(), &mut v),
+            pneu_config_get(c, n.as_ptr(), null_mut()),
+            pneu_config_preset(null_mut(), n.as_ptr()),
+            pneu_config_preset(c, null()),
+            pneu_config_controller(null_mut(), n.as_ptr()),
+            pneu_config_controller(c, null()),
+            pneu_controller_step(null_mut(), 0.0, 3e5, 0.0, 0.0, 0.0, &mut v),
+            pneu_controller_step(k, 0.0, 3e5, 0.0, 0.0, 0.0, null_mut()),
+            pneu_controller_save(null(), buf.as_mut_ptr(), buf.len()),
+            pneu_controller_save(k, null_mut(), buf.len()),
+            pneu_controller_restore(null_mut(), buf.as_ptr(), buf.len()),
+            pneu_controller_restore(k, null(), buf.len()),
+            pneu_controller_reset(null_mut()),
+            pneu_plant_step(null_mut(), 5.0, &mut v, &mut v),
+            pneu_plant_step(p, 5.0, null_mut(), &mut v),
+            pneu_plant_step(p, 5.0, &mut v, null_mut()),
+            pneu_plant_state(null(), buf.as_mut_ptr().cast()),
+            pneu_plant_state(p, null_mut()),
+        ];
+        for (i, rc) in codes.iter().enumerate() {
+            assert_eq!(*rc, PNEU_ERR_NULL, "call {i}");
+        }
+        assert!(last_error().contains("NULL"));
+        assert!(pneu_config_copy(null()).is_null());
+        assert!(pneu_controller_new(null(), 1e-3).is_null());
+        assert!(pneu_plant_new(null(), null(), 1e-3).is_null());
+        assert_eq!(pneu_last_error_code(), PNEU_ERR_NULL);
+        assert_eq!(pneu_controller_fault(null()), PNEU_FAULT_INVALID_HANDLE);
+        assert_eq!(pneu_controller_state_size(null()), 0);
+        assert!(pneu_controller_measures(null()).is_null());
+        // Freeing NULL is a no-op, as free(3).
+        pneu_config_free(null_mut());
+        pneu_controller_free(null_mut());
+        pneu_plant_free(null_mut());
+        pneu_controller_free(k);
+        pneu_plant_free(p);
+        pneu_config_free(c);
+    }
+}
+
+#[test]
+fn constructors_refuse_bad_periods_and_states() {
+    let c = pneu_config_new();
+    // SAFETY: live config; state arrays of 4 doubles.
+    unsafe {
+        for dt in [0.0, -1e-3, 0.02, f64::NAN] {
+            assert!(pneu_controller_new(c, dt).is_null());
+            assert_eq!(pneu_last_error_code(), PNEU_ERR_RANGE);
+            assert!(last_error().contains("dt"), "{}", last_error());
+            assert!(pneu_plant_new(c, null(), dt).is_null());
+            assert_eq!(pneu_last_error_code(), PNEU_ERR_RANGE);
+        }
+        // A notch the sampling cannot represent is a property of gains and period.
+        assert_eq!(set(c, "notch_freq", 100.0), PNEU_OK);
+        assert!(pneu_controller_new(c, 0.005).is_null());
+        assert!(last_error().contains("notch_freq"));
+        for (state, field) in [
+            ([0.2, 0.0, 3e5, 3e5], "x"),
+            ([0.0, f64::NAN, 3e5, 3e5], "v"),
+            ([0.0, 0.0, -1.0, 3e5], "p_a"),
+            ([0.0, 0.0, 3e5, 0.0], "p_l"),
+        ] {
+            assert!(pneu_plant_new(c, state.as_ptr(), 1e-3).is_null());
+            assert_eq!(pneu_last_error_code(), PNEU_ERR_RANGE);
+            assert!(last_error().starts_with(field), "{}", last_error());
+        }
+        // NULL state0: at rest at mid-stroke in force balance.
+        let p = pneu_plant_new(c, null(), 1e-3);
+        let mut s = [f64::NAN; 4];
+        assert_eq!(pneu_plant_state(p, s.as_mut_ptr()), PNEU_OK);
+        let rest = PlantParams::default().rest_pressure();
+        assert_eq!(s, [0.0, 0.0, rest, rest]);
+        pneu_plant_free(p);
+        pneu_config_free(c);
+    }
+}
+
+#[test]
+fn plant_step_refuses_bad_voltages_and_leaves_the_state() {
+    let c = pneu_config_new();
+    // SAFETY: live handles, writable doubles.
+    unsafe {
+        let p = pneu_plant_new(c, null(), 1e-3);
+        pneu_config_free(c);
+        let (mut x, mut p_v) = (f64::NAN, f64::NAN);
+        assert_eq!(pneu_plant_step(p, 7.0, &mut x, &mut p_v), PNEU_OK);
+        let mut before = [0.0; 4];
+        pneu_plant_state(p, before.as_mut_ptr());
+        for u in [-0.1, 10.5, f64::NAN, f64::INFINITY] {
+            let (mut x2, mut p2) = (1.0, 2.0);
+            assert_eq!(pneu_plant_step(p, u, &mut x2, &mut p2), PNEU_ERR_RANGE);
+            assert!(last_error().starts_with("u = "), "{}", last_error());
+            assert_eq!((x2, p2), (1.0, 2.0), "nothing written");
+            let mut after = [0.0; 4];
+            pneu_plant_state(p, after.as_mut_ptr());
+            assert_eq!(before, after);
+        }
+        assert_eq!((x, p_v), (before[0], before[3]));
+        pneu_plant_free(p);
+    }
+}
+
+#[test]
+fn the_config_is_copied_at_construction() {
+    let c = pneu_config_new();
+    // SAFETY: live handles.
+    unsafe {
+        let a = pneu_controller_new(c, 1e-3);
+        let copy = pneu_config_copy(c);
+        assert_eq!(set(c, "k1", 40.0), PNEU_OK);
+        let b = pneu_controller_new(copy, 1e-3);
+        pneu_config_free(c);
+        pneu_config_free(copy);
+        // a and b (same settings, one config changed after a was built) step identically.
+        let (mut ua, mut ub) = (0.0, 0.0);
+        for k in 0..200 {
+            let x_d = 0.01 * (k as f64 * 1e-3).sin();
+            pneu_controller_step(a, 0.0, 3e5, x_d, 0.01, 0.0, &mut ua);
+            pneu_controller_step(b, 0.0, 3e5, x_d, 0.01, 0.0, &mut ub);
+            assert_eq!(ua.to_bits(), ub.to_bits(), "step {k}");
+        }
+        pneu_controller_free(a);
+        pneu_controller_free(b);
+    }
+}
+
+#[test]
+fn faults_are_flags_not_errors() {
+    let c = pneu_config_new();
+    // SAFETY: live handles.
+    unsafe {
+        let k = pneu_controller_new(c, 1e-3);
+        pneu_config_free(c);
+        let mut u = 0.0;
+        assert_eq!(
+            pneu_controller_step(k, 0.0, 3e5, 0.0, 0.0, 0.0, &mut u),
+            PNEU_OK
+        );
+        assert_eq!(pneu_controller_fault(k), 0);
+        assert_eq!(
+            pneu_controller_step(k, f64::NAN, 3e5, 0.0, 0.0, 0.0, &mut u),
+            PNEU_OK
+        );
+        assert_eq!(u, 5.0);
+        assert_eq!(pneu_controller_fault(k), PNEU_FAULT_X_NON_FINITE);
+        assert_eq!(
+            pneu_controller_step(k, 0.0, -1.0, 0.0, 0.0, 0.0, &mut u),
+            PNEU_OK
+        );
+        assert_eq!(pneu_controller_fault(k), PNEU_FAULT_P_INVALID);
+        assert_eq!(
+            pneu_controller_step(k, 0.0, 3e5, 1.0, 0.0, 0.0, &mut u),
+            PNEU_OK
+        );
+        assert_eq!(pneu_controller_fault(k), PNEU_FAULT_REF_OUT_OF_RANGE);
+        assert_eq!(pneu_controller_reset(k), PNEU_OK);
+        pneu_controller_free(k);
+    }
+}
+
+#[test]
+fn checkpoints_round_trip_and_bad_ones_are_refused() {
+    let c = pneu_config_new();
+    // SAFETY: live handles, buffers of the lengths passed.
+    unsafe {
+        let k = pneu_controller_new(c, 1e-3);
+        let size = pneu_controller_state_size(k);
+        assert_eq!(size, PNEU_CONTROLLER_STATE_BYTES);
+        let mut u = 0.0;
+        for i in 0..300 {
+            let x_d = 0.02 * (i as f64 * 1e-2).sin();
+            pneu_controller_step(k, 0.9 * x_d, 3e5, x_d, 0.0, 0.0, &mut u);
+        }
+        let mut buf = vec![0u8; size + 8];
+        assert_eq!(
+            pneu_controller_save(k, buf.as_mut_ptr(), size - 1),
+            PNEU_ERR_ARGUMENT
+        );
+        assert!(last_error().contains(&size.to_string()));
+        // A larger buffer is fine for saving; restoring takes exactly the checkpoint.
+        assert_eq!(
+            pneu_controller_save(k, buf.as_mut_ptr(), buf.len()),
+            PNEU_OK
+        );
+        assert_eq!(
+            pneu_controller_restore(k, buf.as_ptr(), buf.len()),
+            PNEU_ERR_ARGUMENT
+        );
+        let r = pneu_controller_new(c, 1e-3);
+        assert_eq!(pneu_controller_restore(r, buf.as_ptr(), size), PNEU_OK);
+        let (mut a, mut b) = (0.0, 0.0);
+        for _ in 0..100 {
+            pneu_controller_step(k, 0.001, 3.1e5, 0.002, 0.0, 0.0, &mut a);
+            pneu_controller_step(r, 0.001, 3.1e5, 0.002, 0.0, 0.0, &mut b);
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+        let mut bad = buf.clone();
+        bad[0] = b'X';
+        let mut before = vec![0u8; size];
+        pneu_controller_save(r, before.as_mut_ptr(), size);
+        assert_eq!(
+            pneu_controller_restore(r, bad.as_ptr(), size),
+            PNEU_ERR_ARGUMENT
+        );
+        assert!(last_error().contains("checkpoint"), "{}", last_error());
+        let mut after = vec![0u8; size];
+        pneu_controller_save(r, after.as_mut_ptr(), size);
+        assert_eq!(before, after, "a refused restore leaves the state");
+        pneu_controller_free(k);
+        pneu_controller_free(r);
+        pneu_config_free(c);
+    }
+}
+
+#[test]
+fn the_last_error_is_per_thread() {
+    let c = pneu_config_new();
+    assert_eq!(set(c, "nope", 1.0), PNEU_ERR_FIELD);
+    let other = std::thread::spawn(|| (last_error(), pneu_last_error_code()))
+        .join()
+        .unwrap();
+    assert_eq!(other, (String::new(), PNEU_OK));
+    assert!(last_error().contains("nope"));
+    // SAFETY: live config.
+    unsafe { pneu_config_free(c) };
+}
