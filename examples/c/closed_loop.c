@@ -104,7 +104,7 @@ static uint64_t hist_quantile(const Histogram *h, double q) {
 }
 
 static void hist_print(const char *name, const Histogram *h) {
-    printf("  %-30s p50 %6llu ns  p99 %6llu ns  p99.9 %6llu ns  max %8llu ns  (>200 us: %llu)\n",
+    printf("  %-32s p50 %6llu ns  p99 %6llu ns  p99.9 %6llu ns  max %8llu ns  (>200 us: %llu)\n",
            name, (unsigned long long)hist_quantile(h, 0.5),
            (unsigned long long)hist_quantile(h, 0.99),
            (unsigned long long)hist_quantile(h, 0.999), (unsigned long long)h->max_ns,

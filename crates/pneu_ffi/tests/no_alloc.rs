@@ -1,6 +1,7 @@
 //! The C ABI's step functions never touch the heap: a counting global allocator sees zero
 //! allocations over a closed loop of `pneu_controller_step` and `pneu_plant_step` (both
-//! kinds), faulty samples, the refusals of the step functions (NULL pointers, a bad
+//! kinds), faulty samples, the other calls a real-time loop may make (fault, measures,
+//! state size, reset, last error), the refusals of the step functions (NULL pointers, a bad
 //! voltage: their messages are formatted into a fixed thread-local buffer) and a
 //! checkpoint save and restore. Nor do they lock: the entry points hold no mutex, and the
 //! only shared state is the thread-local message, which needs none.
@@ -84,6 +85,8 @@ fn steps_and_checkpoints_do_not_allocate() {
                 assert_eq!(pneu_plant_step(p, u, &mut x, &mut p_v), PNEU_OK);
                 assert_eq!(pneu_plant_state(p, s.as_mut_ptr()), PNEU_OK);
                 if i == 2500 {
+                    assert!(!pneu_controller_measures(k).is_null());
+                    assert_eq!(pneu_controller_state_size(k), buf.len());
                     assert_eq!(
                         pneu_controller_save(k, buf.as_mut_ptr(), buf.len()),
                         PNEU_OK
@@ -114,6 +117,8 @@ fn steps_and_checkpoints_do_not_allocate() {
                     PNEU_ERR_ARGUMENT
                 );
             }
+            assert_eq!(pneu_controller_reset(k), PNEU_OK);
+            assert!(!pneu_last_error().is_null());
             let after = count();
             assert_eq!(faults, 5);
             assert_eq!(

@@ -1,0 +1,119 @@
+"""The C API (``crates/pneu_ffi``) against the Python step API, bit for bit.
+
+``examples/c/closed_loop.c`` is compiled with the system ``cc`` against the static library
+``libpneu_ffi.a`` and the committed header, runs the paper's 10 s ``sine`` closed loop and
+writes its trace; the same loop through ``pneumri.Controller`` and ``pneumri.Plant`` must
+give the same doubles, for both controller kinds and with a checkpoint halfway. Skipped
+when the static library has not been built (``cargo build --release -p pneu_ffi`` or
+``cargo test --release -p pneu_ffi``) or no C compiler is found.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+import pneumri
+
+ROOT = Path(__file__).resolve().parent.parent
+DT = 1e-3
+STEPS = 10_000
+
+
+def _static_lib() -> Path | None:
+    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+    found = [
+        p
+        for p in (
+            target / "release" / "libpneu_ffi.a",
+            target / "release" / "deps" / "libpneu_ffi.a",
+        )
+        if p.exists()
+    ]
+    # `cargo build` copies the library up to release/, `cargo test` leaves it in deps/.
+    return max(found, key=lambda p: p.stat().st_mtime) if found else None
+
+
+LIB = _static_lib()
+CC = shutil.which("cc")
+pytestmark = pytest.mark.skipif(
+    LIB is None or CC is None,
+    reason="needs target/release/libpneu_ffi.a (cargo build --release -p pneu_ffi) and cc",
+)
+
+
+@pytest.fixture(scope="module")
+def closed_loop(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    exe = tmp_path_factory.mktemp("ffi") / "closed_loop"
+    subprocess.run(
+        [
+            str(CC),
+            "-std=c11",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-I",
+            str(ROOT / "crates" / "pneu_ffi" / "include"),
+            str(ROOT / "examples" / "c" / "closed_loop.c"),
+            str(LIB),
+            "-lpthread",
+            "-ldl",
+            "-lm",
+            "-o",
+            str(exe),
+        ],
+        check=True,
+    )
+    return exe
+
+
+def _c_trace(exe: Path, tmp_path: Path, *args: str) -> list[tuple[int, float, float, float]]:
+    trace = tmp_path / "trace.txt"
+    subprocess.run([str(exe), *args, "--trace", str(trace)], check=True, capture_output=True)
+    rows = []
+    for line in trace.read_text().splitlines():
+        k, u, x, p_v = line.split()
+        rows.append((int(k), float(u), float(x), float(p_v)))
+    return rows
+
+
+def _python_trace(controller: str) -> list[tuple[int, float, float, float]]:
+    """The README's hardware-in-the-loop loop: defaults, the plant at x = -0.0625."""
+    ctrl = pneumri.Controller(controller=controller)
+    plant = pneumri.Plant(state0=(-0.0625, 0.0, 2.807e5, 2.807e5))
+    x, p_v = plant.measure()
+    rows = []
+    for k in range(STEPS):
+        t = k * DT
+        s, c = math.sin(math.pi * t), math.cos(math.pi * t)
+        # The comparison controller measures the chamber pressure p_a.
+        p = plant.state[2] if ctrl.measures == "p_a" else p_v
+        u = ctrl.step(x, p, -0.0625 * c, 0.0625 * math.pi * s, 0.0625 * math.pi * math.pi * c)
+        x, p_v = plant.step(u)
+        rows.append((k, u, x, p_v))
+    return rows
+
+
+def _assert_same(c_rows: list, py_rows: list) -> None:
+    assert len(c_rows) == STEPS
+    for c_row, py_row in zip(c_rows, py_rows):
+        # Exact: %.17g round-trips doubles, and == on floats compares the values bit for bit
+        # (no NaNs occur).
+        assert c_row == py_row, f"first difference at step {c_row[0]}: C {c_row} vs {py_row}"
+
+
+@pytest.mark.parametrize("controller", ["dsc", "no-line-compensation"])
+def test_c_loop_equals_the_python_step_api(
+    closed_loop: Path, tmp_path: Path, controller: str
+) -> None:
+    py_rows = _python_trace(controller)
+    _assert_same(_c_trace(closed_loop, tmp_path, "--controller", controller), py_rows)
+    # Save, free, new, restore at 5 s: the resumed run is the same run.
+    resumed = _c_trace(closed_loop, tmp_path, "--controller", controller, "--checkpoint", "5000")
+    _assert_same(resumed, py_rows)
