@@ -256,9 +256,12 @@ def test_plant_params_line_geometry_follows():
     q = PlantParams(D_l=0.006)
     assert q.A_l == pytest.approx(math.pi * 0.006**2 / 4, rel=1e-14)
     assert q.V_l == pytest.approx(q.A_l * 10.0, rel=1e-14)
-    # An explicit V_l wins over the derivation.
-    r = PlantParams(L_l=5.0, V_l=1e-4)
-    assert r.V_l == 1e-4
+    # An explicit V_l is kept when it is consistent with A_l L_l, refused when it is not.
+    v = SPEC_PARAMS["A_l"] * 5.0 * (1 + 1e-4)
+    assert PlantParams(L_l=5.0, V_l=v).V_l == v
+    with pytest.raises(ParameterError) as e:
+        PlantParams(L_l=5.0, V_l=1e-4)
+    assert e.value.field == "V_l"
 
 
 def test_plant_params_replace():

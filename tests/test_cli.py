@@ -81,8 +81,6 @@ def test_json_options_are_applied():
         "2",
         "--controller",
         "no-line-compensation",
-        "--observer-init",
-        "250000",
     )
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
@@ -93,10 +91,14 @@ def test_json_options_are_applied():
         "periodic-4s",
         controller="no-line-compensation",
         duration=2.0,
-        observer_init=2.5e5,
         record=False,
     ).metrics
     assert data["max_abs_error"] == expected["max_abs_error"]
+    # The comparison controller has no observer: a start value for it is refused.
+    out = run_module(
+        "simulate", "sine", "--controller", "no-line-compensation", "--observer-init", "250000"
+    )
+    assert out.returncode == 2 and "observer_init" in out.stderr
 
 
 def test_gains_preset_option():

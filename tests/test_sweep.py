@@ -88,7 +88,8 @@ def test_grid_expansion_order_and_columns():
 
 def test_grid_metrics_equal_direct_simulate_calls():
     space = {"L_l": [3.0, 15.0], "controller": ["dsc", "no-line-compensation"], "k1": [15.0, 25.0]}
-    df = sweep(space, reference="smooth-square", duration=6.0, observer_init=2.5e5)
+    # (observer_init is left at its default: the comparison controller has no observer.)
+    df = sweep(space, reference="smooth-square", duration=6.0)
     assert len(df) == 8
     for row in df.itertuples():
         direct = pneumri.simulate(
@@ -97,7 +98,6 @@ def test_grid_metrics_equal_direct_simulate_calls():
             params=pneumri.PlantParams(L_l=row.L_l),
             gains=pneumri.DscGains(k1=row.k1),
             duration=6.0,
-            observer_init=2.5e5,
             record=False,
         ).metrics
         for m in METRICS:
@@ -466,9 +466,12 @@ def test_refuses_an_out_holding_another_sweep(tmp_path):
     # A chunk that does not belong to the manifest's sweep is refused, not mixed in.
     third = tmp_path / "third"
     sweep({"b": [1.0, 2.0]}, out=third, chunk_size=1, **FAST)
+    # A chunk that is not the one the manifest's digest names is recomputed, with a warning.
+    want = sweep({"b": [1.0, 2.0]}, out=third, **FAST)
     os.replace(third / "chunk-000001.parquet", third / "chunk-000000.parquet")
-    with pytest.raises(ParameterError, match="chunk of this sweep"):
-        sweep({"b": [1.0, 2.0]}, out=third, **FAST)
+    with pytest.warns(UserWarning, match="digest"):
+        got = sweep({"b": [1.0, 2.0]}, out=third, **FAST)
+    pd.testing.assert_frame_equal(got, want)
 
 
 # --------------------------------------------------------------------------- executors

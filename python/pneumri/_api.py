@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import inspect
 import math
+import numbers
+import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,6 +22,67 @@ def _error(field_name: str, value: Any, allowed: str) -> ParameterError:
     err = ParameterError(f"{field_name} = {value!r} is not allowed: {allowed}")
     err.field, err.value, err.allowed = field_name, repr(value), allowed
     return err
+
+
+def _real(name: str, value: Any, allowed: str = "a finite real number") -> float:
+    """``value`` as a finite float: a Python or numpy int or float, not a bool (``1e400``,
+    ``10**400``, strings, ``None`` and NaN are a :class:`ParameterError` naming ``name``)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.number)):
+        raise _error(name, value, allowed)
+    try:
+        v = float(value)
+    except (OverflowError, TypeError, ValueError):
+        raise _error(name, value, allowed) from None
+    if not math.isfinite(v):
+        raise _error(name, value, allowed)
+    return v
+
+
+def _int(name: str, value: Any, low: int, high: int | None = None) -> int:
+    """``value`` as an int in ``[low, high]`` (Python or numpy int, not a bool)."""
+    allowed = f"an int >= {low}" if high is None else f"an int in [{low}, {high}]"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise _error(name, value, allowed)
+    v = int(value)
+    if v < low or (high is not None and v > high):
+        raise _error(name, value, allowed)
+    return v
+
+
+#: Largest ``workers`` accepted (the threads used are also bounded by the runs and cores).
+MAX_WORKERS = 2**32
+
+
+def _workers(workers: Any) -> int | None:
+    """``None`` or a thread count in ``[1, MAX_WORKERS]``."""
+    if workers is None:
+        return None
+    return _int("workers", workers, 1, MAX_WORKERS)
+
+
+def _memory_bytes() -> int | None:
+    """Physical memory of this machine, bytes (None where the OS does not say)."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, OSError, ValueError):  # pragma: no cover - not POSIX
+        return None
+
+
+#: Bytes per recorded control step of a run (one float64 per signal).
+TRACE_BYTES_PER_STEP = 8 * len(_core.SIGNALS)
+
+
+def _check_memory(field_name: str, value: Any, nbytes: float, what: str) -> None:
+    """Refuses up front an allocation of ``nbytes`` larger than 80 % of the physical memory
+    (the core's allocation is fallible too, for what this check cannot know)."""
+    total = _memory_bytes()
+    if total is not None and nbytes > 0.8 * total:
+        raise _error(
+            field_name,
+            value,
+            f"{what} that fits in memory: it needs {nbytes / 1e9:.3g} GB, this machine has "
+            f"{total / 1e9:.3g} GB",
+        )
 
 
 def _float_array(name: str, a: Any) -> np.ndarray:
@@ -104,8 +167,27 @@ class Reference:
         return DISTURBANCE_STEP if self.name == "disturbance" else None
 
     def sample(self, duration: float | None = None, dt: float = DT):
-        """``(t, x_d, dx_d, ddx_d)`` at the control instants of a run."""
-        n = round((self.default_duration if duration is None else duration) / dt)
+        """``(t, x_d, dx_d, ddx_d)`` at the control instants of a run (``dt`` in (0, 0.01]
+        s, at most ``MAX_STEPS`` samples)."""
+        dt = _real("dt", dt, "a control period in (0, 0.01] s")
+        if not 0 < dt <= 0.01:
+            raise _error("dt", dt, "a control period in (0, 0.01] s")
+        duration = (
+            self.default_duration
+            if duration is None
+            else _real("duration", duration, "a run length in s")
+        )
+        if duration < 0:
+            raise _error("duration", duration, "a run length >= 0 s")
+        steps = round(duration / dt)
+        if steps > _core.MAX_STEPS:
+            raise _error(
+                "duration",
+                duration,
+                f"at most {_core.MAX_STEPS:.0e} samples (duration / dt, dt = {dt} s)",
+            )
+        _check_memory("duration", duration, 4 * 8 * steps, "a sample")
+        n = steps
         if self._arrays is not None:
             x, dx, ddx = (a[:n] for a in self._arrays)
         else:
@@ -222,7 +304,11 @@ def _count(integrator, value) -> int:
     """A substep count: an integral number >= 1 (2.7 is refused, not truncated)."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise _error("integrator", integrator, _INTEGRATOR_FORMS)
-    if not (math.isfinite(value) and float(value).is_integer() and 1 <= value <= 100_000):
+    try:
+        ok = math.isfinite(value) and float(value).is_integer() and 1 <= value <= 100_000
+    except OverflowError:
+        ok = False
+    if not ok:
         raise _error("integrator", integrator, "substep counts that are integers in [1, 100000]")
     return int(value)
 
@@ -250,6 +336,24 @@ def _integrator(integrator):
         n_max = None if n_max is None else _count(integrator, n_max)
         return (kind, h, n_min, n_max)
     raise _error("integrator", integrator, _INTEGRATOR_FORMS)
+
+
+def _integrator_key(integrator, plant: Any = "lumped"):
+    """The integrator as a sweep hashes it: ``None`` when it is the plant's default (spelled
+    out or left out), else the full ``(kind, h_lambda, n_min, n_max)`` with the plant's
+    defaults filled in, so that equal runs hash equal."""
+    core = _integrator(integrator)
+    if core is None:
+        return None
+    default = _core.DEFAULT_INTEGRATORS.get(plant)
+    kind, h, n_min, n_max = core
+    if kind in ("rk4-adaptive", "etd4-adaptive") and default is not None:
+        h = default[1] if h is None else h
+        n_min = default[2] if n_min is None else n_min
+        n_max = default[3] if n_max is None else n_max
+        if (kind, float(h), n_min, n_max) == tuple(default):
+            return None
+    return (kind, None if h is None else float(h), n_min, n_max)
 
 
 def _plant_params(name: str, value) -> PlantParams | None:
@@ -309,17 +413,16 @@ def _spec(
         gains = DscGains(**gains)
     elif gains is not None and not isinstance(gains, DscGains):
         raise _error("gains", type(gains).__name__, "a pneumri.DscGains, a dict of fields, or None")
-    for name, value in (("dt", dt), ("observer_init", observer_init)):
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or not math.isfinite(value)
-        ):
-            raise _error(name, value, "a finite real number")
+    dt = _real("dt", dt)
+    observer_init = _real("observer_init", observer_init)
     if duration is None:
         duration = reference.default_duration
-    elif isinstance(duration, bool) or not isinstance(duration, (int, float)):
-        raise _error("duration", duration, "a run length in s")
+    else:
+        duration = _real("duration", duration, "a run length in s")
+    if isinstance(record, (bool, np.bool_)):
+        record = bool(record)
+    else:
+        raise _error("record", record, "True or False")
     if reference._dt is not None and abs(reference._dt - dt) > 1e-9 * dt:
         raise _error(
             "reference",
@@ -343,9 +446,13 @@ def _spec(
         duration=float(duration),
         observer_init=float(observer_init),
         dt=float(dt),
-        record=bool(record),
+        record=record,
         integrator=_integrator(integrator),
     )
+    if record:
+        _check_memory(
+            "duration", duration, TRACE_BYTES_PER_STEP * spec.steps, "a recorded run (record=True)"
+        )
     return spec, (reference.name, controller, plant)
 
 
@@ -418,40 +525,80 @@ def simulate(
 
 
 def simulate_many(
-    runs: Iterable[Mapping[str, Any]], *, workers: int | None = None
-) -> list[SimulationResult]:
+    runs: Iterable[Mapping[str, Any]], *, workers: int | None = None, errors: str = "raise"
+) -> list[Any]:
     """Runs many closed loops in parallel in Rust (rayon, GIL released).
 
     ``runs`` is a sequence of dicts of :func:`simulate` keyword arguments (``reference``
     included). Every run is validated before any starts. The results, in order, equal
-    those of calling :func:`simulate` one by one, bit for bit, for any ``workers``."""
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
-        raise _error("workers", workers, "None (all cores) or an int >= 1")
-    specs, labels = [], []
+    those of calling :func:`simulate` one by one, bit for bit, for any ``workers``
+    (``None``: all cores; an int in ``[1, 2**32]``; never more threads than runs or cores
+    are started).
+
+    ``errors="raise"`` (default): the first failed run's :class:`ParameterError` or
+    :class:`SimulationError` is raised (naming the run) and no result is returned.
+    ``errors="return"``: every run is kept; a run that failed, in validation or while
+    running, has its exception (with ``.run`` = its index) in its place in the list."""
+    workers = _workers(workers)
+    if errors not in ("raise", "return"):
+        raise _error("errors", errors, "'raise' or 'return'")
+    if isinstance(runs, (str, bytes, Mapping)) or not isinstance(runs, Iterable):
+        raise _error("runs", type(runs).__name__, "a list of dicts of simulate() arguments")
+    specs, labels, recorded = [], [], 0
+    failed: dict[int, Exception] = {}
     for i, run in enumerate(runs):
-        if not isinstance(run, Mapping):
-            raise _error(f"runs[{i}]", type(run).__name__, "a dict of simulate() keyword arguments")
-        unknown = sorted(set(run) - set(_SIM_KEYS))
-        if unknown:
-            raise _error(
-                f"runs[{i}].{unknown[0]}",
-                run[unknown[0]],
-                f"a keyword of simulate(): {', '.join(_SIM_KEYS)}",
-            )
-        if "reference" not in run:
-            raise _error(f"runs[{i}].reference", None, "a reference name or pneumri.Reference")
-        kwargs = dict(run)
         try:
-            spec, lab = _spec(kwargs.pop("reference"), **kwargs)
+            spec, lab = _run_spec(i, run)
         except ParameterError as exc:
-            exc.args = (f"runs[{i}]: {exc.args[0] if exc.args else exc}",)
-            raise
+            if errors == "raise":
+                raise
+            exc.run = i
+            failed[i] = exc
+            continue
         specs.append(spec)
         labels.append(lab)
-    raws = _core.simulate_many(specs, workers)
-    return [_result(raw, lab) for raw, lab in zip(raws, labels)]
+        recorded += spec.steps if run.get("record", True) else 0
+    if recorded:
+        _check_memory(
+            "runs", f"{len(specs)} runs", TRACE_BYTES_PER_STEP * recorded, "recorded traces"
+        )
+    raws = iter(_core.simulate_many(specs, workers, errors == "return"))
+    labs = iter(labels)
+    out: list[Any] = []
+    for i in range(len(specs) + len(failed)):
+        if i in failed:
+            out.append(failed[i])
+            continue
+        raw, lab = next(raws), next(labs)
+        if isinstance(raw, BaseException):
+            raw.run = i
+            if raw.args:
+                raw.args = (f"run {i}: {raw.args[0]}".replace(f"run {i}: run ", "run ", 1),)
+            out.append(raw)
+        else:
+            out.append(_result(raw, lab))
+    return out
+
+
+def _run_spec(i: int, run: Any):
+    """The spec of run ``i`` of :func:`simulate_many` (``ParameterError`` naming it)."""
+    if not isinstance(run, Mapping):
+        raise _error(f"runs[{i}]", type(run).__name__, "a dict of simulate() keyword arguments")
+    unknown = sorted((k for k in run if k not in _SIM_KEYS), key=repr)
+    if unknown:
+        raise _error(
+            f"runs[{i}].{unknown[0]}",
+            run[unknown[0]],
+            f"a keyword of simulate(): {', '.join(_SIM_KEYS)}",
+        )
+    if "reference" not in run:
+        raise _error(f"runs[{i}].reference", None, "a reference name or pneumri.Reference")
+    kwargs = dict(run)
+    try:
+        return _spec(kwargs.pop("reference"), **kwargs)
+    except ParameterError as exc:
+        exc.args = (f"runs[{i}]: {exc.args[0] if exc.args else exc}",)
+        raise
 
 
 def open_loop(
@@ -477,12 +624,17 @@ def open_loop(
         )
     u = _float_array("u", u)
     params = _plant_params("params", params)
+    dt = _real("dt", dt)
     if state0 is not None:
-        s = np.asarray(state0, dtype=float)
+        try:
+            s = np.asarray(state0, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise _error("state0", state0, "a tuple (x, v, p_a, p_l) of real numbers") from None
         if s.shape != (4,):
             raise _error("state0", state0, "a tuple (x, v, p_a, p_l)")
         state0 = tuple(float(v) for v in s)
-    out = _core.open_loop(u, params, state0, float(dt), _integrator(integrator))
+    _check_memory("u", f"{u.size} samples", 5 * 8 * (u.size + 1), "a replay")
+    out = _core.open_loop(u, params, state0, dt, _integrator(integrator))
     return OpenLoopResult(**out)
 
 

@@ -4,13 +4,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
 from . import _core
-from ._api import Reference, simulate
+from ._api import Reference, _error, simulate
 from ._core import DscGains, ParameterError, SimulationError
 from .scenarios import OBSERVER_INIT
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (``prog: error: ...``) and
+    exit status 2, without the usage block."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
+        sys.exit(2)
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -50,6 +60,10 @@ def _sweep(args: argparse.Namespace) -> int:
     space, kwargs, options = load_config(args.config)
     out = args.out if args.out is not None else options.get("out")
     csv = args.csv if args.csv is not None else options.get("csv")
+    if csv is not None:
+        parent = os.path.dirname(os.path.abspath(csv))
+        if os.path.isdir(csv) or not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+            raise _error("--csv", csv, "a file path in an existing, writable directory")
     workers = args.workers if args.workers is not None else options.get("workers")
     t0 = time.perf_counter()
     try:
@@ -89,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         from . import tune
 
         return tune.main(argv[1:])
-    parser = argparse.ArgumentParser(prog="pneumri", description=__doc__)
+    parser = OneLineParser(prog="pneumri", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="run one closed loop and print its metrics")
     sim.add_argument("reference", choices=Reference.NAMES)
@@ -118,21 +132,23 @@ def main(argv: list[str] | None = None) -> int:
     swp.add_argument("--no-progress", action="store_true", help="no progress bar")
     sub.add_parser("tune", help="tune DSC gains for a plant (pneumri tune --help)", add_help=False)
     args = parser.parse_args(argv)
-    if args.command == "sweep":
-        try:
-            return _sweep(args)
-        except ParameterError as exc:
-            print(f"pneumri: error: {exc}", file=sys.stderr)
-            return 2
-    if args.command == "reproduce":
-        from . import reproduce
-
-        return reproduce.execute(args.out, args.quick)
+    # Bad input, a failed run or a file that cannot be read or written: one line, status 2.
     try:
+        if args.command == "sweep":
+            return _sweep(args)
+        if args.command == "reproduce":
+            from . import reproduce
+
+            return reproduce.execute(args.out, args.quick)
         return _simulate(args)
-    except (ParameterError, SimulationError) as exc:
-        print(f"pneumri: error: {exc}", file=sys.stderr)
+    except (ParameterError, SimulationError, OSError) as exc:
+        print(f"pneumri: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, (ParameterError, SimulationError)) else f"{exc}"
 
 
 if __name__ == "__main__":

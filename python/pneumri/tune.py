@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 
 from . import scenarios
-from ._api import simulate_many
-from ._core import DscGains, PlantParams
+from ._api import _error, _int, _real, _workers, simulate_many
+from ._core import DscGains, ParameterError, PlantParams
 
 #: The paper's experimental figures (:data:`pneumri.scenarios.PAPER_TARGETS`): reference ->
 #: (max_abs_error, steady_error), m.
@@ -147,9 +147,36 @@ def evaluate(
     **simulate_kwargs: Any,
 ) -> tuple[float, list[dict[str, Any]]]:
     """Scores one gain set over every (plant, reference) case."""
+    references, targets = _check_targets(targets, references, saturation_limit, robust_factor)
     cases = _cases(plants, references)
     results = simulate_many(_runs(gains, cases, simulate_kwargs), workers=workers)
     return score_runs(results, cases, targets, saturation_limit, robust_factor)
+
+
+def _check_targets(
+    targets: Any, references: Any, saturation_limit: Any, robust_factor: Any
+) -> tuple[list[str], dict[str, tuple[float, float]]]:
+    """The references and their targets, checked: every reference has a pair of finite
+    targets > 0 (a zero target would divide by zero), the limits are finite and > 0."""
+    if isinstance(references, str) or not isinstance(references, Sequence) or not references:
+        raise _error("references", references, "a non-empty list of reference names")
+    if not isinstance(targets, Mapping):
+        raise _error("targets", targets, "a dict reference -> (max_abs_error, steady_error)")
+    checked = {}
+    for r in references:
+        if r not in targets:
+            raise _error("targets", r, "a (max_abs_error, steady_error) pair for every reference")
+        pair = targets[r]
+        if isinstance(pair, (str, bytes)) or not isinstance(pair, Sequence) or len(pair) != 2:
+            raise _error(f"targets.{r}", pair, "a pair (max_abs_error, steady_error) in m")
+        a, b = (_real(f"targets.{r}", v, "targets in m, finite and > 0") for v in pair)
+        if not (a > 0 and b > 0):
+            raise _error(f"targets.{r}", pair, "targets in m, finite and > 0")
+        checked[r] = (a, b)
+    for name, v in (("saturation_limit", saturation_limit), ("robust_factor", robust_factor)):
+        if not _real(name, v, "a finite number > 0") > 0:
+            raise _error(name, v, "a finite number > 0")
+    return list(references), checked
 
 
 def _encode(value: float, lo: float) -> float:
@@ -187,14 +214,34 @@ def tune(
     len(references)`` closed-loop runs); ``base`` (default ``DscGains()``) gives the
     fields not searched and the starting point. Extra keyword arguments go to
     ``simulate`` for every run (e.g. ``observer_init``, ``duration``)."""
-    base = base or DscGains()
+    if base is None:
+        base = DscGains()
+    elif not isinstance(base, DscGains):
+        raise _error("base", type(base).__name__, "a pneumri.DscGains or None")
     base_d = base.to_dict()
+    references, targets = _check_targets(targets, references, saturation_limit, robust_factor)
+    budget = _int("budget", budget, 1)
+    population = _int("population", population, 1)
+    parents = _int("parents", parents, 1)
+    seed = _int("seed", seed, 0)
+    workers = _workers(workers)
+    sigma0 = _real("sigma0", sigma0, "a finite step > 0")
+    if not sigma0 > 0:
+        raise _error("sigma0", sigma0, "a finite step > 0")
+    if not isinstance(space, Mapping) or not space:
+        raise _error("space", space, "a non-empty dict DscGains field -> (low, high)")
     names = list(space)
     for n in names:
         if n not in base_d:
-            raise ValueError(f"space field {n!r} is not a DscGains field: {', '.join(base_d)}")
-    lo = np.array([space[n][0] for n in names])
-    hi = np.array([space[n][1] for n in names])
+            raise _error(f"space.{n}", n, f"a DscGains field: {', '.join(base_d)}")
+        r = space[n]
+        if isinstance(r, (str, bytes)) or not isinstance(r, Sequence) or len(r) != 2:
+            raise _error(f"space.{n}", r, "a range (low, high)")
+        a, b = (_real(f"space.{n}", v, "a finite range (low, high)") for v in r)
+        if not (0 <= a < b):
+            raise _error(f"space.{n}", r, "a range (low, high) with 0 <= low < high")
+    lo = np.array([float(space[n][0]) for n in names])
+    hi = np.array([float(space[n][1]) for n in names])
     rng = np.random.default_rng(seed)
     cases = _cases(plants, references)
     t0 = time.perf_counter()
@@ -444,10 +491,9 @@ def training_plants(params: PlantParams | None = None) -> list[PlantParams]:
 def main(argv: Sequence[str] | None = None) -> int:
     """``pneumri tune``: tunes gains for a plant (default or ``--param NAME=VALUE``) on its
     robustness corners and writes them as JSON (load with ``DscGains(**json.load(f))``)."""
-    import argparse
-    import json
+    from .cli import OneLineParser
 
-    ap = argparse.ArgumentParser(prog="pneumri tune", description=main.__doc__)
+    ap = OneLineParser(prog="pneumri tune", description=main.__doc__)
     ap.add_argument("--budget", type=int, default=1000, help="gain sets to evaluate")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -467,11 +513,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default="gains.json")
     args = ap.parse_args(argv)
+    try:
+        return _main(args)
+    except (ParameterError, OSError) as exc:
+        print(f"pneumri tune: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _main(args) -> int:
+    import json
+    import os
+
     overrides = {}
     for item in args.param:
-        name, _, value = item.partition("=")
-        overrides[name] = float(value)
+        name, eq, value = item.partition("=")
+        try:
+            overrides[name.strip()] = float(value)
+        except ValueError:
+            raise _error(
+                "--param", item, "NAME=VALUE with a PlantParams field and a number"
+            ) from None
+        if not eq or not name.strip():
+            raise _error("--param", item, "NAME=VALUE with a PlantParams field and a number")
     params = PlantParams(**overrides)
+    # Refuse an unwritable --out before the budget is spent, not after.
+    out_dir = os.path.dirname(os.path.abspath(args.out))
+    if os.path.isdir(args.out) or not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
+        raise _error("--out", args.out, "a file path in an existing, writable directory")
     plants: list = [params] if args.nominal_only else training_plants(params)
     if args.hifi_factor is not None:
         hifi = PlantCase(params, {"plant": "high-fidelity"}, args.hifi_factor, "high-fidelity")

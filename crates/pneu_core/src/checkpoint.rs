@@ -2,23 +2,28 @@
 //! (little-endian, with a magic tag and a format version), so that a real-time host that
 //! restarts resumes where it was, bit for bit, with or without Python.
 //!
-//! Only the state is stored: the immutable model (`PlantParams`, `DscGains`, kind, period)
-//! is configuration the host already has. Restoring into a model built from the same
-//! configuration continues exactly as the uninterrupted run would have.
+//! A plant checkpoint stores the state only. A controller checkpoint also stores the kind
+//! of control law and the control period it was written with, and restoring checks them
+//! (and that every estimate is finite) against the controller it goes into: the rest of
+//! the immutable model (`PlantParams`, `DscGains`) is configuration the host already has.
+//! Restoring into a model built from the same configuration continues exactly as the
+//! uninterrupted run would have.
 
 use crate::controller::estimator::{NotchState, VelocityState};
-use crate::controller::ControllerState;
+use crate::controller::{Controller, ControllerKind, ControllerState};
 use crate::error::ParameterError;
 use crate::observer::ObserverState;
 use crate::plant::PlantState;
 
-/// Tag and version of a controller checkpoint.
-pub const CONTROLLER_MAGIC: [u8; 8] = *b"PNEUCS02";
+/// Tag and version of a controller checkpoint (version 03: kind and `dt` in the header).
+pub const CONTROLLER_MAGIC: [u8; 8] = *b"PNEUCS03";
+/// Tags of older controller checkpoints, refused with a message saying so.
+const OLD_CONTROLLER_MAGICS: [[u8; 8]; 2] = [*b"PNEUCS01", *b"PNEUCS02"];
 /// Tag and version of a plant checkpoint.
 pub const PLANT_MAGIC: [u8; 8] = *b"PNEUPS01";
 
 /// Length of a controller checkpoint, bytes.
-pub const CONTROLLER_BYTES: usize = 8 + 8 * 30;
+pub const CONTROLLER_BYTES: usize = 8 + 8 * 32;
 /// Length of a plant checkpoint, bytes.
 pub const PLANT_BYTES: usize = 8 + 8 * 5;
 
@@ -70,14 +75,19 @@ fn check_header(
     len: usize,
     what: &str,
 ) -> Result<(), ParameterError> {
-    if bytes.len() != len {
+    let tag = bytes.get(..8).unwrap_or(&[]);
+    if OLD_CONTROLLER_MAGICS.iter().any(|m| tag == &m[..]) {
         return Err(ParameterError::other(
             "checkpoint",
-            format!("{} bytes", bytes.len()),
-            format!("a {what} checkpoint of {len} bytes"),
+            format!("format {:?}", String::from_utf8_lossy(tag)),
+            format!(
+                "a {what} checkpoint of format {:?} (older formats, without the controller \
+                 kind and dt, are no longer read: write it again with this version)",
+                String::from_utf8_lossy(magic)
+            ),
         ));
     }
-    if bytes.get(..8) != Some(&magic[..]) {
+    if tag != &magic[..] {
         return Err(ParameterError::other(
             "checkpoint",
             format!(
@@ -90,18 +100,123 @@ fn check_header(
             ),
         ));
     }
+    if bytes.len() != len {
+        return Err(ParameterError::other(
+            "checkpoint",
+            format!("{} bytes", bytes.len()),
+            format!("a {what} checkpoint of {len} bytes"),
+        ));
+    }
     Ok(())
 }
 
+fn kind_code(kind: ControllerKind) -> u64 {
+    match kind {
+        ControllerKind::Dsc => 0,
+        ControllerKind::NoLineCompensation => 1,
+    }
+}
+
+fn kind_from_code(code: u64) -> Option<ControllerKind> {
+    match code {
+        0 => Some(ControllerKind::Dsc),
+        1 => Some(ControllerKind::NoLineCompensation),
+        _ => None,
+    }
+}
+
+impl Controller {
+    /// The state as `CONTROLLER_BYTES` bytes, tagged with this controller's kind and `dt`.
+    pub fn checkpoint(&self, state: &ControllerState) -> [u8; CONTROLLER_BYTES] {
+        state.to_bytes_with(kind_code(self.kind()), self.dt())
+    }
+
+    /// Restores a state written by [`Controller::checkpoint`]. Refused: a wrong length,
+    /// tag or format version, a checkpoint of another controller kind or another `dt`
+    /// (bit for bit), and non-finite values or non-positive observer pressures.
+    pub fn restore(&self, bytes: &[u8]) -> Result<ControllerState, ParameterError> {
+        let (code, dt, s) = ControllerState::from_bytes_with(bytes)?;
+        match kind_from_code(code) {
+            Some(k) if k == self.kind() => {}
+            other => {
+                return Err(ParameterError::other(
+                    "checkpoint",
+                    format!(
+                        "a checkpoint of controller {}",
+                        other.map_or("(unknown kind)", |k| k.name())
+                    ),
+                    format!("a checkpoint of controller {}", self.kind().name()),
+                ))
+            }
+        }
+        if dt.to_bits() != self.dt().to_bits() {
+            return Err(ParameterError::other(
+                "checkpoint",
+                format!("a checkpoint written with dt = {dt:e} s"),
+                format!("a checkpoint of a controller with dt = {:e} s", self.dt()),
+            ));
+        }
+        let values = s.float_fields();
+        if let Some((name, v)) = values.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(ParameterError::new(
+                format!("checkpoint.{name}"),
+                *v,
+                "a finite value",
+            ));
+        }
+        for (name, v) in [("p_a_hat", s.observer.p_a), ("p_l_hat", s.observer.p_l)] {
+            if v <= 0.0 {
+                return Err(ParameterError::new(
+                    format!("checkpoint.{name}"),
+                    v,
+                    "a pressure > 0 Pa",
+                ));
+            }
+        }
+        Ok(s)
+    }
+}
+
 impl ControllerState {
-    /// The state as `CONTROLLER_BYTES` bytes.
-    pub fn to_bytes(&self) -> [u8; CONTROLLER_BYTES] {
+    /// The floating-point fields by name (as `Controller.state` names them).
+    fn float_fields(&self) -> [(&'static str, f64); 23] {
+        [
+            ("x_prev", self.x_prev),
+            ("p_prev", self.p_prev),
+            ("x_hat", self.velocity.x_hat),
+            ("notch.x1", self.notch.x1),
+            ("notch.x2", self.notch.x2),
+            ("notch.y1", self.notch.y1),
+            ("notch.y2", self.notch.y2),
+            ("v_hat", self.velocity.v_hat),
+            ("p_a_hat", self.observer.p_a),
+            ("p_l_hat", self.observer.p_l),
+            ("x2d", self.x2d),
+            ("sd", self.sd),
+            ("zd", self.zd),
+            ("b_hat", self.b_hat),
+            ("F_f_hat", self.F_f_hat),
+            ("d_f_hat", self.d_f_hat),
+            ("e1", self.e1),
+            ("s1", self.s1),
+            ("s2", self.s2),
+            ("s3", self.s3),
+            ("q_d", self.q_d),
+            ("A_u", self.a_u),
+            ("u", self.u),
+        ]
+    }
+
+    /// The state as `CONTROLLER_BYTES` bytes with the header words `kind` and `dt`.
+    fn to_bytes_with(&self, kind: u64, dt: f64) -> [u8; CONTROLLER_BYTES] {
         let mut buf = [0u8; CONTROLLER_BYTES];
         buf[..8].copy_from_slice(&CONTROLLER_MAGIC);
         let mut w = Writer {
             buf: &mut buf,
             at: 8,
         };
+        w.u64(kind);
+        w.f64(dt);
         w.u64(self.steps);
         w.u64(self.started as u64);
         for v in [
@@ -139,11 +254,13 @@ impl ControllerState {
         buf
     }
 
-    /// Restores a state written by `to_bytes`; a wrong length or tag is an error.
+    /// `(kind, dt, state)` of a checkpoint; a wrong length or tag is an error.
     #[allow(non_snake_case)]
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self, ParameterError> {
+    fn from_bytes_with(bytes: &[u8]) -> Result<(u64, f64, Self), ParameterError> {
         check_header(bytes, &CONTROLLER_MAGIC, CONTROLLER_BYTES, "controller")?;
         let mut r = Reader { buf: bytes, at: 8 };
+        let kind = r.u64();
+        let dt = r.f64();
         let steps = r.u64();
         let started = r.u64() != 0;
         let mut f = [0.0f64; 23];
@@ -157,7 +274,7 @@ impl ControllerState {
         let fault_count = r.u64();
         let gap = r.u64();
         let stale = r.u64();
-        Ok(Self {
+        let state = Self {
             steps,
             started,
             x_prev,
@@ -183,7 +300,8 @@ impl ControllerState {
             fault_count,
             gap,
             stale,
-        })
+        };
+        Ok((kind, dt, state))
     }
 }
 
@@ -276,9 +394,9 @@ mod tests {
         );
         let mut split = Vec::new();
         run(&mut cs, &mut ps, 0, 1234, &mut split);
-        let (cb, pb) = (cs.to_bytes(), ps.to_bytes());
+        let (cb, pb) = (ctrl.checkpoint(&cs), ps.to_bytes());
         let (mut cs2, mut ps2) = (
-            ControllerState::from_bytes(&cb).unwrap(),
+            ctrl.restore(&cb).unwrap(),
             PlantState::from_bytes(&pb).unwrap(),
         );
         assert_eq!(cs2, cs);
@@ -298,12 +416,53 @@ mod tests {
         };
         let b = ps.to_bytes();
         assert!(PlantState::from_bytes(&b[..20]).is_err());
-        assert!(ControllerState::from_bytes(&b).is_err());
+        let ctrl = Controller::new(
+            PlantParams::default(),
+            DscGains::default(),
+            ControllerKind::Dsc,
+            1e-3,
+        )
+        .unwrap();
+        assert!(ctrl.restore(&b).is_err());
         let mut bad = b;
         bad[0] = b'X';
         assert_eq!(
             PlantState::from_bytes(&bad).unwrap_err().field,
             "checkpoint"
         );
+    }
+
+    /// A controller checkpoint carries its kind, dt and format version; restore refuses
+    /// another kind, another dt, an older format and non-finite estimates.
+    #[test]
+    fn controller_checkpoints_are_checked() {
+        let p = PlantParams::default();
+        let g = DscGains::default();
+        let dsc = Controller::new(p, g, ControllerKind::Dsc, 1e-3).unwrap();
+        let nlc = Controller::new(p, g, ControllerKind::NoLineCompensation, 1e-3).unwrap();
+        let slow = Controller::new(p, g, ControllerKind::Dsc, 2e-3).unwrap();
+        let cs = dsc.initial_state(2e5).unwrap();
+        let b = dsc.checkpoint(&cs);
+        assert_eq!(dsc.restore(&b).unwrap(), cs);
+        for other in [&nlc, &slow] {
+            let e = other.restore(&b).unwrap_err();
+            assert_eq!(e.field, "checkpoint", "{e}");
+        }
+        let mut old = b;
+        old[..8].copy_from_slice(b"PNEUCS02");
+        assert!(dsc
+            .restore(&old)
+            .unwrap_err()
+            .allowed
+            .contains("no longer read"));
+        // The b_hat word (header, kind, dt, steps, started, 13 floats before it).
+        let at = 8 + 8 * (4 + 13);
+        let mut nan = b;
+        nan[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert_eq!(dsc.restore(&nan).unwrap_err().field, "checkpoint.b_hat");
+        let mut neg = b;
+        let at = 8 + 8 * (4 + 8);
+        neg[at..at + 8].copy_from_slice(&(-1.0f64).to_le_bytes());
+        assert_eq!(dsc.restore(&neg).unwrap_err().field, "checkpoint.p_a_hat");
     }
 }

@@ -96,6 +96,12 @@ pub enum PneuError {
     /// A run failed numerically.
     #[error(transparent)]
     Simulation(#[from] SimulationError),
+    /// The caller's cancel flag was set (e.g. Ctrl-C in a host); the run stopped at `time`.
+    #[error("run interrupted at t = {time} s")]
+    Interrupted {
+        /// Simulated time at which the run stopped, s.
+        time: f64,
+    },
 }
 
 /// Checks that `value` is finite and `> 0`.

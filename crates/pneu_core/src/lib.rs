@@ -77,6 +77,7 @@ pub use plant::{LumpedPlant, Measurement, Plant, PlantState, StepInfo, Truth};
 pub use reference::{RefSample, Reference};
 pub use scenario::{Scenario, SCENARIOS};
 pub use sim::{
-    open_loop, simulate, simulate_many, Faults, Metrics, OpenLoopTrace, PlantKind, RunResult,
-    RunSpec, SensorStep, Trace, Warnings, Window, SIGNALS,
+    open_loop, open_loop_cancellable, simulate, simulate_cancellable, simulate_many,
+    simulate_many_cancellable, Faults, Metrics, OpenLoopTrace, PlantKind, RunResult, RunSpec,
+    SensorStep, Trace, Warnings, Window, MAX_STEPS, SIGNALS,
 };

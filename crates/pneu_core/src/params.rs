@@ -116,6 +116,10 @@ named_fields! {
     }
 }
 
+/// Relative tolerance of the line-geometry relations `V_l = A_l L_l`, `A_l = pi D_l^2 / 4`
+/// (the defaults are given to 4 significant digits).
+pub const GEOMETRY_RTOL: f64 = 1e-3;
+
 impl PlantParams {
     /// Defaults with `overrides` applied and validated (see `replaced`).
     pub fn with_overrides<'a>(
@@ -127,7 +131,9 @@ impl PlantParams {
     /// A copy with `overrides` applied, validated. Derived geometry follows the overrides
     /// unless given explicitly: a new `D_l` sets `A_l = pi D_l^2 / 4`, and a new `L_l`,
     /// `A_l` or `D_l` sets `V_l = A_l L_l`, so sweeping the line length or diameter keeps
-    /// the line volume consistent.
+    /// the line volume consistent. An explicit `V_l` must equal `A_l L_l`, and an explicit
+    /// `A_l` given with `D_l` must equal `pi D_l^2 / 4` (both within [`GEOMETRY_RTOL`]):
+    /// an inconsistent line is refused, naming the fields.
     pub fn replaced<'a>(
         &self,
         overrides: impl IntoIterator<Item = (&'a str, f64)>,
@@ -146,6 +152,33 @@ impl PlantParams {
             p.V_l = p.A_l * p.L_l;
         }
         p.validate()?;
+        let off = |a: f64, b: f64| (a - b).abs() > GEOMETRY_RTOL * a.abs().max(b.abs());
+        if has("A_l") && has("D_l") {
+            let area = std::f64::consts::PI * p.D_l * p.D_l / 4.0;
+            if off(p.A_l, area) {
+                return Err(ParameterError::new(
+                    "A_l",
+                    p.A_l,
+                    format!(
+                        "pi D_l^2 / 4 = {area:e} m^2 with D_l = {:e} m (give one of A_l, D_l)",
+                        p.D_l
+                    ),
+                ));
+            }
+        }
+        if has("V_l") && off(p.V_l, p.A_l * p.L_l) {
+            return Err(ParameterError::new(
+                "V_l",
+                p.V_l,
+                format!(
+                    "A_l L_l = {:e} m^3 with A_l = {:e} m^2, L_l = {:e} m (leave V_l out: it \
+                     follows L_l and A_l)",
+                    p.A_l * p.L_l,
+                    p.A_l,
+                    p.L_l
+                ),
+            ));
+        }
         Ok(p)
     }
 
@@ -288,8 +321,18 @@ mod tests {
         let p = PlantParams::with_overrides([("D_l", 0.006)]).unwrap();
         assert!((p.A_l - std::f64::consts::PI * 9e-6).abs() < 1e-15);
         assert!((p.V_l - p.A_l * 10.0).abs() < 1e-15);
-        let p = PlantParams::with_overrides([("L_l", 5.0), ("V_l", 1e-4)]).unwrap();
-        assert_eq!(p.V_l, 1e-4);
+        // An explicit, consistent V_l is kept; an inconsistent one is refused.
+        let v = 1.257e-5 * 5.0;
+        let p = PlantParams::with_overrides([("L_l", 5.0), ("V_l", v)]).unwrap();
+        assert_eq!(p.V_l, v);
+        let e = PlantParams::with_overrides([("L_l", 5.0), ("V_l", 1e-4)]).unwrap_err();
+        assert_eq!(e.field, "V_l");
+        let e = PlantParams::with_overrides([("V_l", 1.0), ("L_l", 5.0)]).unwrap_err();
+        assert_eq!(e.field, "V_l");
+        let e = PlantParams::with_overrides([("A_l", 1e-6), ("D_l", 0.004)]).unwrap_err();
+        assert_eq!(e.field, "A_l");
+        let p = PlantParams::default();
+        assert!(p.replaced([("V_l", 2.0 * p.V_l)]).is_err());
     }
 
     #[test]

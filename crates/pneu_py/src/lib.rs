@@ -11,6 +11,9 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{channel, RecvTimeoutError};
+use std::time::Duration;
 
 create_exception!(
     _core,
@@ -53,6 +56,134 @@ fn simulation_error(py: Python<'_>, e: &core::SimulationError, run: Option<usize
     err
 }
 
+/// A `ParameterError` for a Python value of the wrong type or form.
+fn bad_arg(py: Python<'_>, field: &str, v: &Bound<'_, PyAny>, allowed: &str) -> PyErr {
+    let value = v.repr().map(|r| r.to_string()).unwrap_or_default();
+    parameter_error(py, &core::ParameterError::other(field, value, allowed))
+}
+
+/// A real number argument: a Python or numpy int or float (not a bool); anything else,
+/// or a number too large for a float, is a `ParameterError` naming `field`. The value is
+/// not range-checked here (NaN stays NaN: the step API reports it as a fault).
+fn real(py: Python<'_>, field: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let is_bool = v.is_instance_of::<pyo3::types::PyBool>()
+        || v.get_type()
+            .name()
+            .map(|n| n.to_string() == "bool")
+            .unwrap_or(false);
+    if is_bool || v.is_instance_of::<pyo3::types::PyString>() || v.is_none() {
+        return Err(bad_arg(py, field, v, "a real number"));
+    }
+    v.extract::<f64>()
+        .map_err(|_| bad_arg(py, field, v, "a real number"))
+}
+
+/// A bool argument (Python or numpy bool).
+fn flag(py: Python<'_>, field: &str, v: &Bound<'_, PyAny>) -> PyResult<bool> {
+    let name = v
+        .get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_default();
+    if v.is_instance_of::<pyo3::types::PyBool>() || name == "bool" {
+        return v.is_truthy();
+    }
+    Err(bad_arg(py, field, v, "True or False"))
+}
+
+/// A name argument (a str).
+fn text(py: Python<'_>, field: &str, v: &Bound<'_, PyAny>) -> PyResult<String> {
+    v.extract::<String>()
+        .map_err(|_| bad_arg(py, field, v, "a name (str)"))
+}
+
+/// `None` or a `PlantParams`.
+fn params_arg(
+    py: Python<'_>,
+    field: &str,
+    v: Option<&Bound<'_, PyAny>>,
+) -> PyResult<core::PlantParams> {
+    match v {
+        None => Ok(core::PlantParams::default()),
+        Some(v) if v.is_none() => Ok(core::PlantParams::default()),
+        Some(v) => v
+            .extract::<PyPlantParams>()
+            .map(|p| p.inner)
+            .map_err(|_| bad_arg(py, field, v, "a pneumri.PlantParams or None")),
+    }
+}
+
+/// `None` or a `DscGains`.
+fn gains_arg(py: Python<'_>, v: Option<&Bound<'_, PyAny>>) -> PyResult<core::DscGains> {
+    match v {
+        None => Ok(core::DscGains::default()),
+        Some(v) if v.is_none() => Ok(core::DscGains::default()),
+        Some(v) => v
+            .extract::<PyDscGains>()
+            .map(|g| g.inner)
+            .map_err(|_| bad_arg(py, "gains", v, "a pneumri.DscGains or None")),
+    }
+}
+
+/// Checkpoint bytes.
+fn bytes_arg(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<Vec<u8>> {
+    if let Ok(b) = v.cast::<pyo3::types::PyBytes>() {
+        return Ok(b.as_bytes().to_vec());
+    }
+    Err(bad_arg(
+        py,
+        "checkpoint",
+        v,
+        "bytes written by state_bytes()",
+    ))
+}
+
+/// Runs `work` on a helper thread while this thread waits with the GIL released, waking
+/// every 50 ms to check for a pending signal with the GIL held (`Python::check_signals`
+/// runs the handlers on the main thread). On Ctrl-C the work's cancel flag is set, the
+/// work stops within a few hundred control steps, and the `KeyboardInterrupt` is raised.
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    work: impl FnOnce(&AtomicBool) -> T + Send,
+) -> PyResult<T> {
+    let cancel = AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        let (tx, rx) = channel::<()>();
+        let flag = &cancel;
+        let handle = std::thread::Builder::new()
+            .name("pneumri-run".into())
+            .spawn_scoped(scope, move || {
+                let out = work(flag);
+                let _ = tx.send(());
+                out
+            })
+            .map_err(|e| PyRuntimeError::new_err(format!("cannot start a run thread: {e}")))?;
+        let mut rx = Some(rx);
+        loop {
+            let waiting = rx.take();
+            let (back, finished) = py.detach(move || match waiting {
+                Some(r) => {
+                    let got = r.recv_timeout(Duration::from_millis(50));
+                    let done = !matches!(got, Err(RecvTimeoutError::Timeout));
+                    (Some(r), done)
+                }
+                None => (None, true),
+            });
+            rx = back;
+            if finished {
+                break;
+            }
+            if let Err(e) = py.check_signals() {
+                cancel.store(true, Ordering::Relaxed);
+                let _ = py.detach(move || handle.join());
+                return Err(e);
+            }
+        }
+        py.detach(move || handle.join())
+            .map_err(|_| PyRuntimeError::new_err("a run thread panicked (a pneumri bug)"))
+    })
+}
+
 fn to_py(py: Python<'_>, e: &core::PneuError, run: Option<usize>) -> PyErr {
     match e {
         core::PneuError::Parameter(p) => {
@@ -63,6 +194,9 @@ fn to_py(py: Python<'_>, e: &core::PneuError, run: Option<usize>) -> PyErr {
             err
         }
         core::PneuError::Simulation(s) => simulation_error(py, s, run),
+        core::PneuError::Interrupted { .. } => {
+            pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string())
+        }
     }
 }
 
@@ -99,7 +233,7 @@ fn kwargs_pairs(
 }
 
 /// Physical parameters of the plant (MODEL.md section 3), validated on construction.
-#[pyclass(module = "pneumri._core", name = "PlantParams", from_py_object)]
+#[pyclass(module = "pneumri._core", name = "PlantParams", frozen, from_py_object)]
 #[derive(Clone)]
 pub struct PyPlantParams {
     inner: core::PlantParams,
@@ -168,24 +302,38 @@ impl PyPlantParams {
         format!("PlantParams({})", body.join(", "))
     }
 
-    fn __getnewargs__<'py>(&self, py: Python<'py>) -> Bound<'py, PyTuple> {
-        PyTuple::empty(py)
-    }
-
-    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        self.to_dict(py)
-    }
-
-    fn __setstate__(&mut self, py: Python<'_>, state: &Bound<'_, PyDict>) -> PyResult<()> {
-        for (k, v) in kwargs_pairs(py, Some(state))? {
-            self.inner.set(&k, v).map_err(|e| parameter_error(py, &e))?;
-        }
-        self.inner.validate().map_err(|e| parameter_error(py, &e))
+    /// Pickles as every field's value, rebuilt exactly (no derived geometry) by
+    /// `_plant_params_from_state`; the object itself is immutable.
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyDict>,))> {
+        let f = py
+            .import("pneumri._core")?
+            .getattr("_plant_params_from_state")?;
+        Ok((f, (self.to_dict(py)?,)))
     }
 }
 
+/// Rebuilds a pickled `PlantParams` from all its fields (validated).
+#[pyfunction]
+fn _plant_params_from_state(py: Python<'_>, state: &Bound<'_, PyDict>) -> PyResult<PyPlantParams> {
+    let mut inner = core::PlantParams::default();
+    for (k, v) in kwargs_pairs(py, Some(state))? {
+        inner.set(&k, v).map_err(|e| parameter_error(py, &e))?;
+    }
+    inner.validate().map_err(|e| parameter_error(py, &e))?;
+    Ok(PyPlantParams { inner })
+}
+
+/// Rebuilds a pickled `DscGains` from all its fields (validated).
+#[pyfunction]
+fn _dsc_gains_from_state(py: Python<'_>, state: &Bound<'_, PyDict>) -> PyResult<PyDscGains> {
+    PyDscGains::from_base(py, core::DscGains::default(), Some(state))
+}
+
 /// Gains of the adaptive dynamic surface controller, validated on construction.
-#[pyclass(module = "pneumri._core", name = "DscGains", from_py_object)]
+#[pyclass(module = "pneumri._core", name = "DscGains", frozen, from_py_object)]
 #[derive(Clone)]
 pub struct PyDscGains {
     inner: core::DscGains,
@@ -203,8 +351,13 @@ impl PyDscGains {
     /// optional overrides.
     #[staticmethod]
     #[pyo3(signature = (name, **overrides))]
-    fn preset(py: Python<'_>, name: &str, overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let base = core::DscGains::preset(name).map_err(|e| parameter_error(py, &e))?;
+    fn preset(
+        py: Python<'_>,
+        name: &Bound<'_, PyAny>,
+        overrides: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<Self> {
+        let name = text(py, "preset", name)?;
+        let base = core::DscGains::preset(&name).map_err(|e| parameter_error(py, &e))?;
         Self::from_base(py, base, overrides)
     }
 
@@ -255,17 +408,16 @@ impl PyDscGains {
         format!("DscGains({})", body.join(", "))
     }
 
-    fn __getnewargs__<'py>(&self, py: Python<'py>) -> Bound<'py, PyTuple> {
-        PyTuple::empty(py)
-    }
-
-    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        self.to_dict(py)
-    }
-
-    fn __setstate__(&mut self, py: Python<'_>, state: &Bound<'_, PyDict>) -> PyResult<()> {
-        *self = Self::from_base(py, self.inner, Some(state))?;
-        Ok(())
+    /// Pickles as every field's value (rebuilt by `_dsc_gains_from_state`); the object
+    /// itself is immutable.
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyDict>,))> {
+        let f = py
+            .import("pneumri._core")?
+            .getattr("_dsc_gains_from_state")?;
+        Ok((f, (self.to_dict(py)?,)))
     }
 }
 
@@ -508,32 +660,40 @@ fn result_tuple<'py>(py: Python<'py>, r: core::RunResult) -> PyResult<Bound<'py,
 #[pyfunction]
 fn simulate<'py>(py: Python<'py>, spec: &PyRunSpec) -> PyResult<Bound<'py, PyTuple>> {
     let s = spec.inner.clone();
-    let r = py
-        .detach(move || core::simulate(&s))
+    let r = interruptible(py, move |cancel| core::simulate_cancellable(&s, cancel))?
         .map_err(|e| to_py(py, &e, None))?;
     result_tuple(py, r)
 }
 
-/// Runs many closed loops in parallel (rayon, `workers` threads) with the GIL released.
+/// Runs many closed loops in parallel (rayon, at most `workers` threads: never more than
+/// runs or cores) with the GIL released. `return_errors`: a failed run's exception takes
+/// its place in the list instead of being raised.
 #[pyfunction]
-#[pyo3(signature = (specs, workers=None))]
+#[pyo3(signature = (specs, workers=None, return_errors=false))]
 fn simulate_many<'py>(
     py: Python<'py>,
     specs: Vec<PyRunSpec>,
-    workers: Option<usize>,
+    workers: Option<&Bound<'py, PyAny>>,
+    return_errors: bool,
 ) -> PyResult<Bound<'py, PyList>> {
-    if workers == Some(0) {
-        return Err(parameter_error(
-            py,
-            &core::ParameterError::other("workers", "0", "None or a count >= 1"),
-        ));
-    }
+    let workers = match workers {
+        Some(w) if !w.is_none() => match w.extract::<usize>() {
+            Ok(n) if n >= 1 && !w.is_instance_of::<pyo3::types::PyBool>() => Some(n),
+            _ => return Err(bad_arg(py, "workers", w, "None (all cores) or an int >= 1")),
+        },
+        _ => None,
+    };
     let specs: Vec<core::RunSpec> = specs.into_iter().map(|s| s.inner).collect();
-    let results = py.detach(move || core::simulate_many(&specs, workers));
+    let results = interruptible(py, move |cancel| {
+        core::simulate_many_cancellable(&specs, workers, cancel)
+    })?;
     let out = PyList::empty(py);
     for (i, r) in results.into_iter().enumerate() {
-        let r = r.map_err(|e| to_py(py, &e, Some(i)))?;
-        out.append(result_tuple(py, r)?)?;
+        match r {
+            Ok(r) => out.append(result_tuple(py, r)?)?,
+            Err(e) if return_errors => out.append(to_py(py, &e, Some(i)).into_value(py))?,
+            Err(e) => return Err(to_py(py, &e, Some(i))),
+        }
     }
     Ok(out)
 }
@@ -559,9 +719,10 @@ fn open_loop<'py>(
         p_a,
         p_l,
     });
-    let tr = py
-        .detach(move || core::open_loop(params, integrator, s0, &u, dt))
-        .map_err(|e| to_py(py, &e, None))?;
+    let tr = interruptible(py, move |cancel| {
+        core::open_loop_cancellable(params, integrator, s0, &u, dt, cancel)
+    })?
+    .map_err(|e| to_py(py, &e, None))?;
     let d = PyDict::new(py);
     d.set_item("t", tr.t.into_pyarray(py))?;
     d.set_item("x", tr.x.into_pyarray(py))?;
@@ -635,11 +796,25 @@ fn reference_samples<'py>(
     dt: f64,
 ) -> PyResult<Arrays3<'py>> {
     let r = named_reference(py, name)?;
-    let (mut x, mut dx, mut ddx) = (
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-        Vec::with_capacity(n),
-    );
+    let pe = |e: core::ParameterError| parameter_error(py, &e);
+    core::scenario::check_dt("dt", dt).map_err(pe)?;
+    let too_big = || {
+        pe(core::ParameterError::other(
+            "duration",
+            format!("{n} samples"),
+            format!(
+                "at most {:e} samples that fit in memory (duration / dt)",
+                core::MAX_STEPS
+            ),
+        ))
+    };
+    if n > core::MAX_STEPS {
+        return Err(too_big());
+    }
+    let (mut x, mut dx, mut ddx) = (Vec::new(), Vec::new(), Vec::new());
+    for v in [&mut x, &mut dx, &mut ddx] {
+        v.try_reserve_exact(n).map_err(|_| too_big())?;
+    }
     for k in 0..n {
         let s = r.at(k, dt);
         x.push(s.x);
@@ -666,43 +841,52 @@ pub struct PyController {
 #[pymethods]
 impl PyController {
     #[new]
-    #[pyo3(signature = (model=None, gains=None, *, controller="dsc", dt=1e-3, observer_init=2.0e5, strict=false))]
+    #[pyo3(signature = (model=None, gains=None, *, controller=None, dt=None, observer_init=None, strict=None))]
     fn new(
         py: Python<'_>,
-        model: Option<PyPlantParams>,
-        gains: Option<PyDscGains>,
-        controller: &str,
-        dt: f64,
-        observer_init: f64,
-        strict: bool,
+        model: Option<&Bound<'_, PyAny>>,
+        gains: Option<&Bound<'_, PyAny>>,
+        controller: Option<&Bound<'_, PyAny>>,
+        dt: Option<&Bound<'_, PyAny>>,
+        observer_init: Option<&Bound<'_, PyAny>>,
+        strict: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let pe = |e: core::ParameterError| parameter_error(py, &e);
-        let kind = core::ControllerKind::from_name(controller).map_err(pe)?;
-        let ctrl = core::Controller::new(
-            model.map(|p| p.inner).unwrap_or_default(),
-            gains.map(|g| g.inner).unwrap_or_default(),
-            kind,
-            dt,
-        )
-        .map_err(pe)?;
-        let state = ctrl.initial_state(observer_init).map_err(pe)?;
-        Ok(Self {
-            ctrl,
-            state,
-            observer_init,
-            strict,
-        })
+        let model = params_arg(py, "model", model)?;
+        let gains = gains_arg(py, gains)?;
+        let controller = match controller {
+            Some(c) if !c.is_none() => text(py, "controller", c)?,
+            _ => "dsc".to_string(),
+        };
+        let dt = match dt {
+            Some(v) if !v.is_none() => real(py, "dt", v)?,
+            _ => core::scenario::DT,
+        };
+        let observer_init = match observer_init {
+            Some(v) if !v.is_none() => Some(real(py, "observer_init", v)?),
+            _ => None,
+        };
+        let strict = match strict {
+            Some(v) if !v.is_none() => flag(py, "strict", v)?,
+            _ => false,
+        };
+        Self::build(py, model, gains, &controller, dt, observer_init, strict)
     }
 
-    /// The state as bytes (`pneu_core::checkpoint` layout, also readable from Rust).
+    /// The state as bytes (`pneu_core::checkpoint` layout, also readable from Rust),
+    /// tagged with this controller's kind and `dt`.
     fn state_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
-        pyo3::types::PyBytes::new(py, &self.state.to_bytes())
+        pyo3::types::PyBytes::new(py, &self.ctrl.checkpoint(&self.state))
     }
 
-    /// Restores a state written by `state_bytes` (same configuration assumed).
-    fn restore(&mut self, py: Python<'_>, data: &[u8]) -> PyResult<()> {
-        self.state =
-            core::ControllerState::from_bytes(data).map_err(|e| parameter_error(py, &e))?;
+    /// Restores a state written by `state_bytes` of a controller of the same kind and
+    /// `dt`; another kind, another `dt`, an older format or a non-finite estimate is a
+    /// `ParameterError` (the state is then left as it was).
+    fn restore(&mut self, py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<()> {
+        let data = bytes_arg(py, data)?;
+        self.state = self
+            .ctrl
+            .restore(&data)
+            .map_err(|e| parameter_error(py, &e))?;
         Ok(())
     }
 
@@ -723,7 +907,7 @@ impl PyController {
             this.ctrl.dt(),
             this.observer_init,
             this.strict,
-            pyo3::types::PyBytes::new(py, &this.state.to_bytes()),
+            pyo3::types::PyBytes::new(py, &this.ctrl.checkpoint(&this.state)),
         );
         Ok((restore, args.into_pyobject(py)?))
     }
@@ -736,41 +920,38 @@ impl PyController {
     ///
     /// With `strict=True` an unusable measurement raises `MeasurementError` instead (the
     /// state is left exactly as after a faulty step: estimates held).
-    #[pyo3(signature = (x, p, x_d, dx_d, ddx_d=0.0))]
+    ///
+    /// A value that is not a real number is a `ParameterError` naming the argument. The
+    /// arguments are converted before the controller is touched, so an argument whose
+    /// `__float__` steps this same controller runs that step first; a controller in use by
+    /// another thread raises `RuntimeError` saying so.
+    #[pyo3(signature = (x, p, x_d, dx_d, ddx_d=None))]
     fn step(
-        &mut self,
-        py: Python<'_>,
-        x: f64,
-        p: f64,
-        x_d: f64,
-        dx_d: f64,
-        ddx_d: f64,
+        slf: &Bound<'_, Self>,
+        x: &Bound<'_, PyAny>,
+        p: &Bound<'_, PyAny>,
+        x_d: &Bound<'_, PyAny>,
+        dx_d: &Bound<'_, PyAny>,
+        ddx_d: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<f64> {
-        let (p_v, p_a) = match self.ctrl.measured_pressure() {
-            core::MeasuredPressure::ValvePort => (p, f64::NAN),
-            core::MeasuredPressure::Chamber => (f64::NAN, p),
-        };
-        let u = self.ctrl.step(
-            &mut self.state,
-            &core::ControllerInput {
-                x,
-                p_v,
-                p_a,
-                x_d,
-                dx_d,
-                ddx_d,
-            },
+        let py = slf.py();
+        let (x, p, x_d, dx_d) = (
+            real(py, "x", x)?,
+            real(py, "p", p)?,
+            real(py, "x_d", x_d)?,
+            real(py, "dx_d", dx_d)?,
         );
-        if self.strict && self.state.fault != 0 {
-            let err = MeasurementError::new_err(format!(
-                "unusable measurement (fault flags {:#x}): x = {x}, {} = {p}, x_d = {x_d}, dx_d = {dx_d}, ddx_d = {ddx_d}",
-                self.state.fault,
-                self.ctrl.measured_pressure().name()
-            ));
-            let _ = err.value(py).setattr("fault", self.state.fault);
-            return Err(err);
-        }
-        Ok(u)
+        let ddx_d = match ddx_d {
+            Some(v) => real(py, "ddx_d", v)?,
+            None => 0.0,
+        };
+        let mut this = slf.try_borrow_mut().map_err(|_| {
+            PyRuntimeError::new_err(
+                "Controller.step: this Controller is in use by another call (another \
+                 thread, or a callback inside a step); one step at a time",
+            )
+        })?;
+        this.step_values(py, x, p, x_d, dx_d, ddx_d)
     }
 
     /// The pressure `step` takes: `"p_v"` (valve port, the `dsc` law) or `"p_a"` (chamber,
@@ -865,6 +1046,77 @@ impl PyController {
     }
 }
 
+impl PyController {
+    #[allow(clippy::too_many_arguments)]
+    fn build(
+        py: Python<'_>,
+        model: core::PlantParams,
+        gains: core::DscGains,
+        controller: &str,
+        dt: f64,
+        observer_init: Option<f64>,
+        strict: bool,
+    ) -> PyResult<Self> {
+        let pe = |e: core::ParameterError| parameter_error(py, &e);
+        let kind = core::ControllerKind::from_name(controller).map_err(pe)?;
+        let default_init = core::scenario::OBSERVER_INIT;
+        if kind == core::ControllerKind::NoLineCompensation {
+            if let Some(v) = observer_init.filter(|v| v.to_bits() != default_init.to_bits()) {
+                return Err(pe(core::ParameterError::new(
+                    "observer_init",
+                    v,
+                    "None with controller = no-line-compensation (it has no observer)",
+                )));
+            }
+        }
+        let observer_init = observer_init.unwrap_or(default_init);
+        let ctrl = core::Controller::new(model, gains, kind, dt).map_err(pe)?;
+        let state = ctrl.initial_state(observer_init).map_err(pe)?;
+        Ok(Self {
+            ctrl,
+            state,
+            observer_init,
+            strict,
+        })
+    }
+
+    fn step_values(
+        &mut self,
+        py: Python<'_>,
+        x: f64,
+        p: f64,
+        x_d: f64,
+        dx_d: f64,
+        ddx_d: f64,
+    ) -> PyResult<f64> {
+        let (p_v, p_a) = match self.ctrl.measured_pressure() {
+            core::MeasuredPressure::ValvePort => (p, f64::NAN),
+            core::MeasuredPressure::Chamber => (f64::NAN, p),
+        };
+        let u = self.ctrl.step(
+            &mut self.state,
+            &core::ControllerInput {
+                x,
+                p_v,
+                p_a,
+                x_d,
+                dx_d,
+                ddx_d,
+            },
+        );
+        if self.strict && self.state.fault != 0 {
+            let err = MeasurementError::new_err(format!(
+                "unusable measurement (fault flags {:#x}): x = {x}, {} = {p}, x_d = {x_d}, dx_d = {dx_d}, ddx_d = {ddx_d}",
+                self.state.fault,
+                self.ctrl.measured_pressure().name()
+            ));
+            let _ = err.value(py).setattr("fault", self.state.fault);
+            return Err(err);
+        }
+        Ok(u)
+    }
+}
+
 /// The lumped plant, stepped one control period at a time.
 #[pyclass(module = "pneumri._core", name = "Plant")]
 pub struct PyPlant {
@@ -887,16 +1139,16 @@ fn _restore_controller(
     strict: bool,
     state: &[u8],
 ) -> PyResult<PyController> {
-    let mut c = PyController::new(
+    let mut c = PyController::build(
         py,
-        Some(params),
-        Some(gains),
+        params.inner,
+        gains.inner,
         controller,
         dt,
-        observer_init,
+        Some(observer_init),
         strict,
     )?;
-    c.restore(py, state)?;
+    c.state = c.ctrl.restore(state).map_err(|e| parameter_error(py, &e))?;
     Ok(c)
 }
 
@@ -908,48 +1160,31 @@ fn _restore_plant(
     dt: f64,
     state: &[u8],
 ) -> PyResult<PyPlant> {
-    let mut p = PyPlant::new(py, Some(params), None, dt)?;
-    p.restore(py, state)?;
+    let mut p = PyPlant::build(py, params.inner, None, dt)?;
+    p.restore_bytes(py, state)?;
     Ok(p)
 }
 
 #[pymethods]
 impl PyPlant {
     #[new]
-    #[pyo3(signature = (params=None, state0=None, *, dt=1e-3))]
+    #[pyo3(signature = (params=None, state0=None, *, dt=None))]
     fn new(
         py: Python<'_>,
-        params: Option<PyPlantParams>,
-        state0: Option<(f64, f64, f64, f64)>,
-        dt: f64,
+        params: Option<&Bound<'_, PyAny>>,
+        state0: Option<&Bound<'_, PyAny>>,
+        dt: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
-        let pe = |e: core::ParameterError| parameter_error(py, &e);
-        core::scenario::check_dt("dt", dt).map_err(pe)?;
-        let plant = core::LumpedPlant::new(
-            params.map(|p| p.inner).unwrap_or_default(),
-            core::Integrator::default(),
-        )
-        .map_err(pe)?;
-        let state = match state0 {
-            Some((x, v, p_a, p_l)) => {
-                let s = core::PlantState {
-                    t: 0.0,
-                    x,
-                    v,
-                    p_a,
-                    p_l,
-                };
-                plant.validate_state(&s).map_err(pe)?;
-                s
-            }
-            None => plant.rest_state(0.0).map_err(pe)?,
+        let params = params_arg(py, "params", params)?;
+        let dt = match dt {
+            Some(v) if !v.is_none() => real(py, "dt", v)?,
+            _ => core::scenario::DT,
         };
-        Ok(Self {
-            plant,
-            state,
-            dt,
-            warnings: core::Warnings::default(),
-        })
+        let state0 = match state0 {
+            Some(v) if !v.is_none() => Some(state0_arg(py, v)?),
+            _ => None,
+        };
+        Self::build(py, params, state0, dt)
     }
 
     /// The state as bytes (`pneu_core::checkpoint` layout, also readable from Rust).
@@ -958,13 +1193,9 @@ impl PyPlant {
     }
 
     /// Restores a state written by `state_bytes`.
-    fn restore(&mut self, py: Python<'_>, data: &[u8]) -> PyResult<()> {
-        let s = core::PlantState::from_bytes(data).map_err(|e| parameter_error(py, &e))?;
-        self.plant
-            .validate_state(&s)
-            .map_err(|e| parameter_error(py, &e))?;
-        self.state = s;
-        Ok(())
+    fn restore(&mut self, py: Python<'_>, data: &Bound<'_, PyAny>) -> PyResult<()> {
+        let data = bytes_arg(py, data)?;
+        self.restore_bytes(py, &data)
     }
 
     fn __reduce__<'py>(
@@ -985,7 +1216,8 @@ impl PyPlant {
 
     /// Advances one period with valve voltage `u` (V) held; returns the sensor readings
     /// `(x, p_v)`.
-    fn step(&mut self, py: Python<'_>, u: f64) -> PyResult<(f64, f64)> {
+    fn step(&mut self, py: Python<'_>, u: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
+        let u = real(py, "u", u)?;
         if !(u.is_finite() && (0.0..=10.0).contains(&u)) {
             return Err(parameter_error(
                 py,
@@ -1029,6 +1261,66 @@ impl PyPlant {
     }
 }
 
+/// `(x, v, p_a, p_l)` from any sequence of 4 real numbers (a tuple, a list, an array).
+fn state0_arg(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<(f64, f64, f64, f64)> {
+    let allowed = "a sequence (x, v, p_a, p_l) of 4 real numbers";
+    let items: Vec<Bound<'_, PyAny>> = v
+        .try_iter()
+        .and_then(|it| it.collect::<PyResult<Vec<_>>>())
+        .map_err(|_| bad_arg(py, "state0", v, allowed))?;
+    if items.len() != 4 {
+        return Err(bad_arg(py, "state0", v, allowed));
+    }
+    let names = ["state0.x", "state0.v", "state0.p_a", "state0.p_l"];
+    let mut s = [0.0; 4];
+    for ((slot, item), name) in s.iter_mut().zip(&items).zip(names) {
+        *slot = real(py, name, item)?;
+    }
+    Ok((s[0], s[1], s[2], s[3]))
+}
+
+impl PyPlant {
+    fn build(
+        py: Python<'_>,
+        params: core::PlantParams,
+        state0: Option<(f64, f64, f64, f64)>,
+        dt: f64,
+    ) -> PyResult<Self> {
+        let pe = |e: core::ParameterError| parameter_error(py, &e);
+        core::scenario::check_dt("dt", dt).map_err(pe)?;
+        let plant = core::LumpedPlant::new(params, core::Integrator::default()).map_err(pe)?;
+        let state = match state0 {
+            Some((x, v, p_a, p_l)) => {
+                let s = core::PlantState {
+                    t: 0.0,
+                    x,
+                    v,
+                    p_a,
+                    p_l,
+                };
+                plant.validate_state(&s).map_err(pe)?;
+                s
+            }
+            None => plant.rest_state(0.0).map_err(pe)?,
+        };
+        Ok(Self {
+            plant,
+            state,
+            dt,
+            warnings: core::Warnings::default(),
+        })
+    }
+
+    fn restore_bytes(&mut self, py: Python<'_>, data: &[u8]) -> PyResult<()> {
+        let s = core::PlantState::from_bytes(data).map_err(|e| parameter_error(py, &e))?;
+        self.plant
+            .validate_state(&s)
+            .map_err(|e| parameter_error(py, &e))?;
+        self.state = s;
+        Ok(())
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ParameterError", m.py().get_type::<ParameterError>())?;
@@ -1039,9 +1331,30 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     flags.set_item("X_OUT_OF_RANGE", core::fault::X_OUT_OF_RANGE)?;
     flags.set_item("P_INVALID", core::fault::P_INVALID)?;
     flags.set_item("REF_NON_FINITE", core::fault::REF_NON_FINITE)?;
+    flags.set_item("REF_OUT_OF_RANGE", core::fault::REF_OUT_OF_RANGE)?;
+    flags.set_item("NUMERIC", core::fault::NUMERIC)?;
+    flags.set_item("X_STALE", core::fault::X_STALE)?;
     m.add("FAULT_FLAGS", flags)?;
     m.add_function(wrap_pyfunction!(_restore_controller, m)?)?;
     m.add_function(wrap_pyfunction!(_restore_plant, m)?)?;
+    m.add_function(wrap_pyfunction!(_plant_params_from_state, m)?)?;
+    m.add_function(wrap_pyfunction!(_dsc_gains_from_state, m)?)?;
+    let integrators = PyDict::new(m.py());
+    for (name, kind) in [
+        ("lumped", core::PlantKind::Lumped),
+        ("high-fidelity", core::PlantKind::HighFidelity),
+    ] {
+        if let core::Integrator::Rk4Adaptive {
+            h_lambda,
+            n_min,
+            n_max,
+        } = kind.default_integrator()
+        {
+            integrators.set_item(name, ("rk4-adaptive", h_lambda, n_min, n_max))?;
+        }
+    }
+    m.add("DEFAULT_INTEGRATORS", integrators)?;
+    m.add("MAX_STEPS", core::MAX_STEPS)?;
     m.add("SIGNALS", core::SIGNALS.to_vec())?;
     m.add("REFERENCE_NAMES", core::reference::REFERENCE_NAMES.to_vec())?;
     m.add("CONTROLLER_NAMES", core::ControllerKind::NAMES.to_vec())?;

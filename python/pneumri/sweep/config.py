@@ -29,6 +29,8 @@ def load_config(path: str | os.PathLike) -> tuple[Any, dict[str, Any], dict[str,
             cfg = tomllib.load(f)
     except OSError as exc:
         raise _error("config", str(path), f"a readable TOML file ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise _error("config", str(path), f"a UTF-8 text file ({exc.reason})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise _error("config", str(path), f"valid TOML ({exc})") from exc
     unknown = sorted(set(cfg) - set(_CONFIG_TABLES))
@@ -36,6 +38,9 @@ def load_config(path: str | os.PathLike) -> tuple[Any, dict[str, Any], dict[str,
         raise _error(f"config.{unknown[0]}", unknown[0], f"a table of {', '.join(_CONFIG_TABLES)}")
     if "grid" not in cfg and "monte_carlo" not in cfg:
         raise _error("config", str(path), "a [grid] or a [monte_carlo] table")
+    for table in _CONFIG_TABLES:
+        if table in cfg and not isinstance(cfg[table], dict):
+            raise _error(f"config.{table}", cfg[table], f"a [{table}] table")
     space = {k: cfg[k] for k in ("grid", "monte_carlo") if k in cfg}
     kwargs = dict(cfg.get("simulate", {}))
     if isinstance(kwargs.get("integrator"), list):
@@ -46,6 +51,11 @@ def load_config(path: str | os.PathLike) -> tuple[Any, dict[str, Any], dict[str,
         raise _error(
             f"config.sweep.{unknown[0]}", unknown[0], f"one of {', '.join(_SWEEP_OPTIONS)}"
         )
+    types = {"out": str, "csv": str, "workers": int, "chunk_size": int, "progress": bool}
+    for key, kind in types.items():
+        v = options.get(key)
+        if v is not None and (not isinstance(v, kind) or (kind is int and isinstance(v, bool))):
+            raise _error(f"config.sweep.{key}", v, f"a TOML {kind.__name__}")
     for key in ("out", "csv"):
         if options.get(key) is not None:
             options[key] = str((path.parent / options[key]).resolve())

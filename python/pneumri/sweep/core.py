@@ -11,7 +11,7 @@ import warnings
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
-from .._api import _error
+from .._api import TRACE_BYTES_PER_STEP, _check_memory, _error, _workers
 from . import executors
 from .executors import _chunk_task, _package_version, _parallelism, build_id
 from .plan import _FORMAT, _base, _keep_mask, _runs
@@ -50,6 +50,18 @@ def _progress(enabled: bool, total: int, initial: int):
     return tqdm(total=total, initial=initial, unit="run", desc="sweep", smoothing=0.1)
 
 
+def _steps(run: Mapping[str, Any]) -> int:
+    """Control steps of a (validated) run dict."""
+    from .._api import Reference
+    from ..scenarios import DT
+
+    duration = run.get("duration")
+    if duration is None:
+        ref = run["reference"]
+        duration = (ref if isinstance(ref, Reference) else Reference(ref)).default_duration
+    return round(float(duration) / float(run.get("dt", DT)))
+
+
 # --------------------------------------------------------------------------- sweep
 
 
@@ -79,10 +91,7 @@ def sweep(
     Raises :class:`pneumri.ParameterError` for a bad space, argument or ``out``, and
     :class:`SweepInterrupted` (a ``KeyboardInterrupt``) on Ctrl-C."""
     _deps()
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
-        raise _error("workers", workers, "None (all cores) or an int >= 1")
+    workers = _workers(workers)
     if chunk_size is not None and (
         isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1
     ):
@@ -100,6 +109,15 @@ def sweep(
         json.dumps([_FORMAT, schema.names, plan.n]).encode() + "".join(hashes).encode()
     ).hexdigest()
     keep = _keep_mask(keep_traces, plan)
+    kept = [i for i in range(plan.n) if keep[i]]
+    if kept:
+        steps = sum(_steps(runs[i]) for i in kept)
+        _check_memory(
+            "keep_traces",
+            f"{len(kept)} runs",
+            TRACE_BYTES_PER_STEP * steps,
+            "kept traces (all held in memory)",
+        )
     build = build_id()
 
     store = None

@@ -135,7 +135,8 @@ def _spec_hash(run: Mapping[str, Any], cache: dict) -> str:
         float(duration),
         float(run.get("observer_init", OBSERVER_INIT)),
         float(run.get("dt", DT)),
-        _api._integrator(run.get("integrator")),
+        # The plant's default integrator hashes as None however it is spelled.
+        _api._integrator_key(run.get("integrator"), run.get("plant", "lumped")),
         # Any other simulate() argument (e.g. faults, model), in a canonical form.
         _others(run),
     ]
@@ -150,6 +151,13 @@ def _runs(plan: _Plan, base: Mapping[str, Any]) -> tuple[list[dict], list[str]]:
     a_names = [k for k, kind in plan.kinds.items() if kind in ("label", "number")]
     fixed = {k: v for k, v in base.items() if k not in ("params", "gains")}
     runs, hashes, cache, checked = [], [], {}, set()
+
+    def resolved_params(p):
+        key = id(p)
+        if key not in cache:
+            cache[key] = (p, p.to_dict())
+        return cache[key][1].values()
+
     for i in range(plan.n):
         run = dict(fixed)
         for k in a_names:
@@ -169,8 +177,9 @@ def _runs(plan: _Plan, base: Mapping[str, Any]) -> tuple[list[dict], list[str]]:
                     m.replace(**over) if isinstance(m, PlantParams) else {**(m or {}), **over}
                 )
             spec_hash = _spec_hash(run, cache)
-            # The per-run spec checks (reference within the stroke, duration, dt, ...)
-            # depend on these only; run them once per distinct combination.
+            # The per-run spec checks (reference within the stroke, duration, dt, faults
+            # against p_0, ...) depend on these only: every simulate() argument and every
+            # plant parameter. Run them once per distinct combination.
             key = (
                 _reference_key(run["reference"])
                 if isinstance(run["reference"], Reference)
@@ -181,7 +190,7 @@ def _runs(plan: _Plan, base: Mapping[str, Any]) -> tuple[list[dict], list[str]]:
                 run.get("observer_init"),
                 run.get("dt"),
                 repr(run.get("integrator")),
-                p.L_c,
+                tuple(resolved_params(p)),
                 json.dumps(_others(run)),
             )
             if key not in checked:

@@ -118,8 +118,8 @@ class MonteCarlo:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise _error(f"monte_carlo.{name}", v, "an int >= 0")
-        if self.count < 1:
-            raise _error("monte_carlo.count", self.count, "at least 1 sample")
+        if not 1 <= self.count <= MAX_COUNT:
+            raise _error("monte_carlo.count", self.count, f"an int in [1, {MAX_COUNT}]")
         if not isinstance(self.fields, Mapping) or not self.fields:
             raise _error("monte_carlo.fields", self.fields, "a non-empty dict name -> dist")
         fields = {}
@@ -157,22 +157,10 @@ class MonteCarlo:
 
     def samples(self) -> dict[str, np.ndarray]:
         """The drawn values: field name -> float64 array of ``count`` samples."""
-        out = {}
-        for name, (dist, *a) in self.fields.items():
-            u = _unit_samples(self.seed, name, self.count)
-            if dist == "uniform":
-                x = a[0] + (a[1] - a[0]) * u
-            elif dist == "log-uniform":
-                lo, hi = math.log(a[0]), math.log(a[1])
-                x = np.exp(lo + (hi - lo) * u)
-            else:
-                nd = statistics.NormalDist(a[0], a[1])
-                c0, c1 = (nd.cdf(a[2]), nd.cdf(a[3])) if len(a) == 4 else (0.0, 1.0)
-                x = np.array([nd.inv_cdf(c0 + (c1 - c0) * v) for v in u.tolist()])
-                if len(a) == 4:
-                    x = np.clip(x, a[2], a[3])
-            out[name] = np.ascontiguousarray(x, dtype=np.float64)
-        return out
+        return {
+            name: _draw(dist, _unit_samples(self.seed, name, self.count))
+            for name, dist in self.fields.items()
+        }
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as plain JSON/TOML-able data (the form :meth:`from_dict` reads)."""
@@ -184,6 +172,35 @@ class MonteCarlo:
         if self.grid is not None:
             d["grid"] = {k: [_describe(v) for v in vs] for k, vs in self.grid.items()}
         return d
+
+
+#: Most samples a Monte Carlo spec may draw (the runs are planned in memory).
+MAX_COUNT = 10**7
+#: The smallest and largest numbers :func:`_unit_samples` returns (its largest words round
+#: to 1.0, which the normal's inverse CDF is never given: see :func:`_draw`).
+_U_EXTREMES = np.array([0.5 * 2.0**-53, 1.0])
+#: The open interval the normal's inverse CDF is evaluated in.
+_P_LOW, _P_HIGH = 2.0**-1074, 1.0 - 2.0**-53
+
+
+def _draw(dist: tuple, u: np.ndarray) -> np.ndarray:
+    """Samples of the distribution tuple ``dist`` at the unit numbers ``u`` (inverse CDF)."""
+    kind, *a = dist
+    if kind == "uniform":
+        x = a[0] + (a[1] - a[0]) * u
+    elif kind == "log-uniform":
+        lo, hi = math.log(a[0]), math.log(a[1])
+        x = np.exp(lo + (hi - lo) * u)
+    else:
+        nd = statistics.NormalDist(a[0], a[1])
+        c0, c1 = (nd.cdf(a[2]), nd.cdf(a[3])) if len(a) == 4 else (0.0, 1.0)
+        # Probabilities that round to 0 or 1 are moved just inside (0, 1).
+        x = np.array(
+            [nd.inv_cdf(min(max(c0 + (c1 - c0) * v, _P_LOW), _P_HIGH)) for v in u.tolist()]
+        )
+        if len(a) == 4:
+            x = np.clip(x, a[2], a[3])
+    return np.ascontiguousarray(x, dtype=np.float64)
 
 
 def _distribution(name: str, dist: Any) -> tuple:
@@ -202,7 +219,25 @@ def _distribution(name: str, dist: Any) -> tuple:
             raise _error(where, dist, "('log-uniform', low, high) with 0 < low < high")
     elif len(args) not in (2, 4) or not args[1] > 0 or (len(args) == 4 and not args[2] < args[3]):
         raise _error(where, dist, "('normal', mean, std[, low, high]) with std > 0, low < high")
-    return (kind, *args)
+    out = (kind, *args)
+    # Every sample lies between the draws at the extreme unit numbers (the maps are
+    # monotonic): if those two exist and are finite, so does every sample.
+    try:
+        ends = _draw(out, _U_EXTREMES)
+    except (statistics.StatisticsError, ValueError, OverflowError):
+        ends = np.array([np.nan])
+    if len(args) == 4:
+        nd = statistics.NormalDist(args[0], args[1])
+        if not nd.cdf(args[3]) - nd.cdf(args[2]) > 1e-12:
+            ends = np.array([np.nan])
+    if not np.all(np.isfinite(ends)):
+        raise _error(
+            where,
+            dist,
+            "a distribution that can be sampled in floating point: finite samples, and for "
+            "a truncated normal a window [low, high] holding probability > 1e-12",
+        )
+    return out
 
 
 # --------------------------------------------------------------------------- expansion

@@ -3,8 +3,10 @@ chunk, the Parquet chunk files with their manifest (``_sweep.json``), and the Da
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import uuid
 import warnings
 from collections.abc import Mapping, Sequence
@@ -28,6 +30,41 @@ METRICS = (
     "steady_error_excl_edges",
 )
 _MANIFEST = "_sweep.json"
+#: Names of the temp files :meth:`_Store._atomic_write` creates: ``.<target>.<pid>.<hex>.tmp``.
+_TEMP = re.compile(r"^\.(_sweep\.json|chunk-\d{6}\.parquet)\.(\d+)\.[0-9a-f]{8}\.tmp$")
+
+
+def _pid_alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this machine (a pid we may not signal counts)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError, OverflowError, ValueError):
+        return True
+    return True
+
+
+def _check_out(out: Any) -> Path:
+    """``out`` as a Path: a str or path-like whose name is valid UTF-8 (pyarrow and
+    ``pandas.read_parquet`` need that)."""
+    if not isinstance(out, (str, os.PathLike)):
+        raise _error("out", out, "a directory path (str or os.PathLike)")
+    try:
+        raw = os.fsencode(out)
+    except (TypeError, ValueError):
+        raise _error("out", out, "a directory path (str or os.PathLike)") from None
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise _error(
+            "out", repr(raw), "a path whose name is valid UTF-8 (Parquet readers need it)"
+        ) from None
+    if b"\0" in raw or not raw:
+        raise _error("out", out, "a non-empty path without NUL bytes")
+    return Path(os.fsdecode(raw))
 
 
 class _Traces(dict):
@@ -114,18 +151,36 @@ class _Store:
     """A sweep's directory: a manifest and one Parquet file per finished chunk."""
 
     def __init__(self, path, manifest: dict):
-        self.path = Path(path)
+        self.path = _check_out(path)
         self.manifest = manifest
+        #: Chunk index -> SHA-256 of its file, as recorded in the manifest.
+        self.digests: dict[str, str] = {}
 
     def chunk_path(self, k: int) -> Path:
         return self.path / f"chunk-{k:06d}.parquet"
 
     def open(self, chunk_size: int | None) -> int:
-        """Creates or checks the directory; returns the chunk size to use."""
+        """Creates or checks the directory; returns the chunk size to use. Temp files left
+        by a killed sweep (our naming, from a process that no longer runs) are removed."""
+        try:
+            return self._open(chunk_size)
+        except OSError as exc:
+            raise _error("out", str(self.path), f"a writable directory ({exc})") from exc
+
+    def _clean_leftovers(self) -> None:
+        if not self.path.is_dir():
+            return
+        for entry in self.path.iterdir():
+            m = _TEMP.match(entry.name)
+            if m and entry.is_file() and not _pid_alive(int(m.group(2))):
+                entry.unlink(missing_ok=True)
+
+    def _open(self, chunk_size: int | None) -> int:
         m = self.manifest
         mpath = self.path / _MANIFEST
         if self.path.exists() and not self.path.is_dir():
             raise _error("out", str(self.path), "a directory (this is a file)")
+        self._clean_leftovers()
         if mpath.exists():
             try:
                 stored = json.loads(mpath.read_text())
@@ -148,15 +203,23 @@ class _Store:
                     chunk_size,
                     f"{stored['chunk_size']} (the chunk size {self.path} was written with) or None",
                 )
+            digests = stored.get("chunks")
+            self.digests = dict(digests) if isinstance(digests, dict) else {}
+            self.manifest = dict(m, chunk_size=int(stored["chunk_size"]), chunks=self.digests)
             return int(stored["chunk_size"])
         if self.path.exists() and any(self.path.iterdir()):
             raise _error(
                 "out", str(self.path), "a new or empty directory, or one holding this sweep"
             )
         self.path.mkdir(parents=True, exist_ok=True)
-        m = dict(m, chunk_size=chunk_size or DEFAULT_CHUNK_SIZE)
-        self._atomic_write(mpath, json.dumps(m, indent=1, sort_keys=True).encode())
-        return m["chunk_size"]
+        self.manifest = dict(m, chunk_size=chunk_size or DEFAULT_CHUNK_SIZE, chunks={})
+        self.digests = self.manifest["chunks"]
+        self._write_manifest()
+        return self.manifest["chunk_size"]
+
+    def _write_manifest(self) -> None:
+        data = json.dumps(self.manifest, indent=1, sort_keys=True).encode()
+        self._atomic_write(self.path / _MANIFEST, data)
 
     def load(self, k: int, ids: range, hashes: Sequence[str], schema):
         """Chunk ``k`` as written, or None if it is not (readably) there."""
@@ -165,7 +228,21 @@ class _Store:
         if not p.exists():
             return None
         try:
-            table = pq.read_table(p).replace_schema_metadata(None)
+            data = p.read_bytes()
+        except OSError as exc:
+            warnings.warn(f"{p}: unreadable ({exc}); recomputing that chunk", stacklevel=3)
+            return None
+        digest = hashlib.sha256(data).hexdigest()
+        if self.digests.get(str(k)) != digest:
+            why = (
+                "has no digest in the manifest"
+                if str(k) not in self.digests
+                else ("does not match its SHA-256 digest in the manifest (corrupted or changed)")
+            )
+            warnings.warn(f"{p}: {why}; recomputing that chunk", stacklevel=3)
+            return None
+        try:
+            table = pq.read_table(pa.BufferReader(data)).replace_schema_metadata(None)
         except (OSError, ValueError, pa.ArrowException) as exc:  # unreadable: recompute it
             warnings.warn(f"{p}: unreadable ({exc}); recomputing that chunk", stacklevel=3)
             return None
@@ -181,7 +258,15 @@ class _Store:
         _, pa, pq = _deps()
         sink = pa.BufferOutputStream()
         pq.write_table(table, sink)
-        self._atomic_write(self.chunk_path(k), sink.getvalue().to_pybytes())
+        data = sink.getvalue().to_pybytes()
+        try:
+            self._atomic_write(self.chunk_path(k), data)
+            # The digest goes in the manifest after the chunk: a kill in between leaves a
+            # chunk without a digest, recomputed on resume.
+            self.digests[str(k)] = hashlib.sha256(data).hexdigest()
+            self._write_manifest()
+        except OSError as exc:
+            raise _error("out", str(self.path), f"a writable directory ({exc})") from exc
 
     def _atomic_write(self, target: Path, data: bytes) -> None:
         tmp = target.with_name(f".{target.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")

@@ -12,6 +12,9 @@ mod trace;
 pub use crate::scenario::{EDGE_EXCLUSION, OBSERVER_START, STEADY_START};
 pub use faults::{Faults, SensorStep, Window};
 pub use metrics::{metrics_of, Metrics, Warnings};
-pub use run::{open_loop, run_loop, simulate, simulate_many, OpenLoopTrace, RunResult};
-pub use spec::{PlantKind, RunSpec};
+pub use run::{
+    open_loop, open_loop_cancellable, run_loop, run_loop_cancellable, simulate,
+    simulate_cancellable, simulate_many, simulate_many_cancellable, OpenLoopTrace, RunResult,
+};
+pub use spec::{PlantKind, RunSpec, MAX_STEPS};
 pub use trace::{Trace, SIGNALS};

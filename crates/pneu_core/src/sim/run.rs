@@ -11,6 +11,13 @@ use crate::plant::{LumpedPlant, Plant, PlantState};
 use crate::scenario::check_dt;
 use crate::valve::{U_MAX, U_MIN};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Control steps between two looks at a run's cancel flag (a relaxed atomic load).
+const CANCEL_EVERY: usize = 256;
+
+/// A flag that is never set: the runs of the plain entry points.
+static NEVER: AtomicBool = AtomicBool::new(false);
 
 /// Result of a closed-loop run.
 #[derive(Debug, Clone, PartialEq)]
@@ -35,13 +42,22 @@ fn non_finite(time: f64, signal: &'static str, value: f64) -> PneuError {
 /// computes the voltage, the sample is recorded, and the plant is advanced one period with
 /// that voltage held.
 pub fn simulate(spec: &RunSpec) -> Result<RunResult, PneuError> {
+    simulate_cancellable(spec, &NEVER)
+}
+
+/// [`simulate`] that stops with [`PneuError::Interrupted`] soon after `cancel` is set
+/// (it is read every few hundred control steps).
+pub fn simulate_cancellable(spec: &RunSpec, cancel: &AtomicBool) -> Result<RunResult, PneuError> {
     spec.validate()?;
     let integrator = spec.plant_integrator();
     match spec.plant {
-        PlantKind::Lumped => run_loop(spec, &LumpedPlant::new(spec.params, integrator)?),
-        PlantKind::HighFidelity => run_loop(
+        PlantKind::Lumped => {
+            run_loop_cancellable(spec, &LumpedPlant::new(spec.params, integrator)?, cancel)
+        }
+        PlantKind::HighFidelity => run_loop_cancellable(
             spec,
             &HiFiPlant::with_integrator(spec.params, spec.hifi_params(), integrator)?,
+            cancel,
         ),
     }
 }
@@ -50,12 +66,24 @@ pub fn simulate(spec: &RunSpec) -> Result<RunResult, PneuError> {
 /// `integrator` are the caller's business here: `plant` is what runs). The controller
 /// is built from the spec's controller model ([`RunSpec::controller_model`]).
 pub fn run_loop<P: Plant>(spec: &RunSpec, plant: &P) -> Result<RunResult, PneuError> {
+    run_loop_cancellable(spec, plant, &NEVER)
+}
+
+/// [`run_loop`] that stops with [`PneuError::Interrupted`] soon after `cancel` is set.
+pub fn run_loop_cancellable<P: Plant>(
+    spec: &RunSpec,
+    plant: &P,
+    cancel: &AtomicBool,
+) -> Result<RunResult, PneuError> {
     let dt = spec.dt;
     let n = spec.steps();
     let ctrl = Controller::new(spec.controller_model(), spec.gains, spec.controller, dt)?;
     let mut cs = ctrl.initial_state(spec.observer_init)?;
     let mut ps = plant.rest(spec.reference.at(0, dt).x)?;
-    let mut trace = spec.record.then(|| Trace::with_capacity(n));
+    let mut trace = match spec.record {
+        true => Some(Trace::try_with_len(n, spec.duration)?),
+        false => None,
+    };
     let mut acc = MetricsAcc::new();
     let eps = 1e-9 * dt;
     let faults = spec.faults;
@@ -70,6 +98,9 @@ pub fn run_loop<P: Plant>(spec: &RunSpec, plant: &P) -> Result<RunResult, PneuEr
     let mut r_next = spec.reference.at(0, dt);
     for k in 0..n {
         let t = k as f64 * dt;
+        if k % CANCEL_EVERY == 0 && cancel.load(Ordering::Relaxed) {
+            return Err(PneuError::Interrupted { time: t });
+        }
         let r = r_next;
         let sensed = plant.sense(&mut ps);
         let (x_sensor, p_v_sensor) = (sensed.x, sensed.p_v);
@@ -148,19 +179,36 @@ pub fn run_loop<P: Plant>(spec: &RunSpec, plant: &P) -> Result<RunResult, PneuEr
 
 /// Runs many closed loops on `workers` threads (all cores when `None`). Each run is
 /// independent and deterministic, so the results equal serial runs bit for bit, in order.
+/// The threads are bounded by the work and the machine: at most one per run and one per
+/// core, whatever `workers` asks for.
 pub fn simulate_many(
     specs: &[RunSpec],
     workers: Option<usize>,
 ) -> Vec<Result<RunResult, PneuError>> {
-    let run = || specs.par_iter().map(simulate).collect::<Vec<_>>();
+    simulate_many_cancellable(specs, workers, &NEVER)
+}
+
+/// [`simulate_many`] whose runs stop with [`PneuError::Interrupted`] soon after `cancel`
+/// is set (runs not yet started stop at once).
+pub fn simulate_many_cancellable(
+    specs: &[RunSpec],
+    workers: Option<usize>,
+    cancel: &AtomicBool,
+) -> Vec<Result<RunResult, PneuError>> {
+    let one = |s: &RunSpec| simulate_cancellable(s, cancel);
+    let run = || specs.par_iter().map(one).collect::<Vec<_>>();
     match workers {
-        Some(w) => match rayon::ThreadPoolBuilder::new()
-            .num_threads(w.max(1))
-            .build()
-        {
-            Ok(pool) => pool.install(run),
-            Err(_) => specs.iter().map(simulate).collect(),
-        },
+        Some(w) => {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let threads = w.min(specs.len()).min(cores).max(1);
+            if threads == 1 {
+                return specs.iter().map(one).collect();
+            }
+            match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+                Ok(pool) => pool.install(run),
+                Err(_) => specs.iter().map(one).collect(),
+            }
+        }
         None => run(),
     }
 }
@@ -191,6 +239,18 @@ pub fn open_loop(
     u: &[f64],
     dt: f64,
 ) -> Result<OpenLoopTrace, PneuError> {
+    open_loop_cancellable(params, integrator, state0, u, dt, &NEVER)
+}
+
+/// [`open_loop`] that stops with [`PneuError::Interrupted`] soon after `cancel` is set.
+pub fn open_loop_cancellable(
+    params: PlantParams,
+    integrator: Integrator,
+    state0: Option<PlantState>,
+    u: &[f64],
+    dt: f64,
+    cancel: &AtomicBool,
+) -> Result<OpenLoopTrace, PneuError> {
     let plant = LumpedPlant::new(params, integrator)?;
     check_dt("dt", dt)?;
     if let Some(i) = u
@@ -213,13 +273,28 @@ pub fn open_loop(
     };
     let cap = u.len() + 1;
     let mut out = OpenLoopTrace {
-        t: Vec::with_capacity(cap),
-        x: Vec::with_capacity(cap),
-        v: Vec::with_capacity(cap),
-        p_a: Vec::with_capacity(cap),
-        p_l: Vec::with_capacity(cap),
+        t: Vec::new(),
+        x: Vec::new(),
+        v: Vec::new(),
+        p_a: Vec::new(),
+        p_l: Vec::new(),
         warnings: Warnings::default(),
     };
+    for column in [
+        &mut out.t,
+        &mut out.x,
+        &mut out.v,
+        &mut out.p_a,
+        &mut out.p_l,
+    ] {
+        column.try_reserve_exact(cap).map_err(|_| {
+            ParameterError::other(
+                "u",
+                format!("{} samples", u.len()),
+                "a replay whose 5 output arrays fit in memory",
+            )
+        })?;
+    }
     let mut warnings = Warnings::default();
     let t0 = s.t;
     let mut push = |s: &PlantState, k: usize| {
@@ -231,6 +306,11 @@ pub fn open_loop(
     };
     push(&s, 0);
     for (k, &uk) in u.iter().enumerate() {
+        if k % CANCEL_EVERY == 0 && cancel.load(Ordering::Relaxed) {
+            return Err(PneuError::Interrupted {
+                time: t0 + k as f64 * dt,
+            });
+        }
         warnings.add(plant.step(&mut s, uk, dt)?);
         push(&s, k + 1);
     }
@@ -243,6 +323,28 @@ mod tests {
     use super::*;
     use crate::integrator::Integrator;
     use crate::params::PlantParams;
+
+    #[test]
+    fn a_set_cancel_flag_stops_runs() {
+        let spec = RunSpec::new(crate::reference::Reference::sine());
+        let cancel = AtomicBool::new(true);
+        let e = simulate_cancellable(&spec, &cancel).unwrap_err();
+        assert!(matches!(e, PneuError::Interrupted { time } if time == 0.0));
+        let many = simulate_many_cancellable(&[spec.clone(), spec], Some(2), &cancel);
+        assert!(many
+            .iter()
+            .all(|r| matches!(r, Err(PneuError::Interrupted { .. }))));
+    }
+
+    #[test]
+    fn workers_are_bounded_by_the_work() {
+        let mut spec = RunSpec::new(crate::reference::Reference::sine());
+        spec.duration = 0.01;
+        // A million workers asked for two runs: two threads, the same results.
+        let many = simulate_many(&[spec.clone(), spec.clone()], Some(1_000_000));
+        let one = simulate(&spec).unwrap();
+        assert!(many.iter().all(|r| r.as_ref().unwrap() == &one));
+    }
 
     #[test]
     fn open_loop_rejects_bad_voltages() {

@@ -11,6 +11,9 @@ use crate::reference::Reference;
 use crate::scenario::{check_dt, DT, OBSERVER_INIT};
 use crate::sim::Faults;
 
+/// Most control steps a run may take: `10^9`, a `1e6` s run at the 1 ms period.
+pub const MAX_STEPS: usize = 1_000_000_000;
+
 /// Which plant a run simulates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PlantKind {
@@ -110,7 +113,7 @@ impl RunSpec {
         }
     }
 
-    /// Number of control steps.
+    /// Number of control steps (saturating; `validate` bounds it by [`MAX_STEPS`]).
     pub fn steps(&self) -> usize {
         (self.duration / self.dt).round() as usize
     }
@@ -163,11 +166,34 @@ impl RunSpec {
                 format!("a run length in [dt, 1e6] s (dt = {})", self.dt),
             ));
         }
+        let ratio = (self.duration / self.dt).round();
+        if !(ratio <= MAX_STEPS as f64) {
+            return Err(ParameterError::other(
+                "duration",
+                format!(
+                    "{:e} s at dt = {:e} s ({ratio:e} steps)",
+                    self.duration, self.dt
+                ),
+                format!("at most {MAX_STEPS:e} control steps (duration / dt)"),
+            ));
+        }
         if !(self.observer_init.is_finite() && self.observer_init > 0.0) {
             return Err(ParameterError::new(
                 "observer_init",
                 self.observer_init,
                 "a finite pressure > 0 Pa",
+            ));
+        }
+        if self.controller == ControllerKind::NoLineCompensation
+            && self.observer_init.to_bits() != OBSERVER_INIT.to_bits()
+        {
+            return Err(ParameterError::new(
+                "observer_init",
+                self.observer_init,
+                format!(
+                    "the default {OBSERVER_INIT:e} Pa with controller = no-line-compensation \
+                     (it has no observer)"
+                ),
             ));
         }
         let n = self.steps();
@@ -217,5 +243,19 @@ mod tests {
         s.duration = 0.2;
         assert!(matches!(s.validate(), Err(e) if e.field == "duration"));
         assert!(PlantKind::from_name("rig").is_err());
+        // The step count is bounded: a tiny dt is refused, not run 2^64 times.
+        let mut s = RunSpec::new(Reference::sine());
+        s.dt = 5e-324;
+        s.duration = 1.0;
+        assert!(matches!(s.validate(), Err(e) if e.field == "duration"));
+        let mut s = RunSpec::new(Reference::sine());
+        s.dt = 1e-9;
+        s.duration = 1e3;
+        assert!(matches!(s.validate(), Err(e) if e.field == "duration"));
+        // The comparison controller has no observer: a start value for it is refused.
+        let mut s = RunSpec::new(Reference::sine());
+        s.controller = ControllerKind::NoLineCompensation;
+        s.observer_init = 3e5;
+        assert!(matches!(s.validate(), Err(e) if e.field == "observer_init"));
     }
 }
