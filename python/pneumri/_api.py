@@ -111,7 +111,7 @@ class Reference:
     NAMES = tuple(_core.REFERENCE_NAMES)
 
     def __init__(self, name: str):
-        if name not in self.NAMES:
+        if not isinstance(name, str) or name not in self.NAMES:
             raise _error(
                 "reference", name, f"one of {', '.join(self.NAMES)} (or Reference.from_arrays)"
             )
@@ -179,13 +179,14 @@ class Reference:
         )
         if duration < 0:
             raise _error("duration", duration, "a run length >= 0 s")
-        steps = round(duration / dt)
-        if steps > _core.MAX_STEPS:
+        ratio = duration / dt
+        if not ratio <= _core.MAX_STEPS:
             raise _error(
                 "duration",
                 duration,
                 f"at most {_core.MAX_STEPS:.0e} samples (duration / dt, dt = {dt} s)",
             )
+        steps = round(ratio)
         _check_memory("duration", duration, 4 * 8 * steps, "a sample")
         n = steps
         if self._arrays is not None:
@@ -324,6 +325,8 @@ def _integrator(integrator):
         kind, *rest = integrator
     except (TypeError, ValueError):
         raise _error("integrator", integrator, _INTEGRATOR_FORMS) from None
+    if not isinstance(kind, str):
+        raise _error("integrator", integrator, _INTEGRATOR_FORMS)
     if kind in ("rk4-fixed", "ros2") and len(rest) == 1:
         return (kind, None, _count(integrator, rest[0]), None)
     if kind in ("rk4-adaptive", "etd4-adaptive") and len(rest) <= 3:
@@ -494,7 +497,8 @@ def simulate(
     believes in a 10 % longer line; its ``b``, ``F_f``, ``d_f`` are never used, the
     controller adapts its own estimates); ``duration`` defaults to the scenario's (10 s, 40 s
     for ``"disturbance"``); ``observer_init`` is the observer's start for both pressures,
-    Pa; ``dt`` the control period, s. ``record=False`` computes the metrics only.
+    Pa (the ``no-line-compensation`` controller has no observer: a value other than the
+    default is refused for it); ``dt`` the control period, s. ``record=False`` computes the metrics only.
     ``integrator`` selects the plant scheme (default RK4 with the stiffness substep rule;
     ``("rk4-fixed", n)`` for n equal substeps per period; the high-fidelity plant takes
     RK4 only). The result's ``warnings`` count the periods whose substep count hit the cap. ``faults`` injects rig faults,
@@ -504,8 +508,11 @@ def simulate(
     polytropic chamber, spool lag, sensor noise); ``hifi`` overrides its options
     (``pneumri.HIFI_DEFAULTS``), e.g. ``{"n_segments": 40, "friction_correction": 1}``.
 
-    Raises :class:`ParameterError` for bad input and :class:`SimulationError` if the run
-    goes non-finite (naming the time and the signal)."""
+    Raises :class:`ParameterError` for bad input (naming the field: a value of the wrong
+    type, out of range, a run of more than ``10**9`` steps, or a recorded trace larger
+    than the memory), :class:`SimulationError` if the run goes non-finite (naming the time
+    and the signal), and ``KeyboardInterrupt`` on Ctrl-C (checked every few hundred
+    steps)."""
     spec, labels = _spec(
         reference,
         controller=controller,
@@ -540,7 +547,7 @@ def simulate_many(
     ``errors="return"``: every run is kept; a run that failed, in validation or while
     running, has its exception (with ``.run`` = its index) in its place in the list."""
     workers = _workers(workers)
-    if errors not in ("raise", "return"):
+    if not isinstance(errors, str) or errors not in ("raise", "return"):
         raise _error("errors", errors, "'raise' or 'return'")
     if isinstance(runs, (str, bytes, Mapping)) or not isinstance(runs, Iterable):
         raise _error("runs", type(runs).__name__, "a list of dicts of simulate() arguments")
@@ -614,7 +621,7 @@ def open_loop(
     way a voltage log recorded on a rig is replayed. ``state0 = (x, v, p_a, p_l)``
     defaults to rest at mid-stroke in force balance. Returns ``t, x, v, p_a, p_l`` at
     ``len(u) + 1`` samples."""
-    if plant not in _core.PLANT_NAMES:
+    if not isinstance(plant, str) or plant not in _core.PLANT_NAMES:
         raise _error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
     if plant != "lumped":
         raise _error(

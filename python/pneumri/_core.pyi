@@ -7,9 +7,11 @@ import numpy.typing as npt
 
 __all__ = [
     "CONTROLLER_NAMES",
+    "DEFAULT_INTEGRATORS",
     "FAULT_FLAGS",
     "HIFI_DEFAULTS",
     "HIFI_FIELDS",
+    "MAX_STEPS",
     "PLANT_NAMES",
     "REFERENCE_NAMES",
     "SCENARIOS",
@@ -22,6 +24,8 @@ __all__ = [
     "PlantParams",
     "RunSpec",
     "SimulationError",
+    "_dsc_gains_from_state",
+    "_plant_params_from_state",
     "_restore_controller",
     "_restore_plant",
     "frequency_response",
@@ -40,7 +44,12 @@ SIGNALS: list[str]
 REFERENCE_NAMES: list[str]
 CONTROLLER_NAMES: list[str]
 PLANT_NAMES: list[str]
+#: The controller's fault flags, name -> bit (all 7).
 FAULT_FLAGS: dict[str, int]
+#: Plant name -> its default integrator ``(kind, h_lambda, n_min, n_max)``.
+DEFAULT_INTEGRATORS: dict[str, tuple[str, float, int, int]]
+#: Most control steps a run may take.
+MAX_STEPS: int
 HIFI_FIELDS: list[str]
 HIFI_DEFAULTS: dict[str, float]
 #: The scenario definitions: ``references`` (name -> title, duration, sensor_step, paper),
@@ -176,14 +185,16 @@ class Controller:
         model: PlantParams | None = None,
         gains: DscGains | None = None,
         *,
-        controller: str = "dsc",
-        dt: float = 1e-3,
-        observer_init: float = 2.0e5,
-        strict: bool = False,
+        controller: str | None = None,
+        dt: float | None = None,
+        observer_init: float | None = None,
+        strict: bool | None = None,
     ) -> Controller: ...
     @property
     def measures(self) -> str: ...
-    def step(self, x: float, p: float, x_d: float, dx_d: float, ddx_d: float = 0.0) -> float: ...
+    def step(
+        self, x: float, p: float, x_d: float, dx_d: float, ddx_d: float | None = None
+    ) -> float: ...
     def reset(self) -> None: ...
     def state_bytes(self) -> bytes: ...
     def restore(self, data: bytes) -> None: ...
@@ -197,7 +208,7 @@ class Plant:
         params: PlantParams | None = None,
         state0: tuple[float, float, float, float] | None = None,
         *,
-        dt: float = 1e-3,
+        dt: float | None = None,
     ) -> Plant: ...
     @property
     def warnings(self) -> dict[str, int]: ...
@@ -210,8 +221,8 @@ def simulate(
     spec: RunSpec,
 ) -> tuple[npt.NDArray[np.float64] | None, dict[str, Any], _Warnings]: ...
 def simulate_many(
-    specs: list[RunSpec], workers: int | None = None
-) -> list[tuple[npt.NDArray[np.float64] | None, dict[str, Any], _Warnings]]: ...
+    specs: list[RunSpec], workers: int | None = None, return_errors: bool = False
+) -> list[tuple[npt.NDArray[np.float64] | None, dict[str, Any], _Warnings] | Exception]: ...
 def open_loop(
     u: npt.NDArray[np.float64],
     params: PlantParams | None = None,
@@ -230,6 +241,8 @@ def frequency_response(
 def reference_samples(
     name: str, n: int, dt: float
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+def _plant_params_from_state(state: dict[str, float]) -> PlantParams: ...
+def _dsc_gains_from_state(state: dict[str, float]) -> DscGains: ...
 def _restore_controller(
     params: PlantParams,
     gains: DscGains,

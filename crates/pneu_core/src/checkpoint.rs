@@ -128,14 +128,14 @@ fn kind_from_code(code: u64) -> Option<ControllerKind> {
 impl Controller {
     /// The state as `CONTROLLER_BYTES` bytes, tagged with this controller's kind and `dt`.
     pub fn checkpoint(&self, state: &ControllerState) -> [u8; CONTROLLER_BYTES] {
-        state.to_bytes_with(kind_code(self.kind()), self.dt())
+        state.encode(kind_code(self.kind()), self.dt())
     }
 
     /// Restores a state written by [`Controller::checkpoint`]. Refused: a wrong length,
     /// tag or format version, a checkpoint of another controller kind or another `dt`
     /// (bit for bit), and non-finite values or non-positive observer pressures.
     pub fn restore(&self, bytes: &[u8]) -> Result<ControllerState, ParameterError> {
-        let (code, dt, s) = ControllerState::from_bytes_with(bytes)?;
+        let (code, dt, s) = ControllerState::decode(bytes)?;
         match kind_from_code(code) {
             Some(k) if k == self.kind() => {}
             other => {
@@ -208,7 +208,7 @@ impl ControllerState {
     }
 
     /// The state as `CONTROLLER_BYTES` bytes with the header words `kind` and `dt`.
-    fn to_bytes_with(&self, kind: u64, dt: f64) -> [u8; CONTROLLER_BYTES] {
+    fn encode(&self, kind: u64, dt: f64) -> [u8; CONTROLLER_BYTES] {
         let mut buf = [0u8; CONTROLLER_BYTES];
         buf[..8].copy_from_slice(&CONTROLLER_MAGIC);
         let mut w = Writer {
@@ -256,7 +256,7 @@ impl ControllerState {
 
     /// `(kind, dt, state)` of a checkpoint; a wrong length or tag is an error.
     #[allow(non_snake_case)]
-    fn from_bytes_with(bytes: &[u8]) -> Result<(u64, f64, Self), ParameterError> {
+    fn decode(bytes: &[u8]) -> Result<(u64, f64, Self), ParameterError> {
         check_header(bytes, &CONTROLLER_MAGIC, CONTROLLER_BYTES, "controller")?;
         let mut r = Reader { buf: bytes, at: 8 };
         let kind = r.u64();

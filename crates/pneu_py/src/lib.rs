@@ -66,11 +66,13 @@ fn bad_arg(py: Python<'_>, field: &str, v: &Bound<'_, PyAny>, allowed: &str) -> 
 /// or a number too large for a float, is a `ParameterError` naming `field`. The value is
 /// not range-checked here (NaN stays NaN: the step API reports it as a fault).
 fn real(py: Python<'_>, field: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
-    let is_bool = v.is_instance_of::<pyo3::types::PyBool>()
-        || v.get_type()
-            .name()
-            .map(|n| n.to_string() == "bool")
-            .unwrap_or(false);
+    let type_name = v
+        .get_type()
+        .name()
+        .map(|n| n.to_string())
+        .unwrap_or_default();
+    // numpy's bool_ is named "bool" too: neither is a number here.
+    let is_bool = v.is_instance_of::<pyo3::types::PyBool>() || type_name == "bool";
     if is_bool || v.is_instance_of::<pyo3::types::PyString>() || v.is_none() {
         return Err(bad_arg(py, field, v, "a real number"));
     }

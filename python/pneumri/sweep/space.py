@@ -209,7 +209,7 @@ def _distribution(name: str, dist: Any) -> tuple:
     if isinstance(dist, str) or not isinstance(dist, Sequence) or not dist:
         raise _error(where, dist, f"a distribution tuple: {allowed}")
     kind, *args = dist
-    if kind not in DISTRIBUTIONS:
+    if not isinstance(kind, str) or kind not in DISTRIBUTIONS:
         raise _error(where, dist, f"a distribution tuple: {allowed}")
     args = [_number(where, v) for v in args]
     if kind in ("uniform", "log-uniform"):

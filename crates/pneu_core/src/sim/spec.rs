@@ -167,7 +167,7 @@ impl RunSpec {
             ));
         }
         let ratio = (self.duration / self.dt).round();
-        if !(ratio <= MAX_STEPS as f64) {
+        if ratio.is_nan() || ratio > MAX_STEPS as f64 {
             return Err(ParameterError::other(
                 "duration",
                 format!(
