@@ -103,12 +103,70 @@ def test_the_high_fidelity_plant_takes_an_rk4_integrator():
     assert np.array_equal(default.trace, partial.trace)
 
 
-def test_open_loop_refuses_a_plant_it_cannot_replay():
-    with pytest.raises(ParameterError) as e:
-        pneumri.open_loop(np.full(10, 5.0), plant="high-fidelity")
-    assert e.value.field == "plant"
-    ol = pneumri.open_loop(np.full(10, 6.0))
-    assert ol.warnings["total_substeps"] >= 10
+def test_open_loop_replays_a_closed_loop_run_on_its_plant():
+    """A high-fidelity run's voltages, replayed open loop from the run's start state, give
+    the run's plant trajectory and sensor readings back bit for bit."""
+    run = pneumri.simulate("sine", plant="high-fidelity", duration=1.0)
+    ol = pneumri.open_loop(run.u, plant="high-fidelity", x0=run.x[0])
+    n = run.u.size
+    for name in ("x", "v", "p_a", "p_l"):
+        assert np.array_equal(getattr(ol, name)[:n], getattr(run, name)), name
+    assert ol.warnings["total_substeps"] == run.warnings["total_substeps"]
+    # The sensor model applies: noisy, quantized readings around the truth.
+    assert not np.array_equal(ol.x_sensor, ol.x)
+    assert np.max(np.abs(ol.x_sensor - ol.x)) < 1e-4
+    assert np.max(np.abs(ol.p_v_sensor - ol.p_v)) < 5e3
+    # The lumped plant's sensors are exact, and its replay is as before.
+    lumped = pneumri.open_loop(np.full(10, 6.0))
+    assert np.array_equal(lumped.x_sensor, lumped.x)
+    assert np.array_equal(lumped.p_v, lumped.p_l)
+
+
+def test_the_step_api_takes_the_high_fidelity_plant_with_checkpoints():
+    import pickle
+
+    plant = pneumri.Plant(plant="high-fidelity", hifi={"n_segments": 10})
+    assert plant.plant == "high-fidelity"
+    for _ in range(50):
+        plant.step(7.0)
+    blob = pickle.dumps(plant)
+    saved = plant.state_bytes()
+    a = [plant.step(4.0) for _ in range(30)]
+    twin = pickle.loads(blob)
+    b = [twin.step(4.0) for _ in range(30)]
+    assert a == b  # noise sequence included
+    # Restoring the bytes into a plant of the same options resumes too.
+    other = pneumri.Plant(plant="high-fidelity", hifi={"n_segments": 10})
+    other.restore(saved)
+    assert [other.step(4.0) for _ in range(30)] == a
+    # A plant of another layout refuses the bytes.
+    with pytest.raises(ParameterError):
+        pneumri.Plant(plant="high-fidelity").restore(saved)
+    with pytest.raises(ParameterError):
+        pneumri.Plant().restore(saved)
+
+
+def test_frequency_response_is_public_and_validated():
+    fr = pneumri.frequency_response([1.0, 7.0])
+    assert fr.plant == "high-fidelity" and fr.gain.shape == (2,)
+    assert fr.gain[1] > 2 * fr.gain[0]  # the line's first resonance near 7 Hz
+    lumped = pneumri.frequency_response([1.0, 7.0], plant="lumped")
+    assert np.all(np.abs(lumped.gain - 1) < 0.05)  # no waves in the lumped line
+    with pytest.raises(ParameterError):
+        pneumri.frequency_response([0.0])
+    with pytest.raises(ParameterError):
+        pneumri.frequency_response([1.0], plant="lumped", hifi={"n_segments": 5})
+
+
+def test_command_variation_is_a_metric():
+    res = pneumri.simulate("sine", duration=6.0)
+    u = res.u
+    steady = res.t >= 5.0 - 1e-9
+    k = np.flatnonzero(steady)
+    want = np.mean(np.abs(u[k] - u[k - 1])) / 1e-3
+    assert res.metrics["command_variation"] == pytest.approx(want, rel=1e-12)
+    short = pneumri.simulate("sine", duration=2.0)
+    assert short.metrics["command_variation"] is None
 
 
 def test_scenarios_are_the_one_source():

@@ -239,6 +239,12 @@ def tradeoff(duration_scale: float = 1.0, steps: int = 5):
     return {"blend": blend_summary, "ablation": ablation_summary}
 
 
+#: High-fidelity options of the plain ladder of earlier versions: steady laminar friction,
+#: isothermal segments, no turbulence (its line rings about twice too hard).
+PLAIN_LADDER = {"wall_modes": 0.0, "heat_transfer": 0.0, "turbulence": 0.0}
+#: High-fidelity options of a line without gas inertance (a resistive ladder: no waves).
+NO_WAVES = {"inertance": 0.0, **PLAIN_LADDER}
+
 #: High-fidelity plant variants that isolate what breaks the lumped-tuned gains.
 HIFI_VARIANTS = (
     ("full high-fidelity plant", {}),
@@ -256,11 +262,11 @@ HIFI_VARIANTS = (
     ),
     (
         "quiet, 20 segments without gas inertance (no waves)",
-        {"x_noise": 0.0, "p_noise": 0.0, "x_quantum": 0.0, "inertance": 0.0},
+        {"x_noise": 0.0, "p_noise": 0.0, "x_quantum": 0.0, **NO_WAVES},
     ),
     (
         "quiet, 1 segment without inertance (the lumped line)",
-        {"x_noise": 0.0, "p_noise": 0.0, "x_quantum": 0.0, "inertance": 0.0, "n_segments": 1.0},
+        {"x_noise": 0.0, "p_noise": 0.0, "x_quantum": 0.0, **NO_WAVES, "n_segments": 1.0},
     ),
 )
 
@@ -327,12 +333,12 @@ LINE_FREQS = np.round(
 
 
 def line_response() -> dict[str, Any]:
-    """|p_a/p_v| of the line: high-fidelity (steady and frequency-dependent friction) and
-    the lumped model, at ``LINE_FREQS`` (Hz)."""
+    """|p_a/p_v| of the line: high-fidelity (the dissipative line, and the plain ladder of
+    earlier versions) and the lumped model, at ``LINE_FREQS`` (Hz)."""
     out = {"freqs": LINE_FREQS.tolist()}
     for name, kw in (
         ("high-fidelity", {}),
-        ("high-fidelity, frequency-dependent friction", {"hifi": {"friction_correction": 1.0}}),
+        ("high-fidelity, plain ladder (steady laminar friction)", {"hifi": PLAIN_LADDER}),
         ("lumped (paper's model)", {"plant": "lumped"}),
     ):
         gain, phase = _core.frequency_response(LINE_FREQS, **kw)

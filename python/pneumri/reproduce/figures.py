@@ -314,7 +314,7 @@ def _fig_line_response(plt, resp, gains: DscGains, path: Path, closed=()) -> Non
     fig, (ax, axp) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     for name, style in (
         ("high-fidelity", "-o"),
-        ("high-fidelity, frequency-dependent friction", "-s"),
+        ("high-fidelity, plain ladder (steady laminar friction)", "-s"),
         ("lumped (paper's model)", "--"),
     ):
         ax.plot(f, resp[name]["gain"], style, ms=3, label=name)

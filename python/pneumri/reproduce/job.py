@@ -98,8 +98,8 @@ def run(
             }
             for g, opts in (
                 (gains, {"alpha_in": 1.0, "alpha_out": 1.0, "alpha_work": 1.0}),
-                (gains, {"inertance": 0.0}),
-                (DscGains.preset("two-plant"), {"inertance": 0.0}),
+                (gains, experiments.NO_WAVES),
+                (DscGains.preset("two-plant"), experiments.NO_WAVES),
             )
         ]
     )
