@@ -29,7 +29,7 @@
 /**
  * Length of a controller checkpoint, bytes (`pneu_controller_state_size`).
  */
-#define PNEU_CONTROLLER_STATE_BYTES 248
+#define PNEU_CONTROLLER_STATE_BYTES 264
 
 /**
  * Fault flag: the position measurement was not finite.

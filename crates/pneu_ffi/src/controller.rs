@@ -12,7 +12,7 @@ use crate::error::{
 };
 
 /// Length of a controller checkpoint, bytes (`pneu_controller_state_size`).
-pub const PNEU_CONTROLLER_STATE_BYTES: usize = 248;
+pub const PNEU_CONTROLLER_STATE_BYTES: usize = 264;
 
 /// Fault flag: the position measurement was not finite.
 pub const PNEU_FAULT_X_NON_FINITE: u32 = 1;
@@ -207,7 +207,7 @@ pub unsafe extern "C" fn pneu_controller_save(
                 ),
             ));
         }
-        let bytes = k.state.to_bytes();
+        let bytes = k.ctrl.checkpoint(&k.state);
         // SAFETY: buf is non-null with at least len >= CONTROLLER_BYTES writable bytes, and
         // cannot overlap the local array.
         unsafe { std::ptr::copy_nonoverlapping(bytes.as_ptr(), buf, CONTROLLER_BYTES) };
@@ -256,7 +256,9 @@ pub unsafe extern "C" fn pneu_controller_restore(
                 ),
             ));
         }
-        k.state = ControllerState::from_bytes(bytes)
+        k.state = k
+            .ctrl
+            .restore(bytes)
             .map_err(|e| crate::error::parameter(PNEU_ERR_ARGUMENT, &e))?;
         Ok(())
     })
