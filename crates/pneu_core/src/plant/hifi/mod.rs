@@ -107,9 +107,11 @@ pub mod chamber;
 pub mod line;
 pub mod params;
 pub mod spool;
+mod state;
 
 pub use line::{TRIKHA_M, TRIKHA_N};
 pub use params::HiFiParams;
+pub use state::{HiFiState, HIFI_MAGIC};
 
 use super::{check_position, end_stop, project_stroke, Measurement, Plant, StepInfo, Truth};
 use crate::error::{finite, positive, ParameterError, SimulationError};
@@ -141,168 +143,6 @@ pub fn check_integrator(integrator: &Integrator) -> Result<(), ParameterError> {
             "rk4-adaptive or rk4-fixed on the high-fidelity plant (etd4-adaptive and ros2 are \
              schemes for the lumped plant)",
         )),
-    }
-}
-
-/// State of the high-fidelity plant. Plain data, but with a layout fixed by the plant that
-/// built it (number of segments, inertance, friction correction): build it with
-/// [`HiFiPlant::rest_state`] or [`HiFiPlant::initial_state`] and read it through the
-/// accessors. Cloning it is a complete checkpoint (including the sensor noise sequence).
-#[derive(Debug, Clone)]
-pub struct HiFiState {
-    /// Simulated time, s.
-    pub t: f64,
-    /// `[x, v, p_a, p_1..p_N, mdot_1..mdot_N (inertance), z_11..z_N3 (correction)]`.
-    y: Vec<f64>,
-    /// Normalized spool position `s` in [-1, 1].
-    spool: f64,
-    /// Orifice area of the spool at `spool`, m^2 (signed like `A_u`).
-    spool_area: f64,
-    rng: SensorRng,
-    n: usize,
-    /// RK4 scratch, `4 len(y)`; not part of the state's value.
-    work: Vec<f64>,
-}
-
-impl PartialEq for HiFiState {
-    fn eq(&self, other: &Self) -> bool {
-        self.t == other.t
-            && self.y == other.y
-            && self.spool == other.spool
-            && self.spool_area == other.spool_area
-            && self.rng == other.rng
-            && self.n == other.n
-    }
-}
-
-impl HiFiState {
-    /// Piston position `x`, m.
-    #[inline]
-    pub fn x(&self) -> f64 {
-        self.y.first().copied().unwrap_or(f64::NAN)
-    }
-
-    /// Piston velocity `v`, m/s.
-    #[inline]
-    pub fn v(&self) -> f64 {
-        self.y.get(1).copied().unwrap_or(f64::NAN)
-    }
-
-    /// Chamber A pressure `p_a`, Pa.
-    #[inline]
-    pub fn p_a(&self) -> f64 {
-        self.y.get(2).copied().unwrap_or(f64::NAN)
-    }
-
-    /// Node pressures `p_1..p_N` from the valve to the cylinder, Pa.
-    #[inline]
-    pub fn pressures(&self) -> &[f64] {
-        self.y.get(3..3 + self.n).unwrap_or(&[])
-    }
-
-    /// The line's states after the node pressures: the link flows of the plain ladder with
-    /// inertance (then Zielke's weighting states), or the modal flows (then the thermal
-    /// modes) of the dissipative line; the link flows themselves are
-    /// [`HiFiPlant::link_flows`].
-    #[inline]
-    pub fn line_states(&self) -> &[f64] {
-        self.y.get(3 + self.n..).unwrap_or(&[])
-    }
-
-    /// Valve port pressure `p_v = p_1`, Pa (true value; the sensor is [`HiFiPlant::measure`]).
-    #[inline]
-    pub fn p_v(&self) -> f64 {
-        self.pressures().first().copied().unwrap_or(f64::NAN)
-    }
-
-    /// Mean line pressure `p_l`, the mean of the node pressures (equal volumes), Pa.
-    #[inline]
-    pub fn p_l(&self) -> f64 {
-        let p = self.pressures();
-        p.iter().sum::<f64>() / p.len() as f64
-    }
-
-    /// Normalized valve spool position in [-1, 1] (-1: fully to exhaust, +1: to supply).
-    #[inline]
-    pub fn spool_position(&self) -> f64 {
-        self.spool
-    }
-
-    /// Effective (signed) orifice area `A_u` of the spool, m^2.
-    #[inline]
-    pub fn spool_area(&self) -> f64 {
-        self.spool_area
-    }
-
-    /// Number of line segments `N`.
-    #[inline]
-    pub fn n_segments(&self) -> usize {
-        self.n
-    }
-
-    /// The sensor noise generator.
-    #[inline]
-    pub fn rng(&self) -> &SensorRng {
-        &self.rng
-    }
-
-    /// Checks the state is finite and the pressures positive; names the first bad signal.
-    pub fn check(&self) -> Result<(), SimulationError> {
-        let np = 3 + self.n;
-        let mut bad: Option<(&'static str, f64)> = None;
-        for (i, &value) in self.y.iter().enumerate() {
-            let signal = match i {
-                0 => "x",
-                1 => "v",
-                2 => "p_a",
-                i if i < np => "p_line",
-                i if i < np + self.n => "mdot_line",
-                _ => "friction_state",
-            };
-            if !value.is_finite() {
-                return Err(SimulationError::NonFinite {
-                    time: self.t,
-                    signal,
-                    value,
-                });
-            }
-            if (i == 2 || (3..np).contains(&i)) && value <= 0.0 && bad.is_none() {
-                bad = Some((signal, value));
-            }
-        }
-        if let Some((signal, value)) = bad {
-            return Err(SimulationError::NonPhysical {
-                time: self.t,
-                signal,
-                value,
-            });
-        }
-        Ok(())
-    }
-}
-
-/// Tag and version of a high-fidelity plant checkpoint ([`HiFiState::to_bytes`]).
-pub const HIFI_MAGIC: [u8; 8] = *b"PNEUHF01";
-
-impl HiFiState {
-    /// The state as bytes (little-endian): the tag, the number of segments and of states,
-    /// time, spool position and area, the sensor generator's 256 bits, then the state
-    /// vector. Restoring needs a plant of the same layout ([`HiFiPlant::state_from_bytes`]).
-    pub fn to_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(8 * (10 + self.y.len()));
-        out.extend_from_slice(&HIFI_MAGIC);
-        out.extend_from_slice(&(self.n as u64).to_le_bytes());
-        out.extend_from_slice(&(self.y.len() as u64).to_le_bytes());
-        for v in [self.t, self.spool, self.spool_area] {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        for w in self.rng.state() {
-            out.extend_from_slice(&w.to_le_bytes());
-        }
-        for v in &self.y {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        out
     }
 }
 
