@@ -152,8 +152,10 @@ def test_frequency_response_is_public_and_validated():
     assert fr.gain[1] > 2 * fr.gain[0]  # the line's first resonance near 7 Hz
     lumped = pneumri.frequency_response([1.0, 7.0], plant="lumped")
     assert np.all(np.abs(lumped.gain - 1) < 0.05)  # no waves in the lumped line
-    with pytest.raises(ParameterError):
-        pneumri.frequency_response([0.0])
+    for bad in ([0.0], [0.01], [2000.0], np.full(10_001, 1.0)):
+        # Below 0.05 Hz one point would simulate minutes of plant time; bounded, not hung.
+        with pytest.raises(ParameterError):
+            pneumri.frequency_response(bad)
     with pytest.raises(ParameterError):
         pneumri.frequency_response([1.0], plant="lumped", hifi={"n_segments": 5})
 

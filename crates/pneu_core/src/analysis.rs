@@ -82,16 +82,31 @@ impl SineFit {
 }
 
 /// Checks the inputs of the frequency response functions.
+/// Lowest frequency measured, Hz: each point simulates at least 6 periods, so a lower one
+/// would run for minutes of plant time per point.
+pub const MIN_FREQUENCY: f64 = 0.05;
+/// Highest frequency measured, Hz.
+pub const MAX_FREQUENCY: f64 = 1000.0;
+/// Most frequencies in one call.
+pub const MAX_FREQUENCIES: usize = 10_000;
+
 fn check_sweep(freqs: &[f64], amplitude_u: f64) -> Result<(), ParameterError> {
+    if freqs.len() > MAX_FREQUENCIES {
+        return Err(ParameterError::other(
+            "freqs",
+            format!("{} frequencies", freqs.len()),
+            format!("at most {MAX_FREQUENCIES} frequencies per call"),
+        ));
+    }
     if let Some((i, f)) = freqs
         .iter()
         .enumerate()
-        .find(|(_, f)| !(f.is_finite() && **f > 0.0 && **f <= 1000.0))
+        .find(|(_, f)| !(f.is_finite() && **f >= MIN_FREQUENCY && **f <= MAX_FREQUENCY))
     {
         return Err(ParameterError::new(
             format!("freqs[{i}]"),
             *f,
-            "a frequency in (0, 1000] Hz",
+            "a frequency in [0.05, 1000] Hz",
         ));
     }
     if !(amplitude_u.is_finite() && amplitude_u > 0.0 && amplitude_u <= 5.0) {
