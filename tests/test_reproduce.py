@@ -34,6 +34,7 @@ FIGURES = (
     "fig_hifi.png",
     "fig_line_response.png",
     "fig_tradeoff.png",
+    "fig_command.png",
 )
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SCALE = 0.25
@@ -226,11 +227,36 @@ def test_report_has_robustness_and_presets(result, report):
     assert {(p["preset"], p["plant"]) for p in doc["presets"]} == {
         (n, plant) for n in presets for plant in ("lumped", "high-fidelity")
     }
+    # Both controllers with every preset on the high-fidelity plant, each run with its
+    # metrics (command_variation included) or its error.
     hifi = doc["high_fidelity"]
-    assert {(r["reference"], r["controller"]) for r in hifi} == {
-        (ref, c) for ref in ("sine", "smooth-square", "periodic-4s")
-        for c in ("dsc", "no-line-compensation", "dsc, two-plant preset")
-    }  # fmt: skip
+    assert sorted((r["reference"], r["controller"], r["preset"]) for r in hifi) == sorted(
+        (ref, c, n)
+        for ref in ("sine", "smooth-square", "periodic-4s")
+        for c in CONTROLLERS
+        for n in pneumri.DscGains.presets
+    )
+    for r in hifi:
+        assert "error" in r or ("command_variation" in r and "max_abs_error" in r), r
+    direct = pneumri.simulate(
+        "sine", controller="no-line-compensation", plant="high-fidelity",
+        gains=pneumri.DscGains.preset("two-plant"), duration=FULL_DURATION["sine"] * SCALE,
+        record=False,
+    ).metrics  # fmt: skip
+    row = next(
+        r for r in hifi
+        if (r["reference"], r["controller"], r["preset"])
+        == ("sine", "no-line-compensation", "two-plant")
+    )  # fmt: skip
+    assert row["max_abs_error"] == direct["max_abs_error"]
+    assert doc["fig4_verdict_high_fidelity"].startswith("The paper's Fig. 4 verdict")
+    # The line's measured facts: the dissipative line's first peak near 7.3 Hz and its
+    # front nearer the adiabatic travel time than the plain ladder's.
+    phys = doc["line_physics"]
+    f1 = phys["peaks"]["dissipative"][0]["freq"]
+    assert 6.5 < f1 < 8.0
+    assert phys["peaks"]["dissipative"][0]["gain"] < phys["peaks"]["plain ladder"][0]["gain"]
+    assert phys["small_step"]["dissipative"]["t10"] < phys["small_step"]["plain ladder"]["t10"]
     # Closed-loop responses: shipped and two-plant gains on both plants; on the lumped plant
     # the gain is near 1 at the lowest frequency (the loop tracks slow references; on the
     # high-fidelity plant the shipped gains chatter, which pollutes the first harmonic).
@@ -259,3 +285,15 @@ def test_report_has_robustness_and_presets(result, report):
     assert "## High-fidelity plant" in md
     assert "## Robustness of the default gains" in md and "## Gain presets" in md
     assert "## Trade-off between the lumped and the high-fidelity plant" in md
+    assert "the dissipative line (matched to the exact dissipative line model)" in md
+    assert "sqrt(R T_s), ~34 ms" not in md and "frequency-dependent friction" not in md
+    assert doc["fig4_verdict_high_fidelity"] in md
+    assert "command_variation (V/s)" in md
+
+
+def test_command_variation_is_in_the_lumped_table(report):
+    rows = {(r["reference"], r["metric"]): r for r in report["table"]}
+    for ref in REFERENCES:
+        row = rows[ref, "command_variation"]
+        for ctrl in CONTROLLERS:
+            assert row[ctrl] == report["runs"][ref][ctrl]["command_variation"]

@@ -8,6 +8,8 @@ metric windows) come from :mod:`pneumri.scenarios`.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -15,8 +17,8 @@ from typing import Any
 import numpy as np
 
 from .. import _core
-from .._api import Reference, simulate_many
-from .._core import DscGains
+from .._api import Reference, frequency_response, open_loop, simulate_many
+from .._core import HIFI_DEFAULTS, DscGains, PlantParams
 from ..scenarios import (
     DISTURBANCE_STEP,
     DT,
@@ -119,7 +121,7 @@ def sensor_error_stats(res) -> dict[str, float | None]:
     return out
 
 
-PRESET_NAMES = ("default", "two-plant", "paper-table1", "tuned-paper-law")
+PRESET_NAMES = tuple(DscGains.presets)
 
 
 def presets(duration_scale: float) -> list[dict[str, Any]]:
@@ -141,10 +143,15 @@ def presets(duration_scale: float) -> list[dict[str, Any]]:
         }
         for name, plant, ref in cases
     ]
-    return [
-        {"preset": name, "plant": plant, "reference": ref, **res.metrics}
-        for (name, plant, ref), res in zip(cases, simulate_many(kwargs))
-    ]
+    rows = []
+    for (name, plant, ref), res in zip(cases, simulate_many(kwargs, errors="return")):
+        row: dict[str, Any] = {"preset": name, "plant": plant, "reference": ref}
+        if isinstance(res, Exception):
+            row["error"] = f"{type(res).__name__}: {res}"
+        else:
+            row.update(res.metrics)
+        rows.append(row)
+    return rows
 
 
 def score(rows: list[dict[str, Any]], factor: float) -> float:
@@ -261,7 +268,7 @@ HIFI_VARIANTS = (
         },
     ),
     (
-        "quiet, 20 segments without gas inertance (no waves)",
+        f"quiet, {HIFI_DEFAULTS['n_segments']:.0f} segments without gas inertance (no waves)",
         {"x_noise": 0.0, "p_noise": 0.0, "x_quantum": 0.0, **NO_WAVES},
     ),
     (
@@ -302,26 +309,87 @@ def hifi_causes(gains: DscGains, duration_scale: float) -> list[dict[str, Any]]:
     return out
 
 
-def hifi_runs(gains: DscGains, duration_scale: float):
-    """Both controllers, unchanged, on the high-fidelity plant (MODEL.md section 8)."""
-    cases = [(ctrl, ctrl, gains) for ctrl in CONTROLLERS]
-    cases.append(("dsc, two-plant preset", "dsc", DscGains.preset("two-plant")))
+#: Fields of :class:`DscGains` that extend the paper's law (0: off).
+EXTENSIONS = ("friction_ref", "friction_lead", "obs_injection", "ref_lead", "notch_freq")
+
+
+def preset_name(gains: DscGains) -> str:
+    """The name of the preset ``gains`` equals, or ``"custom"``."""
+    d = gains.to_dict()
+    for name in DscGains.presets:
+        if DscGains.preset(name).to_dict() == d:
+            return name
+    return "custom"
+
+
+def extensions(gains: DscGains) -> list[str]:
+    """The extensions of the paper's law that ``gains`` switch on."""
+    d = gains.to_dict()
+    return [k for k in EXTENSIONS if d.get(k, 0.0) != 0.0]
+
+
+def gains_label(gains: DscGains) -> str:
+    """``preset default, extensions friction_ref, friction_lead`` (for titles)."""
+    ext = extensions(gains)
+    return f"preset {preset_name(gains)}, " + (
+        "extensions " + ", ".join(ext) if ext else "no extension (the paper's law)"
+    )
+
+
+def preset_list(gains: DscGains) -> list[tuple[str, DscGains]]:
+    """Every preset of ``DscGains.presets``, and ``gains`` if it is none of them."""
+    out = [(name, DscGains.preset(name)) for name in DscGains.presets]
+    if preset_name(gains) == "custom":
+        out.append(("custom", gains))
+    return out
+
+
+def hifi_runs(gains: DscGains, duration_scale: float) -> list[dict[str, Any]]:
+    """Both controllers with every preset (and ``gains``) on the high-fidelity plant with
+    its default options (the dissipative line, sensor noise on), observer started at
+    ``OBSERVER_INIT``, on the three tracking references (MODEL.md section 8). A run that
+    fails has its exception as ``"error"`` instead of a ``"result"``."""
+    cases = [
+        (ref, ctrl, name, g)
+        for ref in TRACKING
+        for ctrl in CONTROLLERS
+        for name, g in preset_list(gains)
+    ]
     kwargs = [
         {
             "reference": ref,
             "controller": ctrl,
             "plant": "high-fidelity",
             "gains": g,
+            "observer_init": OBSERVER_INIT,
             "duration": durations(duration_scale)[ref],
         }
-        for ref in TRACKING
-        for _, ctrl, g in cases
+        for ref, ctrl, _, g in cases
     ]
-    labels = [label for _ in TRACKING for label, _, _ in cases]
-    return [
-        (kw["reference"], label, res)
-        for kw, label, res in zip(kwargs, labels, simulate_many(kwargs))
-    ]
+    rows = []
+    for (ref, ctrl, name, _), res in zip(cases, simulate_many(kwargs, errors="return")):
+        row: dict[str, Any] = {"reference": ref, "controller": ctrl, "preset": name}
+        if isinstance(res, Exception):
+            row["error"] = f"{type(res).__name__}: {res}"
+        else:
+            row["result"] = res
+        rows.append(row)
+    return rows
+
+
+def hifi_legacy(rows: list[dict[str, Any]], gains: DscGains) -> list[tuple[str, str, Any]]:
+    """``(reference, label, result)`` of the runs ``fig_hifi.png`` and the observer split
+    show: both controllers with ``gains``, and the DSC with the two-plant preset."""
+    mine = preset_name(gains)
+    out = []
+    for r in rows:
+        if "result" not in r:
+            continue
+        if r["preset"] == mine:
+            out.append((r["reference"], r["controller"], r["result"]))
+        if r["preset"] == "two-plant" and r["controller"] == "dsc" and mine != "two-plant":
+            out.append((r["reference"], "dsc, two-plant preset", r["result"]))
+    return out
 
 
 LINE_FREQS = np.round(
@@ -332,7 +400,8 @@ LINE_FREQS = np.round(
 )
 
 
-def line_response() -> dict[str, Any]:
+@functools.lru_cache(maxsize=1)
+def _line_response() -> dict[str, Any]:
     """|p_a/p_v| of the line: high-fidelity (the dissipative line, and the plain ladder of
     earlier versions) and the lumped model, at ``LINE_FREQS`` (Hz)."""
     out = {"freqs": LINE_FREQS.tolist()}
@@ -344,6 +413,140 @@ def line_response() -> dict[str, Any]:
         gain, phase = _core.frequency_response(LINE_FREQS, **kw)
         out[name] = {"gain": gain.tolist(), "phase": phase.tolist()}
     return out
+
+
+#: Quiet high-fidelity options with an adiabatic chamber (all polytropic coefficients
+#: gamma), as the exact dissipative line model closes the line (tests/test_line_physics.py).
+LINE_CHECK = {
+    "alpha_in": 1.4,
+    "alpha_out": 1.4,
+    "alpha_work": 1.4,
+    "x_noise": 0.0,
+    "p_noise": 0.0,
+    "x_quantum": 0.0,
+    "spool_tau": 0.0,
+}
+#: Mean pressures (Pa) of the line measurements: the resonances at the first, the
+#: turbulence's effect on a 1 bar step at each.
+LINE_PRESSURES = (5e5, 3e5)
+
+
+def held_at(p_rest: float, **fields) -> PlantParams:
+    """Default plant at rest at mid-stroke at ``p_rest`` (the tank pressure set for the
+    force balance), the piston held still by a 10^4 kg mass."""
+    p = PlantParams(**fields)
+    p_b = (p_rest * p.A_a - p.p_0 * p.A_r - p.d_f) / p.A_b
+    return p.replace(p_b=p_b, m=1e4)
+
+
+def _crossing(t: np.ndarray, y: np.ndarray, frac: float) -> float:
+    """First time ``y`` crosses ``frac`` of the way from its first to its last value."""
+    level = y[0] + frac * (y[-1] - y[0])
+    i = int(np.argmax(y >= level))
+    if i == 0:
+        return float(t[0])
+    return float(t[i - 1] + (level - y[i - 1]) / (y[i] - y[i - 1]) * (t[i] - t[i - 1]))
+
+
+def _port_step(p_mean: float, amplitude: float, hifi: Mapping[str, float]) -> dict[str, float]:
+    """Chamber response to a port step from ``p_mean - amplitude`` to ``p_mean +
+    amplitude`` (a valve of 100x the orifice, opened fully, against a supply at the top of
+    the step): times (s) to 10 % and 50 % of the chamber's change."""
+    p = held_at(p_mean - amplitude, A_max=100 * PlantParams().A_max, p_s=p_mean + amplitude)
+    dt = 1e-4
+    ol = open_loop(np.full(999, 10.0), params=p, plant="high-fidelity", hifi=hifi, dt=dt)
+    return {"t10": _crossing(ol.t, ol.p_a, 0.1), "t50": _crossing(ol.t, ol.p_a, 0.5)}
+
+
+def _peaks(f: np.ndarray, gain: np.ndarray, n: int = 2) -> list[dict[str, float]]:
+    """The first ``n`` local maxima of a sampled gain: frequency and gain refined by a
+    parabola in log gain, and the damping ratio from the half-power band (linear
+    interpolation, ``zeta = (f_hi - f_lo) / (2 f_peak)``)."""
+    out = []
+    idx = [i for i in range(1, len(f) - 1) if gain[i - 1] < gain[i] > gain[i + 1]][:n]
+    for i in idx:
+        y0, y1, y2 = np.log(gain[i - 1 : i + 2])
+        d = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
+        fp = float(f[i] + d * (f[i + 1] - f[i]))
+        gp = float(np.exp(y1 - 0.25 * (y0 - y2) * d))
+        half = gp / math.sqrt(2.0)
+        j = i
+        while j > 0 and gain[j] > half:
+            j -= 1
+        k = i
+        while k < len(f) - 1 and gain[k] > half:
+            k += 1
+        lo = f[j] + (half - gain[j]) / (gain[j + 1] - gain[j]) * (f[j + 1] - f[j])
+        hi = f[k - 1] + (gain[k - 1] - half) / (gain[k - 1] - gain[k]) * (f[k] - f[k - 1])
+        ok = gain[j] <= half and gain[k] <= half
+        out.append({"freq": fp, "gain": gp, "zeta": float((hi - lo) / (2 * fp)) if ok else None})
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _line_physics() -> dict[str, Any]:
+    """Measured facts of the high-fidelity line (the dissipative line and the plain
+    ladder), piston held at mid-stroke, adiabatic chamber: the first two resonances of
+    ``|p_a/p_v|`` at ``LINE_PRESSURES[0]`` with their damping ratios; the times to 10 % and
+    50 % of a small (0.02 bar) port step at the cylinder, beside the travel times
+    ``L_l / c`` at the adiabatic and the isothermal speed of sound; a 1 bar step at each
+    of ``LINE_PRESSURES`` with and without the turbulent friction; the peak Reynolds number
+    of the line flow with the valve fully open (from the rate of change of the gas mass in
+    the line and the chamber: ``Re = 4 mdot / (pi D_l mu)``)."""
+    p = PlantParams()
+    gamma = HIFI_DEFAULTS["gamma"]
+    c_ad, c_iso = math.sqrt(gamma * p.R * p.T_s), math.sqrt(p.R * p.T_s)
+    lines = {"dissipative": dict(LINE_CHECK), "plain ladder": {**LINE_CHECK, **PLAIN_LADDER}}
+    f = np.linspace(2.0, 32.0, 121)
+    p_mean = LINE_PRESSURES[0]
+    out: dict[str, Any] = {
+        "p_mean": p_mean,
+        "gamma": gamma,
+        "L_l": p.L_l,
+        "T_s": p.T_s,
+        "c_adiabatic": c_ad,
+        "c_isothermal": c_iso,
+        "delay_adiabatic": p.L_l / c_ad,
+        "delay_isothermal": p.L_l / c_iso,
+        "peaks": {},
+        "small_step": {},
+    }
+    for name, opts in lines.items():
+        fr = frequency_response(
+            f, plant="high-fidelity", params=held_at(p_mean), hifi=opts, amplitude_u=0.05
+        )
+        out["peaks"][name] = _peaks(f, fr.gain)
+        out["small_step"][name] = _port_step(p_mean, 1e3, opts)
+    out["one_bar_step"] = [
+        {
+            "p_mean": pm,
+            "t50_turbulent": _port_step(pm, 0.5e5, LINE_CHECK)["t50"],
+            "t50_laminar": _port_step(pm, 0.5e5, {**LINE_CHECK, "turbulence": 0.0})["t50"],
+        }
+        for pm in LINE_PRESSURES
+    ]
+    out["reynolds"] = []
+    for pm in LINE_PRESSURES:
+        q = held_at(pm)
+        dt = 1e-4
+        ol = open_loop(np.full(999, 10.0), params=q, plant="high-fidelity", hifi=LINE_CHECK, dt=dt)
+        v_a = q.V_a0 + q.A_a * q.L_c / 2
+        mass = (v_a * ol.p_a + q.A_l * q.L_l * ol.p_l) / (gamma * q.R * q.T_s)
+        mdot = np.gradient(mass, dt)
+        out["reynolds"].append(
+            {"p_rest": pm, "re_max": float(4 * np.max(mdot) / (math.pi * q.D_l * q.mu))}
+        )
+    return out
+
+
+def line_response() -> dict[str, Any]:
+    """|p_a/p_v| of the line (see ``_line_response``; computed once per process)."""
+    return copy.deepcopy(_line_response())
+
+
+def line_physics() -> dict[str, Any]:
+    """The line's measured facts (see ``_line_physics``; computed once per process)."""
+    return copy.deepcopy(_line_physics())
 
 
 #: Frequencies (Hz) of the closed-loop response, and the test sine's amplitude (m).

@@ -11,7 +11,15 @@ import numpy as np
 from .._core import DscGains, PlantParams
 from ..scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT, OBSERVER_START, STEADY_START, TRACKING
 from ..scenarios import TITLES as SCENARIO_TITLES
-from .experiments import CONTROLLER_LABELS, CONTROLLERS, HIFI_LABELS, PAPER, sensor_offset
+from .experiments import (
+    CONTROLLER_LABELS,
+    CONTROLLERS,
+    HIFI_LABELS,
+    PAPER,
+    gains_label,
+    preset_name,
+    sensor_offset,
+)
 
 FIGURES = (
     "fig4_no_line_compensation.png",
@@ -25,6 +33,7 @@ FIGURES = (
     "fig_hifi.png",
     "fig_line_response.png",
     "fig_tradeoff.png",
+    "fig_command.png",
 )
 
 #: Plot title of each reference (the core's scenario table).
@@ -76,7 +85,7 @@ def _mm(a: np.ndarray) -> np.ndarray:
     return np.asarray(a) * 1e3
 
 
-def _fig4(plt, runs, path: Path) -> None:
+def _fig4(plt, runs, path: Path, g: str = "") -> None:
     refs = ("sine", "smooth-square")
     fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex="col", constrained_layout=True)
     for j, ref in enumerate(refs):
@@ -96,12 +105,13 @@ def _fig4(plt, runs, path: Path) -> None:
         ax.set_xlabel("time (s)")
         ax.legend(loc="upper right")
     fig.suptitle(
-        "Fig. 4 - same algorithm without line compensation (line as dead volume, $p_a$ measured)"
+        "Fig. 4 - lumped plant, controller without line compensation (line as dead volume, "
+        f"$p_a$ measured), {g}"
     )
     _save(plt, fig, path)
 
 
-def _fig5(plt, runs, path: Path) -> None:
+def _fig5(plt, runs, path: Path, g: str = "") -> None:
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
     for ax, ref in zip(axes, TRACKING):
         r = runs[ref]["dsc"]
@@ -112,7 +122,7 @@ def _fig5(plt, runs, path: Path) -> None:
         _headroom(ax, 0.25)
         ax.legend(loc="upper right", ncol=2)
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle("Fig. 5 - tracking response of the proposed controller (DSC)")
+    fig.suptitle(f"Fig. 5 - tracking response, lumped plant, DSC (proposed), {g}")
     _save(plt, fig, path)
 
 
@@ -127,7 +137,7 @@ def _paper_lines(ax, ref: str, t_end: float) -> None:
         ax.plot([], [], color="tab:green", ls="--", lw=1.0, label=label)
 
 
-def _fig6(plt, runs, path: Path) -> None:
+def _fig6(plt, runs, path: Path, g: str = "") -> None:
     fig, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True, constrained_layout=True)
     for ax, ref in zip(axes, TRACKING):
         r = runs[ref]["dsc"]
@@ -145,11 +155,11 @@ def _fig6(plt, runs, path: Path) -> None:
         ax.set_ylabel("error $x - x_d$ (mm)")
         ax.legend(loc="upper right", ncol=3)
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle("Fig. 6 - tracking error of the proposed controller vs the paper's figures")
+    fig.suptitle(f"Fig. 6 - tracking error vs the paper's figures, lumped plant, DSC, {g}")
     _save(plt, fig, path)
 
 
-def _fig7(plt, runs, path: Path, params: PlantParams) -> None:
+def _fig7(plt, runs, path: Path, params: PlantParams, g: str = "") -> None:
     r = runs["sine"]["dsc"]
     panels = (
         ("b_hat", r"$\hat b$", params.b, "viscous friction b (N s/m)"),
@@ -164,11 +174,11 @@ def _fig7(plt, runs, path: Path, params: PlantParams) -> None:
         ax.set_title(f"{sym}: final {getattr(r, sig)[-1]:.2f}, true {true:g}")
         ax.legend(loc="best")
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle("Fig. 7 - parameter and disturbance estimates, 0.5 Hz sine (DSC)")
+    fig.suptitle(f"Fig. 7 - estimates on the 0.5 Hz sine, lumped plant, DSC, {g}")
     _save(plt, fig, path)
 
 
-def _fig8(plt, runs, path: Path) -> None:
+def _fig8(plt, runs, path: Path, g: str = "") -> None:
     fig, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True, constrained_layout=True)
     for ax, ref in zip(axes, TRACKING):
         r = runs[ref]["dsc"]
@@ -188,13 +198,13 @@ def _fig8(plt, runs, path: Path) -> None:
         ax.legend(loc="upper right", ncol=2)
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(
-        f"Fig. 8 - observed vs actual chamber pressure (observer started at "
-        f"{OBSERVER_INIT / 1e5:.1f} bar)"
+        f"Fig. 8 - observed vs actual chamber pressure, lumped plant, DSC, {g} (observer "
+        f"started at {OBSERVER_INIT / 1e5:.1f} bar)"
     )
     _save(plt, fig, path)
 
 
-def _fig9(plt, runs, path: Path) -> None:
+def _fig9(plt, runs, path: Path, g: str = "") -> None:
     r = runs["disturbance"]["dsc"]
     start, end, offset = DISTURBANCE_STEP
     e_true = _mm(r.x - r.x_d)
@@ -224,13 +234,14 @@ def _fig9(plt, runs, path: Path) -> None:
     _headroom(ax, 0.3)
     ax.legend(loc="upper left", ncol=3)
     ax.set_title(
-        f"Fig. 9 - DSC on the 0.5 Hz sine with a +{offset * 1e3:.0f} mm step on the position "
-        "sensor output"
+        f"Fig. 9 - lumped plant, DSC, {g}: 0.5 Hz sine with a +{offset * 1e3:.0f} mm step "
+        "on the position sensor output",
+        fontsize=9,
     )
     _save(plt, fig, path)
 
 
-def _fig_comparison(plt, runs, path: Path) -> None:
+def _fig_comparison(plt, runs, path: Path, g: str = "") -> None:
     fig, axes = plt.subplots(3, 1, figsize=(9, 8.5), sharex=True, constrained_layout=True)
     for ax, ref in zip(axes, TRACKING):
         for ctrl in CONTROLLERS:
@@ -248,7 +259,9 @@ def _fig_comparison(plt, runs, path: Path) -> None:
         _headroom(ax, 0.45)
         ax.legend(loc="upper right", ncol=2)
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle("Tracking error: proposed DSC vs the controller without line compensation")
+    fig.suptitle(
+        f"Tracking error, lumped plant: DSC vs the controller without line compensation, {g}"
+    )
     _save(plt, fig, path)
 
 
@@ -280,13 +293,16 @@ def _fig_tradeoff(plt, trade, path: Path) -> None:
     ax.set_yscale("log")
     ax.set_xlabel("lumped plant: worst figure / paper's (target <= 1)")
     ax.set_ylabel("high-fidelity plant: worst figure / (2 x paper's) (target <= 1)")
-    ax.set_title("Trade-off between the two plants (three references)", fontsize=10)
+    ax.set_title(
+        "Trade-off between the lumped and the high-fidelity plant, DSC (three references)",
+        fontsize=10,
+    )
     ax.legend(fontsize=7)
     ax.grid(True, which="both", alpha=0.3)
     _save(plt, fig, path)
 
 
-def _fig_hifi(plt, hifi, path: Path) -> None:
+def _fig_hifi(plt, hifi, path: Path, g: str = "") -> None:
     fig, axes = plt.subplots(len(TRACKING), 1, figsize=(10, 8), sharex=True)
     for ax, ref in zip(axes, TRACKING):
         for r, ctrl, res in hifi:
@@ -299,13 +315,17 @@ def _fig_hifi(plt, hifi, path: Path) -> None:
         ax.axhline(-lim, color="r", ls="--", lw=1)
         ax.set_ylabel("error x - x_d (mm)")
         ax.set_title(
-            f"{TITLES[ref]} on the high-fidelity plant (20-segment line, polytropic, "
-            "spool lag, sensor noise)",
+            f"{TITLES[ref]}, high-fidelity plant (dissipative line, polytropic, spool lag, "
+            "sensor noise)",
             fontsize=9,
         )
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time (s)")
+    fig.suptitle(
+        f"Both controllers with {g}; DSC with {gains_label(DscGains.preset('two-plant'))}",
+        fontsize=9,
+    )
     _save(plt, fig, path)
 
 
@@ -317,8 +337,9 @@ def _fig_line_response(plt, resp, gains: DscGains, path: Path, closed=()) -> Non
         ("high-fidelity, plain ladder (steady laminar friction)", "-s"),
         ("lumped (paper's model)", "--"),
     ):
-        ax.plot(f, resp[name]["gain"], style, ms=3, label=name)
-        axp.plot(f, np.degrees(resp[name]["phase"]), style, ms=3, label=name)
+        label = "high-fidelity, the dissipative line" if name == "high-fidelity" else name
+        ax.plot(f, resp[name]["gain"], style, ms=3, label=label)
+        axp.plot(f, np.degrees(resp[name]["phase"]), style, ms=3, label=label)
     loops = (
         ("k1", "k1 (position loop)", "0.4", 0.9),
         ("k3", "k3 (chamber pressure)", "tab:red", 0.75),
@@ -342,24 +363,25 @@ def _fig_line_response(plt, resp, gains: DscGains, path: Path, closed=()) -> Non
         if cl["bandwidth_hz"]:
             label += f", -3 dB at {cl['bandwidth_hz']:.2f} Hz"
         ax.plot(cl["freqs"], cl["gain"], style, ms=3, lw=0.9, label=label)
-    c = np.sqrt(287.0 * 300.0)
-    ax.axvline(c / (4 * 10.0), color="k", lw=0.8, alpha=0.5)
+    p = PlantParams()
+    c = np.sqrt(1.4 * p.R * p.T_s)
+    ax.axvline(c / (4 * p.L_l), color="k", lw=0.8, alpha=0.5)
     ax.set_xscale("log")
     ax.set_ylabel("|p_a / p_v|, |x / x_d|")
     ax.set_title(
         "Line response |p_a/p_v| (small valve excitation at mid-stroke), the DSC loop "
-        "gains and the measured closed-loop response",
+        f"gains ({gains_label(gains)}) and the measured closed-loop response (DSC)",
         fontsize=10,
     )
     ax.legend(fontsize=8, loc="center left")
     ax.grid(True, which="both", alpha=0.3)
     axp.set_ylabel("phase of p_a vs p_v (deg)")
-    axp.set_xlabel("frequency (Hz); black line: c / (4 L_l)")
+    axp.set_xlabel("frequency (Hz); black line: sqrt(1.4 R T_s) / (4 L_l)")
     axp.grid(True, which="both", alpha=0.3)
     _save(plt, fig, path)
 
 
-def _fig_robustness(plt, rows, path: Path) -> None:
+def _fig_robustness(plt, rows, path: Path, g: str = "") -> None:
     refs = list(dict.fromkeys(r["reference"] for r in rows))
     fig, ax = plt.subplots(figsize=(10, 4.8))
     for i, ref in enumerate(refs):
@@ -376,7 +398,7 @@ def _fig_robustness(plt, rows, path: Path) -> None:
     ax.set_xticklabels(refs, rotation=20, ha="right")
     ax.set_ylabel("max |x - x_d| (mm, log scale)")
     ax.set_title(
-        "Robustness: default gains on random plants (b, F_f, d_f, p_b); blue: tuned-on "
+        f"Robustness: lumped plant, DSC, {g}, on random plants (b, F_f, d_f, p_b); blue: tuned-on "
         "references, green: held out; black: median; red dashed: paper",
         fontsize=9,
     )
@@ -385,20 +407,67 @@ def _fig_robustness(plt, rows, path: Path) -> None:
     _save(plt, fig, path)
 
 
-def writers(runs, params: PlantParams, rob_rows, hifi, line_resp, gains, closed, trade) -> dict:
+def _fig_command(plt, runs, hifi_rows, gains: DscGains, path: Path) -> None:
+    """The valve command beside the tracking error on the sine: both plants, both
+    controllers with the run's gains."""
+    name = preset_name(gains)
+    panels = []
+    for ctrl in CONTROLLERS:
+        panels.append(("lumped", ctrl, runs["sine"][ctrl]))
+    for ctrl in CONTROLLERS:
+        hit = [
+            r
+            for r in hifi_rows
+            if r["reference"] == "sine" and r["controller"] == ctrl and r["preset"] == name
+        ]
+        panels.append(("high-fidelity", ctrl, hit[0].get("result") if hit else None))
+    fig, axes = plt.subplots(len(panels), 2, figsize=(15, 10), sharex=True, constrained_layout=True)
+    for (plant, ctrl, res), (au, ae) in zip(panels, axes):
+        what = f"{plant} plant, {CONTROLLER_LABELS[ctrl]}, preset {name}"
+        if res is None:
+            for a in (au, ae):
+                a.text(0.5, 0.5, "run failed", ha="center", transform=a.transAxes)
+            au.set_title(what, fontsize=9)
+            continue
+        m = res.metrics
+        cv = m.get("command_variation")
+        au.plot(res.t, res.u, color=COLORS[ctrl], lw=0.6)
+        au.set_ylabel("valve command u (V)")
+        au.set_title(
+            f"{what}: u"
+            + ("" if cv is None else f", command_variation {cv:.0f} V/s")
+            + f", saturated {m['valve_saturation'] * 100:.0f} %",
+            fontsize=8,
+        )
+        ae.plot(res.t, _mm(res.x - res.x_d), color=COLORS[ctrl], lw=0.8)
+        ae.set_ylabel("error $x - x_d$ (mm)")
+        ae.set_title(f"{what}: error, max {m['max_abs_error'] * 1e3:.2f} mm", fontsize=9)
+    for a in axes[-1]:
+        a.set_xlabel("time (s)")
+    fig.suptitle(
+        f"Valve command and tracking error, 0.5 Hz sine ({gains_label(gains)})", fontsize=10
+    )
+    _save(plt, fig, path)
+
+
+def writers(
+    runs, params: PlantParams, rob_rows, hifi, line_resp, gains, closed, trade, hifi_rows=()
+) -> dict:
     """Figure name -> a function writing that figure to a path, for every name of
     ``FIGURES``, from the results of the reproduction's runs."""
     plt = _plt()
+    g = gains_label(gains)
     return {
-        "fig4_no_line_compensation.png": lambda p: _fig4(plt, runs, p),
-        "fig5_tracking.png": lambda p: _fig5(plt, runs, p),
-        "fig6_errors.png": lambda p: _fig6(plt, runs, p),
-        "fig7_estimates.png": lambda p: _fig7(plt, runs, p, params),
-        "fig8_pressure.png": lambda p: _fig8(plt, runs, p),
-        "fig9_disturbance.png": lambda p: _fig9(plt, runs, p),
-        "fig_comparison_errors.png": lambda p: _fig_comparison(plt, runs, p),
-        "fig_robustness.png": lambda p: _fig_robustness(plt, rob_rows, p),
-        "fig_hifi.png": lambda p: _fig_hifi(plt, hifi, p),
+        "fig4_no_line_compensation.png": lambda p: _fig4(plt, runs, p, g),
+        "fig5_tracking.png": lambda p: _fig5(plt, runs, p, g),
+        "fig6_errors.png": lambda p: _fig6(plt, runs, p, g),
+        "fig7_estimates.png": lambda p: _fig7(plt, runs, p, params, g),
+        "fig8_pressure.png": lambda p: _fig8(plt, runs, p, g),
+        "fig9_disturbance.png": lambda p: _fig9(plt, runs, p, g),
+        "fig_comparison_errors.png": lambda p: _fig_comparison(plt, runs, p, g),
+        "fig_robustness.png": lambda p: _fig_robustness(plt, rob_rows, p, g),
+        "fig_hifi.png": lambda p: _fig_hifi(plt, hifi, p, g),
         "fig_line_response.png": lambda p: _fig_line_response(plt, line_resp, gains, p, closed),
         "fig_tradeoff.png": lambda p: _fig_tradeoff(plt, trade, p),
+        "fig_command.png": lambda p: _fig_command(plt, runs, hifi_rows, gains, p),
     }

@@ -82,8 +82,13 @@ def run(
     rob_spread = tune.spread(rob_rows)
     _log(progress, f"gain presets {', '.join(PRESET_NAMES)} on both plants...")
     preset_rows = experiments.presets(duration_scale)
-    _log(progress, "high-fidelity plant: 3 references, 2 controllers + two-plant, line response...")
-    hifi = experiments.hifi_runs(gains, duration_scale)
+    n_presets = len(experiments.preset_list(gains))
+    _log(
+        progress,
+        f"high-fidelity plant: 3 references x 2 controllers x {n_presets} gain sets...",
+    )
+    hifi_rows = experiments.hifi_runs(gains, duration_scale)
+    hifi = experiments.hifi_legacy(hifi_rows, gains)
     split = experiments.observer_split(hifi)
     # The paper blames its charging errors on near-adiabatic charging: the same run with an
     # isothermal chamber (and with no gas inertance) tells the thermodynamics' share.
@@ -110,17 +115,22 @@ def run(
             ("sine", "dsc, two-plant, no gas inertance", iso[2]),
         ]
     )
+    _log(progress, "high-fidelity plant: variants, line response and line physics...")
     causes = experiments.hifi_causes(gains, duration_scale)
     line_resp = experiments.line_response()
+    phys = experiments.line_physics()
     _log(progress, "trade-off between the plants: blends and extension ablation...")
     trade = experiments.tradeoff(duration_scale)
+    _log(progress, "closed-loop response on both plants...")
     closed = [
         {"name": name, **experiments.closed_loop_response(g, plant)}
         for name, g in (("shipped gains", gains), ("two-plant", DscGains.preset("two-plant")))
         for plant in ("lumped", "high-fidelity")
     ]
 
-    writers = figures.writers(runs, params, rob_rows, hifi, line_resp, gains, closed, trade)
+    writers = figures.writers(
+        runs, params, rob_rows, hifi, line_resp, gains, closed, trade, hifi_rows
+    )
     paths: dict[str, str] = {}
     t0 = time.perf_counter()
     for name in FIGURES:
@@ -179,20 +189,27 @@ def run(
         "high_fidelity_causes": causes,
         "tradeoff": trade,
         "observer_error_by_direction": split,
+        "line_physics": phys,
         "high_fidelity": [
             {
-                "reference": r,
-                "controller": c,
-                **{k: _finite_or_none(v) for k, v in res.metrics.items()},
+                "reference": r["reference"],
+                "controller": r["controller"],
+                "preset": r["preset"],
+                **(
+                    {"error": r["error"]}
+                    if "result" not in r
+                    else {k: _finite_or_none(v) for k, v in r["result"].metrics.items()}
+                ),
             }
-            for r, c, res in hifi
+            for r in hifi_rows
         ],
+        "fig4_verdict_high_fidelity": report.fig4_verdict(hifi_rows),
         "figures": list(FIGURES),
         "elapsed_s": elapsed,
     }
     report_json.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     extra_lines = report.robustness_md(rob_spread, tune.ROBUSTNESS_RANGES, n_plants, preset_rows)
-    extra_lines += report.hifi_md(hifi, split, closed, causes)
+    extra_lines += report.hifi_md(hifi_rows, split, closed, causes, phys, line_resp, gains)
     extra_lines += report.tradeoff_md(trade)
     report_md.write_text(
         report.markdown(settings, rows, findings, FIGURES, elapsed, extra_lines), encoding="utf-8"

@@ -8,16 +8,17 @@ from typing import Any
 
 import numpy as np
 
-from .._core import DscGains, PlantParams
+from .._core import HIFI_DEFAULTS, DscGains, PlantParams
 from ..scenarios import (
     DISTURBANCE_STEP,
     EDGE_EXCLUSION,
+    OBSERVER_INIT,
     OBSERVER_START,
     REFERENCES,
     STEADY_START,
     TRACKING,
 )
-from .experiments import CONTROLLERS, HIFI_LABELS, PAPER
+from .experiments import CONTROLLERS, HIFI_LABELS, PAPER, PLAIN_LADDER, gains_label
 
 #: Report rows per reference: (metric key, label, unit, SI -> unit factor).
 METRICS = (
@@ -39,6 +40,7 @@ METRICS = (
     ("rms_error", "rms_error", "mm", 1e3),
     ("valve_saturation", "valve_saturation", "%", 1e2),
     ("observer_error", f"observer_error p_a, t ≥ {OBSERVER_START:g} s", "kPa", 1e-3),
+    ("command_variation", f"command_variation, t ≥ {STEADY_START:g} s", "V/s", 1.0),
 )
 SI_UNITS = {
     "max_abs_error": "m",
@@ -52,6 +54,7 @@ SI_UNITS = {
     "observer_error": "Pa",
     "observer_error_p_l": "Pa",
     "steps": "control steps",
+    "command_variation": "V/s (mean |u_k - u_(k-1)| / T over t >= 5 s)",
 }
 
 
@@ -129,8 +132,9 @@ def findings(metrics, runs, extra, params: PlantParams) -> list[str]:
             "measures p_a directly, and the lumped line is nearly resistance-free (Eq. 3; the "
             f"simulated drop |p_l - p_a| stays below {drop / 1e3:.1f} kPa after {OBSERVER_START:g} s on the sine), "
             "so counting the line as dead volume is an accurate model of this plant, and the DSC "
-            "has to work with an observed p_a instead. Wave delay and resonance of a real 10 m "
-            "line, which the paper's rig had, are not in the lumped plant."
+            "has to work with an observed p_a instead. Wave delay and resonance of a real "
+            f"{params.L_l:g} m line, which the paper's rig had, are not in the lumped plant "
+            "(see the high-fidelity section)."
         )
     else:
         out.append(
@@ -144,8 +148,9 @@ def findings(metrics, runs, extra, params: PlantParams) -> list[str]:
             + ", ".join(f"{ref} {v * 100:.0f} %" for ref, v in sat.items())
             + " of the control steps (DSC: "
             + ", ".join(f"{metrics[ref][d]['valve_saturation'] * 100:.0f} %" for ref in TRACKING)
-            + "): its accuracy comes with a nearly bang-bang command, visible as a small limit "
-            "cycle in the holds of the smooth square (Fig. 4)."
+            + ")"
+            + _variation_clause(metrics, c, d)
+            + "."
         )
 
     err = np.abs(sine.p_a - sine.p_a_hat)
@@ -172,7 +177,7 @@ def findings(metrics, runs, extra, params: PlantParams) -> list[str]:
         f", so the observer_error metric (max over t >= {OBSERVER_START:g} s) measures the "
         "start-up transient. "
         'The paper reports the observed pressure "close to its actual value" (Fig. 8); in '
-        "simulation the convergence takes many seconds."
+        f"simulation it is still {err[-1] / 1e3:.0f} kPa off at the end of the sine."
     )
     out.append(text)
 
@@ -209,6 +214,19 @@ def findings(metrics, runs, extra, params: PlantParams) -> list[str]:
     return out
 
 
+def _variation_clause(metrics, c: str, d: str) -> str:
+    """``; command_variation ... V/s`` on the tracking references with a figure."""
+    refs = [ref for ref in TRACKING if metrics[ref][c].get("command_variation") is not None]
+    if not refs:
+        return ""
+    return (
+        "; command_variation (V/s) of the comparison controller "
+        + ", ".join(f"{ref} {metrics[ref][c]['command_variation']:.0f}" for ref in refs)
+        + ", of the DSC "
+        + ", ".join(f"{metrics[ref][d]['command_variation']:.0f}" for ref in refs)
+    )
+
+
 # --------------------------------------------------------------------------- robustness
 
 
@@ -235,111 +253,331 @@ def tradeoff_md(trade) -> list[str]:
     return lines
 
 
-def hifi_md(hifi, split=(), closed=(), causes=()) -> list[str]:
+def _ms(v: float) -> str:
+    return f"{v * 1e3:.1f} ms"
+
+
+def line_md(phys: dict[str, Any]) -> list[str]:
+    """The measured facts of the line (``experiments.line_physics``)."""
+    pk = phys["peaks"]
+    d, lad = pk["dissipative"], pk["plain ladder"]
+    step = phys["small_step"]
+    t10 = step["dissipative"]["t10"]
+    adiabatic = abs(t10 - phys["delay_adiabatic"]) < abs(t10 - phys["delay_isothermal"])
+    t10p = step["plain ladder"]["t10"]
+    ladder_iso = abs(t10p - phys["delay_isothermal"]) < abs(t10p - phys["delay_adiabatic"])
+
+    def peaks(rows):
+        return ", ".join(
+            f"{r['gain']:.1f} at {r['freq']:.2f} Hz"
+            + ("" if r["zeta"] is None else f" (damping ratio {r['zeta']:.3f})")
+            for r in rows
+        )
+
+    lines = [
+        "### The line",
+        "",
+        (
+            "The high-fidelity plant's line is the dissipative line (matched to the exact "
+            "dissipative line model): "
+            f"{HIFI_DEFAULTS['n_segments']:.0f} segments with gas inertance, "
+            f"{HIFI_DEFAULTS['wall_modes']:.0f} modes of unsteady wall shear and wall heat "
+            "exchange, and turbulent friction at high Reynolds numbers. The plain ladder "
+            "(steady laminar friction, no wall heat exchange, no turbulence: "
+            f"`{json.dumps(PLAIN_LADDER)}`) is what earlier versions used. Measured in this "
+            f"run with the piston held at mid-stroke at {phys['p_mean'] / 1e5:g} bar and an "
+            "adiabatic chamber (as the exact model closes the line), the first peaks of "
+            f"|p_a/p_v| (damping ratios from the half-power band) are {peaks(d)} on the "
+            f"dissipative line and {peaks(lad)} on the plain ladder."
+        ),
+        "",
+        (
+            f"A 0.02 bar port step at {phys['p_mean'] / 1e5:g} bar reaches 10 % of its change "
+            f"at the cylinder after {_ms(t10)} and 50 % after {_ms(step['dissipative']['t50'])} "
+            f"(plain ladder: {_ms(t10p)} and {_ms(step['plain ladder']['t50'])}); over "
+            f"L_l = {phys['L_l']:g} m the adiabatic speed of sound sqrt(gamma R T_s) = "
+            f"{phys['c_adiabatic']:.0f} m/s takes {_ms(phys['delay_adiabatic'])}, the "
+            f"isothermal sqrt(R T_s) = {phys['c_isothermal']:.0f} m/s "
+            f"{_ms(phys['delay_isothermal'])}: the front of the dissipative line arrives "
+            + (
+                "nearer the adiabatic travel time"
+                if adiabatic
+                else "nearer the isothermal travel time"
+            )
+            + ", that of the plain ladder nearer the "
+            + ("isothermal" if ladder_iso else "adiabatic")
+            + " one."
+        ),
+        "",
+        (
+            "With the valve fully open the line flow's peak Reynolds number is "
+            + ", ".join(
+                f"{r['re_max']:.1e} from rest at {r['p_rest'] / 1e5:g} bar"
+                for r in phys["reynolds"]
+            )
+            + " (laminar below 2300). A 1 bar port step reaches 50 % at the cylinder after "
+            + "; ".join(
+                f"{_ms(r['t50_turbulent'])} with the turbulent friction and "
+                f"{_ms(r['t50_laminar'])} without at {r['p_mean'] / 1e5:g} bar "
+                f"({(r['t50_turbulent'] - r['t50_laminar']) * 1e3:+.1f} ms)"
+                for r in phys["one_bar_step"]
+            )
+            + "."
+        ),
+        "",
+    ]
+    return lines
+
+
+def _cell(v: Any, factor: float, digits: int) -> str:
+    return "n/a" if v is None else f"{v * factor:.{digits}f}"
+
+
+def fig4_verdict(rows: list[dict[str, Any]]) -> str:
+    """Whether the paper's Fig. 4 verdict appears on the high-fidelity plant, from the
+    table's max_abs_error: per reference the best comparison-controller run against the
+    best DSC run over the presets, and the pairs with the same preset."""
+    ok = [r for r in rows if "result" in r]
+    per_ref = []
+    for ref in TRACKING:
+        best = {}
+        for ctrl in CONTROLLERS:
+            mine = [r for r in ok if r["reference"] == ref and r["controller"] == ctrl]
+            if mine:
+                best[ctrl] = min(mine, key=lambda r: r["result"].metrics["max_abs_error"])
+        if len(best) == 2:
+            per_ref.append((ref, best["dsc"], best["no-line-compensation"]))
+    if not per_ref:
+        return "No reference has a successful run of both controllers: no verdict."
+    worse = [
+        (ref, d, c)
+        for ref, d, c in per_ref
+        if c["result"].metrics["max_abs_error"] > d["result"].metrics["max_abs_error"]
+    ]
+    c_meets = [
+        ref
+        for ref, _, c in per_ref
+        if c["result"].metrics["max_abs_error"] <= 2 * PAPER[ref]["max_abs_error"]
+    ]
+    d_meets = [
+        ref
+        for ref, d, _ in per_ref
+        if d["result"].metrics["max_abs_error"] <= 2 * PAPER[ref]["max_abs_error"]
+    ]
+    pairs = worse_pairs = tied = 0
+    for r in ok:
+        if r["controller"] != "dsc":
+            continue
+        twin = [
+            q
+            for q in ok
+            if q["controller"] != "dsc"
+            and q["reference"] == r["reference"]
+            and q["preset"] == r["preset"]
+        ]
+        if twin:
+            pairs += 1
+            a = twin[0]["result"].metrics["max_abs_error"]
+            b = r["result"].metrics["max_abs_error"]
+            worse_pairs += a > b
+            tied += a == b
+    detail = "; ".join(
+        f"{ref}: comparison {c['result'].metrics['max_abs_error'] * 1e3:.2f} mm "
+        f"({c['preset']}) vs DSC {d['result'].metrics['max_abs_error'] * 1e3:.2f} mm "
+        f"({d['preset']})"
+        for ref, d, c in per_ref
+    )
+    if len(worse) == len(per_ref) and not c_meets:
+        head = (
+            'The paper\'s Fig. 4 verdict ("poor for practical application" without line '
+            "compensation) appears on this plant: on every reference the best comparison-"
+            "controller run over the presets has a larger max_abs_error than the best DSC "
+            "run and misses twice the paper's figure"
+        )
+    elif not worse:
+        head = (
+            "The paper's Fig. 4 verdict does not appear on this plant: on no reference is the "
+            "best comparison-controller run over the presets worse than the best DSC run"
+        )
+    else:
+        head = (
+            "The paper's Fig. 4 verdict appears only in part on this plant: the best "
+            f"comparison-controller run is worse than the best DSC run on {len(worse)} of "
+            f"{len(per_ref)} references, and within twice the paper's max_abs_error on "
+            f"{len(c_meets)}"
+        )
+    tail = (
+        f" ({detail}). With the same preset the comparison controller has the larger error in "
+        f"{worse_pairs} of {pairs} pairs"
+        + (f", equal in {tied}" if tied else "")
+        + ". The best DSC run is within twice the paper's "
+        f"max_abs_error on {len(d_meets)} of {len(per_ref)} references"
+        + ("." if d_meets else ", so the DSC is not good on this plant either.")
+    )
+    return head + tail
+
+
+def hifi_md(
+    rows, split=(), closed=(), causes=(), phys=None, line_resp=None, gains=None
+) -> list[str]:
+    """The high-fidelity section: the line's measured facts, both controllers with every
+    preset, the plant variants, the observer split and the closed-loop response."""
+    gains = gains or DscGains()
+    opts = HIFI_DEFAULTS
+    spool = opts["spool_tau"]
     lines = [
         "## High-fidelity plant (MODEL.md section 8)",
         "",
         (
-            "The same controllers and gains, unchanged, on the plant the controller has never "
-            "seen: 20-segment line with gas inertance (waves at sqrt(R T_s), ~34 ms delay, "
-            "quarter-wave resonance near 7 Hz), polytropic chamber, 100 Hz spool lag, sensor "
-            "noise and quantization. Target: within twice the paper's figures."
+            "The controllers, unchanged, on a plant they have never seen (default options "
+            "`pneumri.HIFI_DEFAULTS`): the dissipative line (matched to the exact dissipative "
+            f"line model), polytropic chamber (charging {opts['alpha_in']:g}, discharging "
+            f"{opts['alpha_out']:g}, work {opts['alpha_work']:g}), "
+            + (f"spool lag {1 / (2 * np.pi * spool):.0f} Hz, " if spool > 0 else "")
+            + f"sensor noise {opts['x_noise'] * 1e6:g} um / {opts['p_noise']:g} Pa and "
+            f"quantization {opts['x_quantum'] * 1e6:g} um; observer started at "
+            f"{OBSERVER_INIT / 1e5:g} bar. Target: within twice the paper's figures."
         ),
         "",
-        "| reference | controller | max_abs_error (mm) | steady_error (mm) | 2x paper max / steady | valve_saturation (%) |",
-        "|---|---|---|---|---|---|",
     ]
-    for ref, ctrl, res in hifi:
-        m = res.metrics
-        steady = "n/a" if m["steady_error"] is None else f"{m['steady_error'] * 1e3:.2f}"
-        lines.append(
-            f"| {ref} | {ctrl} | {m['max_abs_error'] * 1e3:.2f} | {steady} | "
-            f"{2 * PAPER[ref]['max_abs_error'] * 1e3:.2f} / {2 * PAPER[ref]['steady_error'] * 1e3:.2f} | "
-            f"{m['valve_saturation'] * 100:.1f} |"
+    if phys:
+        lines += line_md(phys)
+    lines += [
+        "### Both controllers with every gain preset",
+        "",
+        "| reference | controller | preset | max_abs_error (mm) | steady_error (mm) | 2x paper max / steady (mm) | valve_saturation (%) | command_variation (V/s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ref = r["reference"]
+        target = (
+            f"{2 * PAPER[ref]['max_abs_error'] * 1e3:.2f} / "
+            f"{2 * PAPER[ref]['steady_error'] * 1e3:.2f}"
         )
+        head = f"| {ref} | {r['controller']} | {r['preset']} |"
+        if "result" not in r:
+            lines.append(f"{head} failed: {r['error'].splitlines()[0]} | | {target} | | |")
+            continue
+        m = r["result"].metrics
+        lines.append(
+            f"{head} {_cell(m['max_abs_error'], 1e3, 2)} | {_cell(m['steady_error'], 1e3, 2)} | "
+            f"{target} | {_cell(m['valve_saturation'], 100, 1)} | "
+            f"{_cell(m.get('command_variation'), 1, 0)} |"
+        )
+    lines += ["", fig4_verdict(rows), ""]
+    if causes:
+        full = causes[0]
+        lines += [
+            (
+                f"The run's gains ({gains_label(gains)}) on variants of the plant (worst "
+                "figure over the three references / twice the paper's; the variants "
+                f"without gas inertance also use the plain ladder's options):"
+            ),
+            "",
+            "| plant variant | worst / (2x paper) | sine max (mm) | worst saturation (%) |",
+            "|---|---|---|---|",
+        ]
+        for c in causes:
+            lines.append(
+                f"| {c['variant']} | {c['x_2x_paper']:.2f} | {c['sine_max_mm']:.2f} | "
+                f"{c['saturation'] * 100:.0f} |"
+            )
+        best = min(causes, key=lambda c: c["x_2x_paper"])
+        lines += [
+            "",
+            (
+                f"On the full plant the worst figure is {full['x_2x_paper']:.2f} x the target "
+                f"with the valve saturated on up to {full['saturation'] * 100:.0f} % of the "
+                "steps; the variants range from "
+                f"{min(c['x_2x_paper'] for c in causes):.2f} to "
+                f"{max(c['x_2x_paper'] for c in causes):.2f}, the smallest on "
+                f'"{best["variant"]}".'
+            ),
+            "",
+        ]
+    if phys and closed:
+        lumped = [c for c in closed if c["plant"] == "lumped" and c["name"] == "shipped gains"]
+        bw = lumped[0]["bandwidth_hz"] if lumped else None
+        f1 = phys["peaks"]["dissipative"][0]["freq"] if phys["peaks"]["dissipative"] else None
+        text = (
+            f"The run's loop gains as frequencies: k1 {gains.k1 / (2 * np.pi):.1f} Hz, k3 "
+            f"{gains.k3 / (2 * np.pi):.1f} Hz, k4 {gains.k4 / (2 * np.pi):.1f} Hz"
+        )
+        if f1 is not None:
+            text += f", beside the line's first resonance at {f1:.2f} Hz"
+        if bw is not None:
+            text += f"; the measured closed-loop bandwidth on the lumped plant is {bw:.2f} Hz"
+            if line_resp is not None:
+                fr = np.asarray(line_resp["freqs"])
+                ph = np.degrees(np.unwrap(line_resp["high-fidelity"]["phase"]))
+                text += (
+                    ", where the line's phase (default operating point, "
+                    f"`fig_line_response.png`) is {np.interp(bw, fr, ph):.0f} degrees"
+                )
+                if f1 is not None:
+                    text += f" (at the resonance {np.interp(f1, fr, ph):.0f} degrees)"
+        lines += [text + ".", ""]
     tp = DscGains.preset("two-plant")
-    lumped_bw = [
-        c["bandwidth_hz"] for c in closed if c["plant"] == "lumped" and c["name"] == "shipped gains"
-    ]
-    bw = f"{lumped_bw[0]:.1f}" if lumped_bw and lumped_bw[0] else "n/a"
     lines += [
-        "",
         (
-            "On this plant the gains tuned on the lumped model chatter (the valve saturates on "
-            "most steps) and miss the 2x target. The cause is the gas inertance of the line, "
-            "i.e. its waves: delay and quarter-wave resonance, absent from the controller's "
-            "model. The shipped gains on variants of the plant (worst figure over the three "
-            "references / twice the paper's):"
-        ),
-        "",
-        "| plant variant | worst / (2x paper) | sine max (mm) | worst saturation (%) |",
-        "|---|---|---|---|",
-    ]
-    for c in causes:
-        lines.append(
-            f"| {c['variant']} | {c['x_2x_paper']:.2f} | {c['sine_max_mm']:.2f} | "
-            f"{c['saturation'] * 100:.0f} |"
-        )
-    lines += [
-        "",
-        (
-            "Noise, the polytropic chamber and the spool lag change little; the same 20-segment "
-            "line without inertance (diffusive, no waves) is tracked within the target; with "
-            "inertance the loop limit-cycles. The shipped loop's velocity surface gain "
-            f"(k2 = {DscGains().k2:g} 1/s) and pressure loops act through the observer's lumped "
-            "line, which answers at once, while the real line answers after ~34 ms and rings "
-            f"at ~7 Hz: the measured closed-loop bandwidth ({bw} Hz on the lumped plant, "
-            "table below) sits just under the resonance: between the two, the line's phase "
-            "turns from about -20 to -90 degrees (`fig_line_response.png`). The `two-plant` "
-            "preset "
-            f"(k2 = {tp.k2:g}, a {tp.ref_lead * 1e3:.0f} ms reference preview `ref_lead`, "
-            "the observer fed by the measured p_v through "
-            f"`obs_injection` = {tp.obs_injection:g} 1/s) is the best compromise the tuner "
-            "found; the trade-off section says how far from its targets it is on each plant."
-        ),
-        "",
-        (
-            "The comparison controller (no line compensation, measured p_a) is poor here, as "
-            "the paper found on its rig, but not on the lumped plant, where it tracks as well "
-            "as the DSC: on the lumped plant the line is almost a pure dead volume (about "
-            "2 kPa across it), which is exactly that controller's assumption; on the "
-            "distributed line its pressure loop (k3) is closed around a 34 ms delay and it "
-            "chatters."
-        ),
-        "",
-        (
-            "Observer error on the high-fidelity plant, RMS of |p_a - p^_a| for t >= 1 s "
-            "(kPa), split by the valve's direction (the paper's Fig. 8 finds charging errors "
-            "larger):"
-        ),
-        "",
-        "| reference | run | charging (A_u > 0) | discharging (A_u < 0) |",
-        "|---|---|---|---|",
-    ]
-    for r in split:
-        ch, dis = (
-            "n/a" if r[k] is None else f"{r[k] / 1e3:.1f}" for k in ("charging", "discharging")
-        )
-        lines.append(f"| {r['reference']} | {HIFI_LABELS[r.get('run', 'dsc')]} | {ch} | {dis} |")
-    lines += [
-        "",
-        (
-            "The simulation does not show the paper's asymmetry: with the shipped gains the "
-            "discharging error is the larger. The polytropic chamber does shift the split "
-            "(compare the isothermal row), but the errors are dominated by the line: its waves "
-            "swing p_a by about a bar at the resonance, and without gas inertance the "
-            "observer (no injection) drifts by over 100 kPa on this plant's valve and "
-            "thermodynamics while tracking stays good (the adaptation absorbs the bias); "
-            "the two-plant preset's injection from the measured p_v removes that drift."
-        ),
-        "",
-        (
-            "`fig_line_response.png`: the 10 m line's |p_a/p_v| peaks near c/(4 L_l) = 7.3 Hz "
-            "on the high-fidelity plant; the lumped model is flat. The DSC's pressure loops "
-            "(k3, k4) are set well above that resonance, the position loop (k1) below it."
+            f"The `two-plant` preset (k2 = {tp.k2:g} 1/s against {gains.k2:g} 1/s, a "
+            f"{tp.ref_lead * 1e3:.0f} ms reference preview `ref_lead`, the observer fed by "
+            f"the measured p_v through `obs_injection` = {tp.obs_injection:g} 1/s) was tuned "
+            "on both plants; the trade-off section says how far from its targets it is on "
+            "each."
         ),
         "",
     ]
+    if split:
+        lines += [
+            (
+                "Observer error on the high-fidelity plant, RMS of |p_a - p^_a| for t >= "
+                f"{OBSERVER_START:g} s (kPa), split by the valve's direction (the paper's "
+                "Fig. 8 finds charging errors larger):"
+            ),
+            "",
+            "| reference | run | charging (A_u > 0) | discharging (A_u < 0) |",
+            "|---|---|---|---|",
+        ]
+        for r in split:
+            ch, dis = (
+                "n/a" if r[k] is None else f"{r[k] / 1e3:.1f}" for k in ("charging", "discharging")
+            )
+            lines.append(
+                f"| {r['reference']} | {HIFI_LABELS[r.get('run', 'dsc')]} | {ch} | {dis} |"
+            )
+        both = [r for r in split if r["charging"] is not None and r["discharging"] is not None]
+        larger = [r for r in both if r["charging"] > r["discharging"]]
+        lines += [
+            "",
+            (
+                f"Charging has the larger error in {len(larger)} of {len(both)} rows"
+                + (
+                    ", as the paper found."
+                    if both and len(larger) == len(both)
+                    else (
+                        ": the paper's asymmetry does not appear."
+                        if not larger
+                        else ": the paper's asymmetry appears only in part."
+                    )
+                )
+            ),
+            "",
+        ]
+    if line_resp is not None:
+        fr = np.asarray(line_resp["freqs"])
+        g = np.asarray(line_resp["high-fidelity"]["gain"])
+        gl = np.asarray(line_resp["lumped (paper's model)"]["gain"])
+        i = int(np.argmax(g))
+        lines += [
+            (
+                "`fig_line_response.png` (default operating point, sampled at "
+                f"{len(fr)} frequencies): the dissipative line's |p_a/p_v| is largest, "
+                f"{g[i]:.2f}, at {fr[i]:.2f} Hz; the lumped model's stays between "
+                f"{gl.min():.2f} and {gl.max():.2f}."
+            ),
+            "",
+        ]
     if closed:
         lines += [
             (
@@ -396,28 +634,42 @@ def robustness_md(spread_rows, ranges, n_plants, preset_rows) -> list[str]:
             + " mm), twice them on the high-fidelity plant."
         ),
         "",
-        "| preset | plant | reference | max_abs_error (mm) | steady_error (mm) | valve_saturation (%) |",
-        "|---|---|---|---|---|---|",
+        "| preset | plant | reference | max_abs_error (mm) | steady_error (mm) | valve_saturation (%) | command_variation (V/s) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in preset_rows:
-        steady = "n/a" if r["steady_error"] is None else f"{r['steady_error'] * 1e3:.3f}"
+        head = f"| {r['preset']} | {r.get('plant', 'lumped')} | {r['reference']} |"
+        if "error" in r:
+            lines.append(f"{head} failed: {r['error'].splitlines()[0]} | | | |")
+            continue
         lines.append(
-            f"| {r['preset']} | {r.get('plant', 'lumped')} | {r['reference']} | "
-            f"{r['max_abs_error'] * 1e3:.3f} | {steady} | {r['valve_saturation'] * 100:.1f} |"
+            f"{head} {_cell(r['max_abs_error'], 1e3, 3)} | {_cell(r['steady_error'], 1e3, 3)} | "
+            f"{_cell(r['valve_saturation'], 100, 1)} | "
+            f"{_cell(r.get('command_variation'), 1, 0)} |"
+        )
+    lines.append("")
+    pt1 = [
+        r
+        for r in preset_rows
+        if r["preset"] == "paper-table1"
+        and r.get("plant", "lumped") == "lumped"
+        and "error" not in r
+    ]
+    if pt1:
+        worst = max(r["max_abs_error"] / PAPER[r["reference"]]["max_abs_error"] for r in pt1)
+        lines.append(
+            "`paper-table1` is Table 1 as printed (filter constants read as seconds, erratum "
+            f"E7): on the lumped plant its worst max_abs_error is {worst:.1f} x the paper's."
         )
     lines += [
         "",
         (
-            "`paper-table1` is Table 1 as printed (filter constants read as seconds, erratum "
-            "E7): the loop does not track and runs into the end stops. `tuned-paper-law` is "
-            "the paper's law (Coulomb regressor on the estimated velocity, no preview) tuned "
-            "by `pneumri.tune` on the same cases as the defaults: it does not reach the "
-            "paper's figures, which is why the defaults use the desired-compensation "
-            "extension (`friction_ref`, `friction_lead`). `two-plant` was tuned on the "
-            "lumped and the high-fidelity plant together (and the corner plants): no gain "
-            "set found meets both, so the defaults keep the paper's figures on the lumped "
-            "plant (the reproduction is the contract) and `two-plant` is offered for rigs "
-            "with a long line (see the high-fidelity section)."
+            "`tuned-paper-law` is the paper's law (Coulomb regressor on the estimated "
+            "velocity, no preview) tuned by `pneumri.tune` on the same cases as the defaults; "
+            "the defaults add the desired-compensation extension (`friction_ref`, "
+            "`friction_lead`). `two-plant` was tuned on the lumped and the high-fidelity "
+            "plant together (and the corner plants); the rows above say how each preset "
+            "does on each plant."
         ),
         "",
     ]
@@ -453,7 +705,7 @@ def markdown(settings, rows, findings, figures, elapsed, extra_lines=()) -> str:
     ]
     for row in rows:
         f, unit = row["display_factor"], row["display_unit"]
-        digits = 3 if unit == "mm" else (1 if unit in ("%", "kPa") else 3)
+        digits = 3 if unit == "mm" else (1 if unit in ("%", "kPa", "V/s") else 3)
         paper = _fmt(row["paper"], f, 2)
         dsc = _fmt(row["dsc"], f, digits)
         if row["dsc_meets_paper"] is not None:
