@@ -6,7 +6,7 @@ Run from the repository root::
     python benches/compare.py --quick    # fewer repeats, short slow runs, no python-control
     python benches/compare.py --json out.json
 
-Every implementation runs the same model and the same controller (MODEL.md sections 2-6):
+Every implementation runs the same model and the same controller (docs/model.md sections 2-5):
 the lumped plant with end stops, the valve, the pressure observer (Eq. 7, exponential
 Rosenbrock-Euler step) and the adaptive DSC of section 6 with the alpha-beta velocity
 estimator; default ``PlantParams``; gains from ``pneumri.DscGains().to_dict()`` read at run
@@ -62,7 +62,7 @@ DURATION = scenarios.DURATIONS["sine"]
 N_SUB = 20
 #: Substeps of the fine pneumri run the closed-loop metrics are compared with.
 FINE_SUB = 10 * N_SUB
-#: The ``sine`` reference of SCENARIOS.md: ``x_d = -A cos(2 pi f t)``.
+#: The ``sine`` reference of docs/scenarios.md: ``x_d = -A cos(2 pi f t)``.
 SINE_AMPLITUDE = 0.0625
 SINE_FREQ = 0.5
 #: Observer start for both pressures, Pa.
@@ -285,7 +285,7 @@ def open_loop_errors(x, p_a, p_l, ref):
 
 
 def window_metrics(x, x_d, n):
-    """SCENARIOS.md metrics of the first ``n`` samples."""
+    """The metrics (docs/scenarios.md) of the first ``n`` samples."""
     e = np.asarray(x[:n]) - np.asarray(x_d[:n])
     t = np.arange(n) * DT
     steady = e[t >= STEADY_START - 1e-9 * DT]

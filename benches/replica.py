@@ -1,7 +1,7 @@
 """The benchmark's replica of pneumri's model: lumped plant and DSC controller in plain Python.
 
 ``benches/compare.py`` times pneumri against this module run as plain Python and compiled
-by numba. It is written once, from the model's equations (MODEL.md: the lumped plant of
+by numba. It is written once, from the model's equations (docs/model.md: the lumped plant of
 Eq. 1-6 with errata E1-E3 and E6, the valve of Eq. 5 in the ISO 6358 form E3, the end
 stops, the pressure observer of Eq. 7, the adaptive DSC of Eq. 11-26 with E4 and E5 and the
 velocity estimator), in the paper's form and NOT in pneumri's operation order: it agrees
@@ -32,7 +32,7 @@ from collections import namedtuple
 
 from pneumri.scenarios import STEADY_START  # start of the steady_error window, s
 
-#: Plant and valve parameters (MODEL.md section 3) with three derived constants:
+#: Plant and valve parameters (docs/model.md section 9) with three derived constants:
 #: ``RT = R T_s``, ``c_a`` of the line conductance ``a(p_v) = c_a p_v`` (Eq. 3 with E2,
 #: laminar: ``c_a = A_l D_l^2 / (32 R T_s L_l mu)``) and ``C_q = C_1 / sqrt(T_s)``.
 Plant = namedtuple(
@@ -40,7 +40,7 @@ Plant = namedtuple(
     "m A_a A_b A_r p_b p_0 p_s V_a0 L_c V_l b F_f d_f RT c_a C_q C_d0 C_d1 p_r A_max",
 )
 
-#: DSC gains (MODEL.md section 6), the extensions the defaults use, and per-period
+#: DSC gains (docs/model.md section 5), the extensions the defaults use, and per-period
 #: constants: ``robust = h1^2/(4 eta1)`` (Eq. 15), the filter factors
 #: ``phi_i = 1 - exp(-T/tau_i)``, the alpha-beta estimator gains (both poles at
 #: ``rho = exp(-omega_v T)``: ``alpha = 1 - rho^2``, ``beta = (1 - rho)^2``) and ``T``.
@@ -423,7 +423,7 @@ KERNELS = (
 
 
 def plant_constants(p):
-    """``Plant`` from a dict of MODEL.md symbols (``pneumri.PlantParams().to_dict()``)."""
+    """``Plant`` from a dict of the model's symbols (``pneumri.PlantParams().to_dict()``)."""
     c_a = p["A_l"] * p["D_l"] ** 2 / (32.0 * p["R"] * p["T_s"] * p["L_l"] * p["mu"])
     derived = {"RT": p["R"] * p["T_s"], "c_a": c_a, "C_q": p["C_1"] / math.sqrt(p["T_s"])}
     return Plant(*(float(derived[f] if f in derived else p[f]) for f in Plant._fields))

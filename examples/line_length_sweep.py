@@ -2,10 +2,11 @@
 with and without line compensation?
 
 A grid sweep (``pneumri.sweep``) over the line length ``L_l`` (the line volume follows,
-``V_l = A_l L_l``) and the two controllers of MODEL.md: the paper's DSC, which models the
-line as a second volume and observes its pressure, and the comparison controller of the
+``V_l = A_l L_l``) and the two controllers of docs/model.md: the paper's DSC, which models
+the line as a second volume and observes its pressure, and the comparison controller of the
 paper's Fig. 4, which counts the line as dead volume of chamber A. Same default gains,
-lumped plant, SCENARIOS.md ``sine`` reference (62.5 mm, 0.5 Hz), observer started at 2 bar.
+lumped plant, the ``sine`` reference of docs/scenarios.md (62.5 mm, 0.5 Hz), observer
+started at 2 bar.
 
 Run::
 

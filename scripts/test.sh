@@ -24,4 +24,10 @@ python3 -m ruff check python tests benches examples
 python3 -m ruff format --check python tests benches examples
 # The hand-written stub python/pneumri/_core.pyi must match the built extension.
 python3 -m mypy.stubtest pneumri._core
+# The documentation site (mkdocs.yml, docs/, API reference from the docstrings): warnings
+# are errors. pytest then includes tests/test_wheel.py (the abi3 wheel in a fresh venv
+# without Rust) and tests/test_docs.py (the docs' parameter tables against the code).
+docs_site="$(mktemp -d)"
+python3 -m mkdocs build --strict --site-dir "$docs_site"
+rm -rf "$docs_site"
 python3 -m pytest -q

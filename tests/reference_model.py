@@ -1,4 +1,4 @@
-"""Independent reference of the lumped open-loop plant (MODEL.md sections 2-4).
+"""Independent reference of the lumped open-loop plant (docs/model.md sections 2-3).
 
 Written from the specification alone, with numpy/scipy only (no ``pneumri`` import),
 so that ``tests/test_open_loop_reference.py`` can check the project's plant against an
@@ -30,7 +30,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.integrate import solve_ivp
 
-#: Default plant parameters, MODEL.md section 3 (Table 1 with errata E1, E6).
+#: Default plant parameters, docs/model.md section 9 (Table 1 with errata E1, E6).
 #: ``C_d0`` and ``C_d1`` encode the printed discharge coefficient
 #: ``C_d = C_d0 - C_d1 * p_u / p_d`` (= 1.099 - 0.1075 p_u/p_d).
 DEFAULT_PARAMS: dict[str, float] = {

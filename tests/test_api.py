@@ -1,7 +1,7 @@
 """Tests of the public Python API of ``pneumri``.
 
-Expected values come from the specification (``shared/spec/MODEL.md`` and
-``SCENARIOS.md``) or are recomputed here from the recorded arrays; none is copied from the
+Expected values come from the documented model and scenarios (``docs/model.md`` and
+``docs/scenarios.md``) or are recomputed here from the recorded arrays; none is copied from the
 package's own output.
 """
 
@@ -28,7 +28,7 @@ from pneumri import (
     simulate_many,
 )
 
-#: MODEL.md section 3, Table 1 with errata (SI units).
+#: docs/model.md section 9, Table 1 with errata (SI units).
 SPEC_PARAMS = {
     "m": 0.32,
     "A_a": 7.854e-5,
@@ -56,7 +56,7 @@ SPEC_PARAMS = {
     "d_f": 1.0,
 }
 
-#: Table 1 of the paper as printed (MODEL.md sections 3 and 6).
+#: Table 1 of the paper as printed (docs/model.md sections 9 and 8, E7).
 PAPER_TABLE1 = {
     "k1": 40.0,
     "tau1": 0.5,
@@ -90,7 +90,7 @@ METRIC_KEYS = {
     "observer_error_p_l",
 }
 
-#: The sine reference of SCENARIOS.md: -A cos(2 pi f t), A = 62.5 mm, f = 0.5 Hz.
+#: The sine reference of docs/scenarios.md: -A cos(2 pi f t), A = 62.5 mm, f = 0.5 Hz.
 SINE_A = 0.0625
 HALF_STROKE = 0.075
 DT = 1e-3
@@ -109,7 +109,7 @@ def sine_ddxd(t):
 
 
 def spec_rest_pressure(p=SPEC_PARAMS):
-    """MODEL.md section 3: static force balance (p_b A_b + p_0 A_r + d_f)/A_a."""
+    """docs/model.md section 2: static force balance (p_b A_b + p_0 A_r + d_f)/A_a."""
     return (p["p_b"] * p["A_b"] + p["p_0"] * p["A_r"] + p["d_f"]) / p["A_a"]
 
 
@@ -314,7 +314,7 @@ def test_dsc_gains_defaults_valid():
     assert g.b_min <= g.b_hat0 <= g.b_max
     assert g.F_f_min <= g.F_f_hat0 <= g.F_f_max
     assert g.d_f_min <= g.d_f_hat0 <= g.d_f_max
-    # A-priori values and bounds of Table 1 are kept in the tuned defaults (MODEL.md 3):
+    # A-priori values and bounds of Table 1 are kept in the tuned defaults (docs/model.md 9):
     # they are knowledge of the plant. The adaptation rates are gains and are tuned.
     for name in (
         "b_hat0",
@@ -574,7 +574,7 @@ def test_simulate_sine_time_and_reference(sine_run):
 
 
 def test_simulate_initial_state_follows_model(sine_run):
-    # MODEL.md 3: at rest at x_d(0), p_a = p_l = force balance, observer at 2.0 bar.
+    # docs/model.md 2: at rest at x_d(0), p_a = p_l = force balance, observer at 2.0 bar.
     res = sine_run
     assert res.x[0] == -SINE_A
     assert res.v[0] == 0.0
@@ -654,7 +654,7 @@ def test_simulate_observer_converges(sine_run):
     ],
 )
 def test_default_gains_meet_scenarios_targets(reference, max_abs, steady):
-    # SCENARIOS.md "Accuracy targets for the shipped default gains" (lumped plant, default
+    # docs/scenarios.md "Targets" (lumped plant, default
     # true parameters, observer started at 2.0 bar); gains.rs documents that they are met.
     m = simulate(reference, record=False).metrics
     assert m["max_abs_error"] <= max_abs

@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 import pneumri
@@ -137,3 +138,230 @@ def test_bad_duration_exits_nonzero():
 def test_missing_command_exits_nonzero():
     out = run_module()
     assert out.returncode != 0
+
+
+# --------------------------------------------------------------------------- help texts
+
+
+def test_help_shows_no_raw_backticks():
+    for args in ([], ["simulate"], ["sweep"], ["tune"]):
+        out = run_module(*args, "--help")
+        assert out.returncode == 0, out.stderr
+        assert "`" not in out.stdout, (args, out.stdout)
+
+
+def test_simulate_help_documents_every_option():
+    out = run_module("simulate", "--help")
+    text = " ".join(out.stdout.split())
+    # The positional reference has help text naming every reference and its length.
+    for name in pneumri.REFERENCE_NAMES:
+        assert name in text
+    assert "the reference trajectory" in text
+    for flag in (
+        "--plant",
+        "--param NAME=VALUE",
+        "--model NAME=VALUE",
+        "--hifi NAME=VALUE",
+        "--gains NAME=VALUE",
+        "--preset",
+        "--faults NAME=a,b[,c]",
+        "--integrator",
+        "--duration",
+        "--dt",
+        "--observer-init",
+        "--out",
+        "--json",
+    ):
+        assert flag in text, flag
+    assert "examples:" in out.stdout
+
+
+# --------------------------------------------------------------------------- simulate options
+
+
+def sim_json(*args):
+    out = run_module("simulate", *args, "--json")
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+def assert_same_metrics(data, expected):
+    for key in METRIC_KEYS | {"steps", "command_variation"}:
+        assert data[key] == expected[key], key
+
+
+def test_plant_param_model_options():
+    data = sim_json(
+        "smooth-square", "--duration", "1", "--param", "L_l=5", "--param", "b=6",
+        "--model", "L_l=5.5",
+    )  # fmt: skip
+    expected = pneumri.simulate(
+        "smooth-square", params={"L_l": 5.0, "b": 6.0}, model={"L_l": 5.5}, duration=1.0,
+        record=False,
+    ).metrics  # fmt: skip
+    assert_same_metrics(data, expected)
+    assert data["plant"] == "lumped"
+    # The model differs from the truth: not the same run as with the true model.
+    truth = pneumri.simulate(
+        "smooth-square", params={"L_l": 5.0, "b": 6.0}, duration=1.0, record=False
+    ).metrics
+    assert data["rms_error"] != truth["rms_error"]
+
+
+def test_high_fidelity_plant_and_options():
+    data = sim_json("sine", "--plant", "high-fidelity", "--hifi", "n_segments=10",
+                    "--duration", "0.3")  # fmt: skip
+    expected = pneumri.simulate(
+        "sine", plant="high-fidelity", hifi={"n_segments": 10}, duration=0.3, record=False
+    )
+    assert_same_metrics(data, expected.metrics)
+    assert data["plant"] == "high-fidelity"
+    assert data["warnings"] == expected.warnings
+
+
+def test_preset_and_gain_overrides():
+    data = sim_json("sine", "--preset", "paper-table1", "--gains", "k1=20", "--duration", "1")
+    gains = pneumri.DscGains.preset("paper-table1").replace(k1=20.0)
+    expected = pneumri.simulate("sine", gains=gains, duration=1.0, record=False).metrics
+    assert_same_metrics(data, expected)
+    assert data["gains"] == "paper-table1 k1=20"
+    # A bare preset name given to --gains is the same as --preset.
+    same = sim_json("sine", "--gains", "paper-table1", "--gains", "k1=20", "--duration", "1")
+    assert_same_metrics(same, expected)
+
+
+def test_faults_option():
+    data = sim_json(
+        "disturbance", "--duration", "6", "--faults", "sensor_step=none",
+        "--faults", "dropout=4.0,4.2", "--faults", "supply_sag=5,5.5,4e5",
+    )  # fmt: skip
+    expected = pneumri.simulate(
+        "disturbance",
+        duration=6.0,
+        faults={"sensor_step": None, "dropout": (4.0, 4.2), "supply_sag": (5.0, 5.5, 4e5)},
+        record=False,
+    ).metrics
+    assert_same_metrics(data, expected)
+    with_step = pneumri.simulate("disturbance", duration=6.0, record=False).metrics
+    assert data["max_abs_error"] != with_step["max_abs_error"]
+
+
+def test_integrator_and_dt_options():
+    data = sim_json("sine", "--integrator", "rk4-fixed,8", "--duration", "0.5")
+    expected = pneumri.simulate(
+        "sine", integrator=("rk4-fixed", 8), duration=0.5, record=False
+    ).metrics
+    assert_same_metrics(data, expected)
+    data = sim_json("sine", "--integrator", "rk4-adaptive,2,1,50", "--duration", "0.5")
+    expected = pneumri.simulate(
+        "sine", integrator=("rk4-adaptive", 2.0, 1, 50), duration=0.5, record=False
+    ).metrics
+    assert_same_metrics(data, expected)
+    data = sim_json("sine", "--dt", "0.002", "--duration", "1")
+    assert data["steps"] == 500
+
+
+def test_json_labels_its_units():
+    data = sim_json("sine", "--duration", "0.5")
+    units = data["units"]
+    assert units["max_abs_error"] == "m" and units["observer_error"] == "Pa"
+    assert units["valve_saturation"] == "fraction"
+    assert METRIC_KEYS <= set(units)
+
+
+def test_text_output_labels_every_unit():
+    out = run_module("simulate", "disturbance", "--duration", "8")
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert "plant=lumped" in lines[0] and "controller=dsc" in lines[0]
+    for line in lines[2:]:
+        assert line.rstrip().endswith(("mm", "kPa", "%", "V/s", "n/a")), line
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_out_writes_the_trace(tmp_path, suffix):
+    pd = pytest.importorskip("pandas")
+    if suffix == ".parquet":
+        pytest.importorskip("pyarrow")
+    path = tmp_path / f"run{suffix}"
+    out = run_module("simulate", "sine", "--duration", "0.5", "--out", str(path))
+    assert out.returncode == 0, out.stderr
+    assert str(path) in out.stdout
+    expected = pneumri.simulate("sine", duration=0.5).to_pandas()
+    got = pd.read_csv(path, index_col="t") if suffix == ".csv" else pd.read_parquet(path)
+    assert got.index.name == "t"
+    assert list(got.columns) == list(expected.columns)
+    np.testing.assert_array_equal(got.index.to_numpy(), expected.index.to_numpy())
+    np.testing.assert_array_equal(got.to_numpy(), expected.to_numpy())
+    if suffix == ".parquet":  # pandas keeps attrs in Parquet metadata
+        assert got.attrs["units"] == expected.attrs["units"]
+    # --json and --out together: the metrics, and the file named.
+    data = sim_json("sine", "--duration", "0.5", "--out", str(path))
+    assert data["out"] == str(path)
+
+
+@pytest.mark.parametrize(
+    ("args", "named"),
+    [
+        (["--param", "L_l"], "--param"),
+        (["--param", "L_l=abc"], "--param"),
+        (["--param", "nope=1"], "nope"),
+        (["--model", "nope=1"], "model.nope"),
+        (["--hifi", "n_segments=10"], "--hifi"),
+        (["--plant", "high-fidelity", "--hifi", "nope=1"], "nope"),
+        (["--gains", "k99=1"], "k99"),
+        (["--preset", "paper-table1", "--gains", "default"], "--gains"),
+        (["--faults", "bogus=1,2"], "--faults"),
+        (["--faults", "dropout=1"], "faults.dropout"),
+        (["--faults", "dropout=a,b"], "--faults"),
+        (["--integrator", "rk4-fixed,2.5"], "integrator"),
+        (["--integrator", "nope"], "integrator"),
+        (["--dt", "0"], "dt"),
+        (["--out", "run.txt"], "--out"),
+        (["--out", "/nonexistent-dir/run.csv"], "--out"),
+        (["--plant", "hifi"], "--plant"),
+    ],
+)
+def test_bad_input_is_one_line_and_status_2(tmp_path, args, named):
+    out = subprocess.run(
+        [sys.executable, "-m", "pneumri.cli", "simulate", "sine", "--duration", "0.1", *args],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    assert out.stdout == ""
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert "error" in lines[0] and named in lines[0], lines[0]
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+# --------------------------------------------------------------------------- sweep units
+
+
+def test_sweep_prints_labelled_units(tmp_path):
+    pd = pytest.importorskip("pandas")
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(
+        '[simulate]\nreference = "sine"\nduration = 1.5\n[grid]\nL_l = [4.0, 12.0]\n'
+        '[sweep]\nprogress = false\ncsv = "table.csv"\n'
+    )
+    out = run_module("sweep", str(cfg))
+    assert out.returncode == 0, out.stderr
+    header = next(line for line in out.stdout.splitlines() if "run_id" in line).split()
+    for col in ("max_abs_error[mm]", "rms_error[mm]", "valve_saturation[%]",
+                "observer_error[kPa]", "command_variation[V/s]"):  # fmt: skip
+        assert col in header, header
+    assert "max_abs_error" not in header  # no unlabelled metric column
+    row = next(line for line in out.stdout.splitlines() if line.split()[:1] == ["1"]).split()
+    expected = pneumri.simulate("sine", params={"L_l": 12.0}, duration=1.5, record=False).metrics
+    col = header.index("max_abs_error[mm]")
+    assert row[col] == f"{expected['max_abs_error'] * 1e3:.4g}"
+    col = header.index("observer_error[kPa]")
+    assert row[col] == f"{expected['observer_error'] / 1e3:.4g}"
+    # The CSV stays in SI units, unlabelled as the API's table.
+    table = pd.read_csv(tmp_path / "table.csv")
+    assert table.loc[1, "max_abs_error"] == pytest.approx(expected["max_abs_error"], rel=1e-15)

@@ -100,7 +100,7 @@ def test_readme_snippet_methods_exist():
 
 def test_readme_field_lists_are_the_fields():
     """The symbols the README lists for ``PlantParams(**overrides)`` and ``DscGains``."""
-    m = re.search(r"MODEL\.md symbol \(`([^`]+)`\s+and the true `([^`]+)`", README)
+    m = re.search(r"docs/model\.md\)\s+section 9 \(`([^`]+)`\s+and the true `([^`]+)`", README)
     assert m is not None
     for f in (m.group(1) + " " + m.group(2)).split():
         assert f in pneumri.PlantParams.fields, f

@@ -1,6 +1,6 @@
 """Compare ``pneumri.open_loop`` (lumped plant) with an independent SciPy reference.
 
-The reference (``tests/reference_model.py``) is written from MODEL.md sections 2-4 alone
+The reference (``tests/reference_model.py``) is written from docs/model.md sections 2-3 alone
 and integrated with Radau at rtol 1e-11, so its own error (about 1e-12 m and 1e-4 Pa) is
 far below the tolerances asserted here. The valve voltage sequences below were designed
 on the reference so that they cover the regimes that matter; each test asserts that the

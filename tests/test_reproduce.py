@@ -38,9 +38,9 @@ FIGURES = (
 )
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SCALE = 0.25
-#: SCENARIOS.md run lengths, s.
+#: docs/scenarios.md run lengths, s.
 FULL_DURATION = {"sine": 10.0, "smooth-square": 10.0, "periodic-4s": 10.0, "disturbance": 40.0}
-#: SCENARIOS.md, the paper's experimental figures, mm.
+#: docs/scenarios.md, the paper's experimental figures, mm.
 PAPER_MM = {
     "sine": (2.51, 0.96),
     "smooth-square": (2.68, 1.05),
@@ -130,7 +130,7 @@ def test_report_json_table_rows(report):
 def test_report_md_table_and_references(result, report):
     out, _ = result
     md = (out / "report.md").read_text(encoding="utf-8")
-    assert "| reference | metric | paper experiment | pneumri DSC | comparison controller |" in md
+    assert "| reference | metric | paper experiment | DSC (preset default, extensions" in md
     for ref in REFERENCES:
         assert f"| {ref} |" in md
     for metric in ("max_abs_error", "steady_error", "rms_error", "valve_saturation"):

@@ -13,6 +13,7 @@ import inspect
 import math
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import time
@@ -275,6 +276,144 @@ def test_bad_spaces_and_arguments_raise_parameter_error(space, kwargs, match):
 def test_monte_carlo_refuses_label_fields():
     with pytest.raises(ParameterError, match="grid"):
         MonteCarlo(count=2, seed=0, fields={"controller": ("uniform", 0, 1)})
+
+
+# --------------------------------------------------------------------------- QMC designs
+
+
+def _bins(u, count):
+    """Which of ``count`` equal bins of [0, 1) each unit number falls in."""
+    return np.floor(np.asarray(u) * count).astype(int)
+
+
+def _unit(dist, x):
+    """A distribution's CDF at its samples: uniform on [0, 1) whatever the distribution."""
+    kind, *a = dist
+    if kind == "uniform":
+        return (x - a[0]) / (a[1] - a[0])
+    if kind == "log-uniform":
+        return (np.log(x) - math.log(a[0])) / (math.log(a[1]) - math.log(a[0]))
+    nd = statistics.NormalDist(a[0], a[1])
+    return np.array([nd.cdf(v) for v in x])
+
+
+@pytest.mark.parametrize(("design", "count"), [("sobol", 256), ("latin-hypercube", 300)])
+def test_quasi_random_designs_are_reproducible_and_stratified(design, count):
+    """Every field of a Sobol' (count a power of two) or Latin-hypercube design has exactly
+    one sample in each of ``count`` equal-probability bins, through the field's own
+    distribution (uniform, log-uniform, normal); the same seed gives the same samples."""
+    a = MonteCarlo(count=count, seed=7, fields=MC_FIELDS, design=design).samples()
+    b = MonteCarlo(count=count, seed=7, fields=MC_FIELDS, design=design).samples()
+    c = MonteCarlo(count=count, seed=8, fields=MC_FIELDS, design=design).samples()
+    rnd = MonteCarlo(count=count, seed=7, fields=MC_FIELDS).samples()
+    for name, dist in MC_FIELDS.items():
+        assert a[name].dtype == np.float64 and a[name].shape == (count,)
+        assert np.array_equal(a[name], b[name])
+        assert not np.array_equal(a[name], c[name])
+        assert not np.array_equal(a[name], rnd[name])
+        u = _unit(dist, a[name])
+        assert ((u > 0) & (u < 1)).all()
+        assert sorted(_bins(u, count).tolist()) == list(range(count)), name
+    # Plain pseudo-random samples do not have that property (a check of the check).
+    u = _unit(MC_FIELDS["b"], rnd["b"])
+    assert sorted(_bins(u, count).tolist()) != list(range(count))
+    # The same distributions: a Sobol' or LHS normal field has the normal's moments.
+    assert a["p_b"].mean() == pytest.approx(3e5, abs=0.01 * 1e4)
+    assert a["p_b"].std() == pytest.approx(1e4, rel=0.03)
+    assert np.median(a["F_f"]) == pytest.approx(math.sqrt(0.5 * 5), rel=0.02)
+
+
+def test_sobol_pairs_are_balanced_and_truncated_normals_stay_in_bounds():
+    """Two fields of a 16-point Sobol' design: one point in each cell of the 4 x 4 grid of
+    their unit numbers (the (0, m, 2)-net property that scrambling keeps)."""
+    mc = MonteCarlo(
+        count=16, seed=3, design="sobol", fields={"b": ("uniform", 0, 1), "d_f": ("uniform", 0, 1)}
+    )
+    s = mc.samples()
+    cells = sorted(zip(_bins(s["b"], 4).tolist(), _bins(s["d_f"], 4).tolist()))
+    assert cells == [(i, j) for i in range(4) for j in range(4)]
+    t = MonteCarlo(
+        count=64, seed=1, design="latin-hypercube", fields={"b": ("normal", 1.0, 5.0, 0.0, 3.0)}
+    ).samples()
+    assert ((t["b"] >= 0) & (t["b"] <= 3)).all()
+
+
+def test_designs_are_validated_at_construction():
+    f = {"b": ("uniform", 0, 15)}
+    for count in (1, 3, 100, 1000):
+        with pytest.raises(ParameterError, match="monte_carlo.count.*power of two"):
+            MonteCarlo(count=count, seed=0, fields=f, design="sobol")
+    MonteCarlo(count=1024, seed=0, fields=f, design="sobol")
+    MonteCarlo(count=1, seed=0, fields=f, design="latin-hypercube")
+    for bad in ("halton", "Sobol", None, 1):
+        with pytest.raises(ParameterError, match="monte_carlo.design.*sobol"):
+            MonteCarlo(count=8, seed=0, fields=f, design=bad)
+    with pytest.raises(ParameterError, match="monte_carlo.design"):
+        sweep({"monte_carlo": {"count": 4, "seed": 1, "fields": f, "design": "grid"}}, **FAST)
+    # The dict form carries the design; a random spec's dict has none (its hash, and so
+    # the resume of an earlier sweep, is unchanged).
+    assert "design" not in MonteCarlo(count=8, seed=0, fields=f).to_dict()
+    mc = MonteCarlo(count=8, seed=0, fields=f, design="sobol")
+    assert mc.to_dict()["design"] == "sobol"
+    assert MonteCarlo.from_dict(mc.to_dict()) == mc
+    assert sweep_mod.DESIGNS.keys() == {"random", "sobol", "latin-hypercube"}
+
+
+@pytest.mark.parametrize("design", ["sobol", "latin-hypercube"])
+def test_quasi_random_sweeps_run_end_to_end(design, tmp_path):
+    """A sweep over a QMC design: its values are the design's samples at every grid point,
+    its metrics those of direct simulate calls; the dict/TOML form gives the same table,
+    and it resumes from ``out`` like any sweep."""
+    mc = MonteCarlo(
+        count=8,
+        seed=5,
+        fields=MC_FIELDS,
+        design=design,
+        grid={"controller": ["dsc", "no-line-compensation"]},
+    )
+    df = sweep(mc, **FAST)
+    samples = mc.samples()
+    assert len(df) == 16 and df["sample"].tolist() == list(range(8)) * 2
+    for name in MC_FIELDS:
+        assert np.array_equal(df[name].to_numpy(), np.tile(samples[name], 2))
+    for row in df.iloc[[1, 12]].itertuples():
+        params = pneumri.PlantParams(b=row.b, F_f=row.F_f, p_b=row.p_b)
+        direct = pneumri.simulate(
+            "sine", controller=row.controller, params=params, duration=0.3, record=False
+        ).metrics
+        assert row.rms_error == direct["rms_error"]
+    d = mc.to_dict()
+    grid = d.pop("grid")
+    assert_same(sweep({"monte_carlo": d, "grid": grid}, **FAST), df)
+    out = tmp_path / "qmc"
+    first = sweep(mc, out=str(out), chunk_size=4, **FAST)
+    assert_same(first, df)
+    assert_same(sweep(mc, out=str(out), chunk_size=4, **FAST), df)
+    other = MonteCarlo(
+        count=8, seed=5, fields=MC_FIELDS, grid={"controller": ["dsc", "no-line-compensation"]}
+    )
+    with pytest.raises(ParameterError):
+        sweep(other, out=str(out), chunk_size=4, **FAST)
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(
+        f"""
+[simulate]
+reference = "sine"
+duration = 0.3
+[monte_carlo]
+count = 8
+seed = 5
+design = "{design}"
+[monte_carlo.fields]
+b = ["uniform", 0, 15]
+F_f = ["log-uniform", 0.5, 5]
+p_b = ["normal", 3e5, 1e4]
+[grid]
+controller = ["dsc", "no-line-compensation"]
+"""
+    )
+    space, kwargs, _ = sweep_mod.load_config(cfg)
+    assert_same(sweep(space, **kwargs), df)
 
 
 def test_failed_run_is_recorded_not_fatal():

@@ -134,3 +134,128 @@ def test_cli_tunes_on_both_plants(tmp_path, capsys):
     written = json.loads(out.read_text())
     assert {"ref_lead", "obs_injection"} <= set(written)
     DscGains(**written)  # valid gains
+
+
+KW = {
+    "space": {"k1": (5.0, 100.0), "k3": (5.0, 1000.0), "tau1": (3e-4, 0.03)},
+    "references": ("sine",),
+    "budget": 14,
+    "population": 4,
+    "seed": 5,
+    "workers": 2,
+    "progress": False,
+    "duration": 1.0,
+}
+
+
+def test_cma_is_the_default_and_the_earlier_search_stays_selectable():
+    """CMA-ES (the cma package) by default, ``method="es"`` the earlier (mu, lambda)
+    strategy: both deterministic for a seed, both start with the base gains, and they
+    search differently. Neither touches numpy's global random state."""
+    import numpy as np
+
+    state = np.random.get_state()
+    a = tune.tune(**KW)
+    assert a.method == "cma"
+    assert tune.tune(**KW, method="cma").history == a.history
+    es = tune.tune(**KW, method="es")
+    es2 = tune.tune(**KW, method="es")
+    assert es.method == "es"
+    assert es.gains == es2.gains and es.history == es2.history and es.score == es2.score
+    assert es.history[0] == a.history[0]
+    assert es.history != a.history
+    after = np.random.get_state()
+    assert state[0] == after[0] and np.array_equal(state[1], after[1]) and state[2:] == after[2:]
+
+
+@pytest.mark.parametrize("method", tune.METHODS)
+def test_budget_is_exact_and_each_generation_is_one_batch(method, monkeypatch):
+    """``budget`` gain sets in all: the base, then one ``simulate_many`` batch per
+    generation of ``population`` gain sets, the last cut to the budget; the scores are
+    those of ``evaluate`` for the gains returned."""
+    calls = []
+    real = tune.simulate_many
+
+    def counting(runs, **kw):
+        calls.append(len(runs))
+        return real(runs, **kw)
+
+    monkeypatch.setattr(tune, "simulate_many", counting)
+    plants = [PlantParams(), PlantParams(b=2.0)]
+    r = tune.tune(**{**KW, "budget": 11}, plants=plants, method=method)
+    n_cases = len(plants) * len(KW["references"])
+    assert calls == [n_cases, 4 * n_cases, 4 * n_cases, 2 * n_cases]
+    assert r.evaluations == 11 and len(r.history) == 4
+    monkeypatch.setattr(tune, "simulate_many", real)
+    s, _ = tune.evaluate(r.gains, plants=plants, references=("sine",), robust_factor=3.0,
+                         duration=1.0)  # fmt: skip
+    assert s == r.score
+    for name, (lo, hi) in KW["space"].items():
+        assert lo <= getattr(r.gains, name) <= hi
+
+
+def test_cma_restarts_when_it_stops_before_the_budget(monkeypatch):
+    """A flat objective (a field that changes nothing: the notch's Q with the notch off)
+    makes CMA-ES stop on its own flat-fitness condition; the search restarts and still
+    spends exactly the budget."""
+    cma = pytest.importorskip("cma")
+    starts = []
+
+    class Counting(cma.CMAEvolutionStrategy):
+        def __init__(self, *args, **kwargs):
+            starts.append(args[1])
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(cma, "CMAEvolutionStrategy", Counting)
+    r = tune.tune(**{**KW, "space": {"notch_q": (0.5, 2.0)}, "budget": 25})
+    assert r.evaluations == 25 and len(r.history) == 1 + 6
+    assert len(set(r.history)) == 1
+    assert len(starts) > 1 and set(starts) == {0.5 / 4}
+
+
+def test_bad_method_and_population_name_the_field():
+    with pytest.raises(pneumri.ParameterError, match="method"):
+        tune.tune(method="nelder-mead", progress=False)
+    with pytest.raises(pneumri.ParameterError, match="population"):
+        tune.tune(population=1, progress=False)  # CMA-ES needs two
+    for field, kw in (("budget", {"budget": 0}), ("population", {"population": 0}),
+                      ("parents", {"parents": 0}), ("sigma0", {"sigma0": 0.0})):  # fmt: skip
+        with pytest.raises(pneumri.ParameterError, match=field):
+            tune.tune(**kw, method="es", progress=False)
+    for field, kw in (("budget", {"budget": tune.MAX_BUDGET + 1}),
+                      ("population", {"population": 10**400})):  # fmt: skip
+        for method in tune.METHODS:
+            with pytest.raises(pneumri.ParameterError, match=field):
+                tune.tune(**kw, method=method, progress=False)
+    r = tune.tune(**{**KW, "population": 1, "budget": 3}, method="es")
+    assert r.evaluations == 3
+
+
+def test_cli_method_flag(tmp_path, capsys):
+    out = tmp_path / "g.json"
+    args = ["--budget", "5", "--nominal-only", "--seed", "1", "--workers", "2", "--out", str(out)]
+    assert tune.main(args + ["--method", "es", "--population", "2"]) == 0
+    assert "score" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        tune.main(args + ["--method", "bogus"])
+
+
+def test_tuner_compare_bench_quick():
+    """``benches/tuner_compare.py --quick`` (the side-by-side of the two searches) runs."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "benches" / "tuner_compare.py"
+    run = subprocess.run(
+        [sys.executable, str(script), "--quick", "--workers", "2"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    rows = [line.split() for line in run.stdout.splitlines()]
+    methods = [r[1] for r in rows if len(r) > 4 and r[0] == "0"]
+    assert methods == ["es", "cma"]
+    assert "tuned-paper-law" in run.stdout

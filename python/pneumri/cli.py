@@ -1,4 +1,4 @@
-"""Command line: ``pneumri simulate | reproduce | sweep | tune`` (``pneumri CMD --help``)."""
+"""Command line: pneumri simulate | reproduce | sweep | tune (see pneumri CMD --help)."""
 
 from __future__ import annotations
 
@@ -9,48 +9,189 @@ import sys
 import time
 
 from . import _core
-from ._api import Reference, _error, simulate
+from ._api import FAULTS, METRIC_UNITS, Reference, _error, simulate
 from ._core import DscGains, ParameterError, SimulationError
-from .scenarios import OBSERVER_INIT
+from .scenarios import DT, DURATIONS, OBSERVER_INIT, TITLES
 
 
 class OneLineParser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr (``prog: error: ...``) and
-    exit status 2, without the usage block."""
+    exit status 2, without the usage block. Its help shows the reST double backticks of
+    the docstrings it is given as plain text."""
 
     def error(self, message: str):
         print(f"{self.prog}: error: {message} (see --help)", file=sys.stderr)
         sys.exit(2)
 
+    def format_help(self) -> str:
+        return super().format_help().replace("``", "")
+
+
+# --------------------------------------------------------------------------- simulate
+
+#: Output formats of ``simulate --out``, by file suffix.
+TRACE_FORMATS = (".csv", ".parquet")
+
+
+def _pairs(flag: str, items: list[str], what: str) -> dict[str, float]:
+    """``NAME=VALUE`` items as a dict name -> float (the last of a repeated name wins)."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        name = name.strip()
+        allowed = f"NAME=VALUE with {what} and a number"
+        if not eq or not name:
+            raise _error(flag, item, allowed)
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise _error(flag, item, allowed) from None
+    return out
+
+
+def _gains(args: argparse.Namespace) -> tuple[DscGains, str]:
+    """The gains of ``--preset`` and ``--gains`` (overrides on top of the preset; a bare
+    preset name given to ``--gains`` is the same as ``--preset``), and their description."""
+    presets = [g for g in args.gains if "=" not in g]
+    overrides = [g for g in args.gains if "=" in g]
+    preset = args.preset
+    for name in presets:
+        if preset is not None and name != preset:
+            raise _error("--gains", name, f"the preset of --preset ({preset}) or NAME=VALUE")
+        preset = name
+    preset = preset or "default"
+    gains = DscGains.preset(preset)
+    values = _pairs("--gains", overrides, "a DscGains field")
+    if values:
+        gains = gains.replace(**values)
+    label = preset + "".join(f" {k}={v:g}" for k, v in values.items())
+    return gains, label
+
+
+def _faults(items: list[str]) -> dict[str, tuple[float, ...] | None] | None:
+    """``--faults NAME=a,b[,c]`` items (``NAME=none`` removes a fault, e.g. the sensor step
+    of the disturbance scenario)."""
+    if not items:
+        return None
+    out: dict[str, tuple[float, ...] | None] = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        name = name.strip()
+        if not eq or name not in FAULTS:
+            raise _error("--faults", item, "NAME=a,b[,c] with NAME one of " + ", ".join(FAULTS))
+        if value.strip().lower() == "none":
+            out[name] = None
+            continue
+        try:
+            out[name] = tuple(float(v) for v in value.split(","))
+        except ValueError:
+            raise _error("--faults", item, f"{name}=" + FAULTS[name]) from None
+    return out
+
+
+def _integrator(text: str | None):
+    """``--integrator KIND[,VALUE...]`` as the tuple :func:`pneumri.simulate` takes."""
+    if text is None:
+        return None
+    kind, *rest = (part.strip() for part in text.split(","))
+    try:
+        values = [float(v) for v in rest]
+    except ValueError:
+        raise _error(
+            "--integrator", text, "KIND[,VALUE...], e.g. rk4-fixed,8 or rk4-adaptive,2,1,200"
+        ) from None
+    return (kind, *values)
+
+
+def _check_out(path: str) -> None:
+    """Refuses, before the run, an ``--out`` that cannot be written."""
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix not in TRACE_FORMATS:
+        raise _error("--out", path, "a file name ending in .csv or .parquet")
+    parent = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path) or not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+        raise _error("--out", path, "a file path in an existing, writable directory")
+    try:
+        import pandas  # noqa: F401
+
+        if suffix == ".parquet":
+            import pyarrow  # noqa: F401
+    except ImportError as exc:
+        raise _error(
+            "--out",
+            path,
+            f"a format whose writer is installed ({exc}; pip install 'pneumri[sweep]')",
+        ) from None
+
 
 def _simulate(args: argparse.Namespace) -> int:
-    gains = DscGains.preset(args.gains)
+    gains, gains_label = _gains(args)
+    if args.hifi and args.plant != "high-fidelity":
+        raise _error("--hifi", args.hifi[0], "an option of --plant high-fidelity only")
+    if args.out is not None:
+        _check_out(args.out)
     t0 = time.perf_counter()
     res = simulate(
         args.reference,
         controller=args.controller,
+        plant=args.plant,
+        params=_pairs("--param", args.param, "a PlantParams field") or None,
+        model=_pairs("--model", args.model, "a PlantParams field") or None,
+        hifi=_pairs("--hifi", args.hifi, "a high-fidelity option (pneumri.HIFI_FIELDS)") or None,
         gains=gains,
         duration=args.duration,
+        dt=args.dt,
         observer_init=args.observer_init,
-        record=False,
+        integrator=_integrator(args.integrator),
+        faults=_faults(args.faults),
+        record=args.out is not None,
     )
     elapsed = time.perf_counter() - t0
+    if args.out is not None:
+        df = res.to_pandas()
+        if args.out.lower().endswith(".parquet"):
+            df.to_parquet(args.out)
+        else:
+            df.to_csv(args.out)
     m = res.metrics
     if args.json:
-        print(json.dumps({"reference": args.reference, "controller": args.controller, **m}))
+        units = {k: METRIC_UNITS[k] for k in m if k in METRIC_UNITS}
+        print(
+            json.dumps(
+                {
+                    "reference": args.reference,
+                    "controller": args.controller,
+                    "plant": args.plant,
+                    "gains": gains_label,
+                    **m,
+                    "warnings": res.warnings,
+                    "units": units,
+                    **({"out": args.out} if args.out is not None else {}),
+                }
+            )
+        )
         return 0
-    mm = lambda v: "n/a" if v is None else f"{v * 1e3:8.3f} mm"
-    kpa = lambda v: "n/a" if v is None else f"{v / 1e3:8.2f} kPa"
-    print(f"pneumri simulate {args.reference}  controller={args.controller}  gains={args.gains}")
+    mm = lambda v: "     n/a" if v is None else f"{v * 1e3:8.3f} mm"
+    kpa = lambda v: "     n/a" if v is None else f"{v / 1e3:8.2f} kPa"
+    print(
+        f"pneumri simulate {args.reference}  plant={args.plant}  controller={args.controller}"
+        f"  gains={gains_label}"
+    )
     print(f"  steps               {m['steps']:>11d}   ({elapsed * 1e3:.1f} ms wall)")
     print(f"  max_abs_error       {mm(m['max_abs_error'])}")
     print(f"  steady_error (t>=5) {mm(m['steady_error'])}")
-    if "steady_error_excl_edges" in m:
+    if m.get("steady_error_excl_edges") is not None:
         print(f"  steady excl. edges  {mm(m['steady_error_excl_edges'])}")
     print(f"  rms_error           {mm(m['rms_error'])}")
     print(f"  valve_saturation    {m['valve_saturation'] * 100:8.2f} %")
+    cv = m.get("command_variation")
+    print(f"  command_variation   {'     n/a' if cv is None else f'{cv:8.1f} V/s'}")
     print(f"  observer_error p_a  {kpa(m['observer_error'])}")
     print(f"  observer_error p_l  {kpa(m['observer_error_p_l'])}")
+    if res.warnings.get("substep_cap"):
+        print(f"  warning: {res.warnings['substep_cap']} periods hit the substep cap")
+    if args.out is not None:
+        print(f"  trace               {args.out} ({m['steps']} rows, SI units: s, m, m/s, Pa, V)")
     return 0
 
 
@@ -88,13 +229,56 @@ def _sweep(args: argparse.Namespace) -> int:
         + (f"; chunks in {out}" if out is not None else "")
         + (f"; table in {csv}" if csv is not None else "")
     )
-    shown = df.drop(columns=["spec_hash", "error"] if not failed else ["spec_hash"])
+    shown = _labelled(df.drop(columns=["spec_hash", "error"] if not failed else ["spec_hash"]))
+    print("  metrics in mm, kPa, % and V/s; swept values as given (SI); --csv is in SI units")
     if len(shown) <= 60:
-        print(shown.to_string(index=False))
+        print(shown.to_string(index=False, float_format=_g))
     else:
-        print(shown.head(20).to_string(index=False))
+        print(shown.head(20).to_string(index=False, float_format=_g))
         print(f"... ({len(shown) - 20} more rows)")
     return 0
+
+
+#: How ``pneumri sweep`` prints a metric column: SI unit -> (printed unit, factor).
+_PRINTED = {"m": ("mm", 1e3), "Pa": ("kPa", 1e-3), "fraction": ("%", 100.0), "V/s": ("V/s", 1.0)}
+
+
+def _labelled(df):
+    """The sweep table as printed: metric columns in mm, kPa, % and V/s, the unit in each
+    header (``max_abs_error[mm]``); the swept columns as they are."""
+    df = df.copy()
+    names = {}
+    for col in df.columns:
+        unit = METRIC_UNITS.get(col)
+        if unit in _PRINTED and col != "steps":
+            label, factor = _PRINTED[unit]
+            df[col] = df[col] * factor
+            names[col] = f"{col}[{label}]"
+    return df.rename(columns=names)
+
+
+def _g(v: float) -> str:
+    return f"{v:.4g}"
+
+
+def _reference_help() -> str:
+    names = ", ".join(f"{n} ({TITLES[n]}, {DURATIONS[n]:g} s)" for n in Reference.NAMES)
+    return f"the reference trajectory, one of the paper's experiments: {names}"
+
+
+SIMULATE_EPILOG = """examples:
+  pneumri simulate sine
+  pneumri simulate sine --plant high-fidelity --hifi n_segments=40 --json
+  pneumri simulate smooth-square --param L_l=5 --param b=6 --model L_l=5.5
+  pneumri simulate sine --preset paper-table1 --gains k1=20 --duration 3
+  pneumri simulate disturbance --faults sensor_step=none --faults dropout=5.5,5.7
+  pneumri simulate sine --integrator rk4-fixed,8 --out run.parquet
+
+NAME=VALUE options take SI units (m, kg, Pa, s). --faults takes
+sensor_step=START,END,OFFSET_M  dropout=START,END  supply_sag=START,END,P_S_PA
+valve_stuck=START,END  (times in s), or NAME=none to remove one.
+--integrator takes rk4-fixed,N  ros2,N  rk4-adaptive[,H_LAMBDA[,N_MIN[,N_MAX]]]
+etd4-adaptive[,...]."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,17 +287,55 @@ def main(argv: list[str] | None = None) -> int:
         from . import tune
 
         return tune.main(argv[1:])
-    parser = OneLineParser(prog="pneumri", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    sim = sub.add_parser("simulate", help="run one closed loop and print its metrics")
-    sim.add_argument("reference", choices=Reference.NAMES)
-    sim.add_argument("--controller", default="dsc", choices=_core.CONTROLLER_NAMES)
-    sim.add_argument("--gains", default="default", choices=DscGains.presets, help="gain preset")
-    sim.add_argument("--duration", type=float, default=None, help="run length, s")
-    sim.add_argument(
-        "--observer-init", type=float, default=OBSERVER_INIT, help="observer start, Pa"
+    parser = OneLineParser(
+        prog="pneumri",
+        description="Simulation and control of pneumatic actuators with long transmission "
+        "lines. Commands: simulate (one closed loop), reproduce (the paper's Fig. 4-9 and a "
+        "report), sweep (grids and Monte Carlo from a TOML file), tune (DSC gains for a "
+        "plant). See pneumri COMMAND --help.",
     )
-    sim.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    sub = parser.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser(
+        "simulate",
+        help="run one closed loop and print its metrics",
+        description="Runs one closed loop (pneumri.simulate) and prints its metrics: errors "
+        "in mm, pressures in kPa, saturation in %, command variation in V/s. --json prints "
+        "them in SI units (m, Pa, fraction), with a units entry; --out writes the recorded "
+        "trace (one column per signal, indexed by t, SI units).",
+        epilog=SIMULATE_EPILOG,
+        formatter_class=_Formatter,
+    )
+    sim.add_argument("reference", choices=Reference.NAMES, metavar="REFERENCE",
+                     help=_reference_help())  # fmt: skip
+    sim.add_argument("--controller", default="dsc", choices=_core.CONTROLLER_NAMES,
+                     help="the paper's DSC (default) or the comparison controller of Fig. 4")  # fmt: skip
+    sim.add_argument("--plant", default="lumped", choices=_core.PLANT_NAMES,
+                     help="the paper's lumped plant (default) or the high-fidelity one")  # fmt: skip
+    sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                     help="a PlantParams field of the true plant, e.g. L_l=5 (repeatable)")  # fmt: skip
+    sim.add_argument("--model", action="append", default=[], metavar="NAME=VALUE",
+                     help="a PlantParams field of the controller's model where it differs "
+                     "from the true plant, e.g. L_l=11 (repeatable)")  # fmt: skip
+    sim.add_argument("--hifi", action="append", default=[], metavar="NAME=VALUE",
+                     help="a high-fidelity plant option, e.g. n_segments=40 (repeatable; "
+                     "with --plant high-fidelity)")  # fmt: skip
+    sim.add_argument("--preset", default=None, choices=DscGains.presets,
+                     help="gain preset (default: default)")  # fmt: skip
+    sim.add_argument("--gains", action="append", default=[], metavar="NAME=VALUE",
+                     help="a DscGains field on top of the preset, e.g. k1=20 (repeatable; a "
+                     "bare preset name is the same as --preset)")  # fmt: skip
+    sim.add_argument("--faults", action="append", default=[], metavar="NAME=a,b[,c]",
+                     help="a rig fault: " + ", ".join(FAULTS) + " (repeatable; see below)")  # fmt: skip
+    sim.add_argument("--integrator", default=None, metavar="KIND[,N...]",
+                     help="the plant's integrator, e.g. rk4-fixed,8 (default: the plant's)")  # fmt: skip
+    sim.add_argument("--duration", type=float, default=None,
+                     help="run length, s (default: the reference's)")  # fmt: skip
+    sim.add_argument("--dt", type=float, default=DT, help=f"control period, s (default {DT:g})")
+    sim.add_argument("--observer-init", type=float, default=OBSERVER_INIT,
+                     help=f"observer start, Pa (default {OBSERVER_INIT:g})")  # fmt: skip
+    sim.add_argument("--out", default=None, metavar="RUN.csv|RUN.parquet",
+                     help="also write the recorded trace (SI units, indexed by t)")  # fmt: skip
+    sim.add_argument("--json", action="store_true", help="print the metrics as JSON (SI)")
     rep = sub.add_parser("reproduce", help="reproduce the paper's Fig. 4-9 and write a report")
     from .reproduce import add_arguments as reproduce_arguments
 
@@ -141,9 +363,18 @@ def main(argv: list[str] | None = None) -> int:
 
             return reproduce.execute(args.out, args.quick)
         return _simulate(args)
-    except (ParameterError, SimulationError, OSError) as exc:
+    except (ParameterError, SimulationError, OSError, ImportError) as exc:
         print(f"pneumri: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Wraps the description, keeps the epilog's lines (the examples) as written."""
+
+    def _fill_text(self, text, width, indent):
+        if text.startswith("examples:"):
+            return super()._fill_text(text, width, indent)
+        return argparse.HelpFormatter._fill_text(self, text, width, indent)
 
 
 def _one_line(exc: BaseException) -> str:

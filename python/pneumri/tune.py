@@ -1,4 +1,4 @@
-"""Gain tuning: a seeded evolution strategy over ``DscGains`` fields, evaluated with
+"""Gain tuning: a seeded CMA-ES search over ``DscGains`` fields, evaluated with
 ``simulate_many`` (parallel, GIL released).
 
 The objective of a gain set is its worst normalised figure over every (plant, reference)
@@ -7,10 +7,19 @@ valve_saturation / saturation_limit)``, so a score <= 1 meets every target on ev
 Robustness comes from the cases: pass several ``PlantParams`` (other true ``b``, ``F_f``,
 ``d_f``, tank pressures) and the gains are scored on the worst of them.
 
-The search works in log space for strictly positive fields (linear for blend weights): a
-random initial population around the base gains, then a (mu, lambda) evolution strategy
-with a shrinking step. Every random draw comes from ``numpy.random.default_rng(seed)``, so
-the same call finds the same gains.
+The search works in log space for strictly positive fields (linear for fields whose range
+starts at 0, such as blend weights), each field's encoded range scaled to [0, 1]. It starts
+from the base gains and, by default (``method="cma"``), runs CMA-ES through its reference
+implementation, the ``cma`` package on PyPI (``pip install 'pneumri[tune]'``): the
+covariance of the search distribution adapts to the correlated, differently scaled gains,
+the box is kept by cma's ``BoundTransform``, and a run that meets one of cma's own stopping
+conditions before the budget is spent restarts from the best gains found. ``method="es"``
+selects the earlier home-made (mu, lambda) evolution strategy with a shrinking scalar step,
+kept so that the comparison of ``benches/tuner_compare.py`` can be reproduced. Both
+evaluate one generation per ``simulate_many`` batch and stop after exactly ``budget`` gain
+sets. Every random draw of either method comes from ``numpy.random.default_rng(seed)``
+(cma is handed that generator's normal draws and never touches numpy's global state), so
+the same call finds the same gains, bit for bit.
 
 Usage::
 
@@ -18,7 +27,8 @@ Usage::
     best = tune.tune(budget=1500, seed=1)
     best.gains, best.score, best.cases
 
-or from a shell: ``pneumri tune --budget 1500 --seed 1 --out gains.json``.
+or from a shell: ``pneumri tune --budget 1500 --seed 1 --out gains.json`` (``--method es``
+for the earlier search).
 """
 
 from __future__ import annotations
@@ -41,6 +51,18 @@ from ._core import DscGains, ParameterError, PlantParams
 PAPER_TARGETS: dict[str, tuple[float, float]] = {
     ref: (p["max_abs_error"], p["steady_error"]) for ref, p in scenarios.PAPER_TARGETS.items()
 }
+
+#: Search methods of :func:`tune`: CMA-ES (the ``cma`` package) and the earlier (mu, lambda)
+#: evolution strategy.
+METHODS: tuple[str, ...] = ("cma", "es")
+
+#: Largest ``budget`` and ``population`` :func:`tune` accepts.
+MAX_BUDGET = 10**9
+MAX_POPULATION = 10**5
+
+#: Score handed to CMA-ES for a gain set whose score is not a finite number (CMA-ES ranks
+#: the scores, so any value worse than every finite score serves).
+_FAIL_SCORE = 1e12
 
 #: Searched fields and their ranges (log-uniform unless the lower bound is 0).
 DEFAULT_SPACE: dict[str, tuple[float, float]] = {
@@ -70,6 +92,8 @@ class TuneResult:
     history: list[float] = field(default_factory=list)
     evaluations: int = 0
     seconds: float = 0.0
+    #: The search method (:data:`METHODS`).
+    method: str = "cma"
 
 
 @dataclass(frozen=True)
@@ -204,6 +228,7 @@ def tune(
     seed: int = 0,
     workers: int | None = None,
     progress: bool = True,
+    method: str = "cma",
     **simulate_kwargs: Any,
 ) -> TuneResult:
     """Searches ``space`` for the gains with the lowest worst-case score.
@@ -213,15 +238,29 @@ def tune(
     gain sets evaluated (each costs ``len(plants) *
     len(references)`` closed-loop runs); ``base`` (default ``DscGains()``) gives the
     fields not searched and the starting point. Extra keyword arguments go to
-    ``simulate`` for every run (e.g. ``observer_init``, ``duration``)."""
+    ``simulate`` for every run (e.g. ``observer_init``, ``duration``).
+
+    ``method`` is ``"cma"`` (CMA-ES, the default; needs the ``cma`` package) or ``"es"``
+    (the earlier (mu, lambda) evolution strategy). Both start with the base gains (the
+    first of the ``budget`` evaluations), then evaluate ``population`` gain sets per
+    generation (the last one cut to the budget). ``sigma0`` is the initial step: a
+    coordinate's first samples have a standard deviation of ``sigma0 / 4`` of its encoded
+    range in both methods. ``parents`` is the number of parents of ``"es"``; CMA-ES
+    recombines the best half of each generation with its own weights."""
     if base is None:
         base = DscGains()
     elif not isinstance(base, DscGains):
         raise _error("base", type(base).__name__, "a pneumri.DscGains or None")
     base_d = base.to_dict()
     references, targets = _check_targets(targets, references, saturation_limit, robust_factor)
-    budget = _int("budget", budget, 1)
-    population = _int("population", population, 1)
+    if not isinstance(method, str) or method not in METHODS:
+        raise _error(
+            "method", method, "'cma' (CMA-ES, the default) or 'es' (the earlier evolution strategy)"
+        )
+    budget = _int("budget", budget, 1, MAX_BUDGET)
+    population = _int("population", population, 1, MAX_POPULATION)
+    if method == "cma" and population < 2:
+        raise _error("population", population, "an int >= 2 for method='cma' (>= 1 for 'es')")
     parents = _int("parents", parents, 1)
     seed = _int("seed", seed, 0)
     workers = _workers(workers)
@@ -263,40 +302,38 @@ def tune(
             out.append((s, rows, g))
         return out
 
+    # Imported before the first evaluation: a missing package fails at once.
+    cma = _import_cma() if method == "cma" else None
     z0 = np.array([_encode(base_d[n], a) for n, a in zip(names, lo)])
     zlo = np.array([_encode(a, a) if a > 0 else a for a in lo])
     zhi = np.array([_encode(b, a) for a, b in zip(lo, hi)])
     scale = zhi - zlo
     best = score_many([z0])[0]
-    best_z = z0
-    history = [best[0]]
-    evaluations = 1
-    sigma = sigma0
-    parents_z = [z0]
-    while evaluations < budget:
-        n = min(population, budget - evaluations)
-        zs = []
-        for _ in range(n):
-            p = parents_z[int(rng.integers(len(parents_z)))]
-            zs.append(np.clip(p + sigma * scale * rng.standard_normal(len(names)) / 4, zlo, zhi))
+    state = {"best": best, "best_z": z0, "evaluations": 1, "history": [best[0]]}
+
+    def generation(zs: list[np.ndarray], step: float) -> list[float]:
+        """Scores one generation (one simulate_many batch), keeps the best, reports."""
         scored = score_many(zs)
-        evaluations += n
-        order = sorted(range(n), key=lambda i: scored[i][0])
-        if scored[order[0]][0] < best[0]:
-            best, best_z = scored[order[0]], zs[order[0]]
-            sigma = min(sigma * 1.2, 1.0)
-        else:
-            sigma = max(sigma * 0.85, 0.02)
-        parents_z = [best_z] + [zs[i] for i in order[: max(parents - 1, 0)]]
-        history.append(best[0])
+        state["evaluations"] += len(zs)
+        i = min(range(len(zs)), key=lambda j: scored[j][0])
+        if scored[i][0] < state["best"][0]:
+            state["best"], state["best_z"] = scored[i], zs[i]
+        state["history"].append(state["best"][0])
         if progress:
             elapsed = time.perf_counter() - t0
             print(
-                f"tune: {evaluations}/{budget} gain sets, best score {best[0]:.3f}, "
-                f"step {sigma:.3f}, {elapsed:.0f} s",
+                f"tune: {state['evaluations']}/{budget} gain sets, best score "
+                f"{state['best'][0]:.3f}, step {step:.3f}, {elapsed:.0f} s",
                 file=sys.stderr,
                 flush=True,
             )
+        return [s for s, _, _ in scored]
+
+    if method == "es":
+        _search_es(generation, state, rng, z0, zlo, zhi, budget, population, parents, sigma0)
+    else:
+        _search_cma(cma, generation, state, rng, z0, zlo, scale, budget, population, sigma0)
+    best, history, evaluations = state["best"], state["history"], state["evaluations"]
     return TuneResult(
         gains=best[2],
         score=best[0],
@@ -304,7 +341,84 @@ def tune(
         history=history,
         evaluations=evaluations,
         seconds=time.perf_counter() - t0,
+        method=method,
     )
+
+
+def _import_cma():
+    try:
+        import cma
+    except ImportError as exc:  # pragma: no cover - cma is in the tune and test extras
+        raise ImportError(
+            "tune(method='cma') needs the cma package: pip install 'pneumri[tune]' (or "
+            "pip install cma), or pass method='es' for the earlier evolution strategy"
+        ) from exc
+    return cma
+
+
+def _search_es(generation, state, rng, z0, zlo, zhi, budget, population, parents, sigma0):
+    """The earlier search: a (mu, lambda) evolution strategy with a shrinking scalar step.
+    Each child is a random parent plus an isotropic normal step of ``sigma / 4`` of every
+    range; the step grows by 1.2 after an improving generation and shrinks by 0.85 after
+    any other, within [0.02, 1]."""
+    scale = zhi - zlo
+    sigma = sigma0
+    parents_z = [z0]
+    while state["evaluations"] < budget:
+        n = min(population, budget - state["evaluations"])
+        zs = []
+        for _ in range(n):
+            p = parents_z[int(rng.integers(len(parents_z)))]
+            zs.append(np.clip(p + sigma * scale * rng.standard_normal(len(z0)) / 4, zlo, zhi))
+        before = state["best"][0]
+        scores = generation(zs, sigma)
+        order = sorted(range(n), key=lambda i: scores[i])
+        if state["best"][0] < before:
+            sigma = min(sigma * 1.2, 1.0)
+        else:
+            sigma = max(sigma * 0.85, 0.02)
+        parents_z = [state["best_z"]] + [zs[i] for i in order[: max(parents - 1, 0)]]
+
+
+def _search_cma(cma, generation, state, rng, z0, zlo, scale, budget, population, sigma0):
+    """CMA-ES (the ``cma`` package's ``CMAEvolutionStrategy``, ask and tell) in the unit
+    box of the encoded ranges, bounds kept by cma's ``BoundTransform``. cma's normal draws
+    come from ``rng`` (option ``randn``; ``seed=nan`` leaves numpy's global state alone);
+    it writes no files and prints nothing. When cma stops on one of its own conditions
+    (e.g. a flat or converged fitness) before the budget is spent, it restarts from the
+    best gains found with the initial step."""
+
+    def randn(lam: int, dim: int) -> np.ndarray:
+        return rng.standard_normal((lam, dim))
+
+    opts = {
+        "bounds": [0.0, 1.0],
+        "popsize": population,
+        "randn": randn,
+        "seed": float("nan"),
+        "verbose": -9,
+        "verb_disp": 0,
+        "verb_log": 0,
+        "signals_filename": "",
+        "maxiter": float("inf"),
+        "maxfevals": float("inf"),
+    }
+
+    def start(z: np.ndarray):
+        y0 = np.clip((z - zlo) / scale, 0.0, 1.0)
+        return cma.CMAEvolutionStrategy(y0.tolist(), sigma0 / 4, dict(opts))
+
+    es = start(z0)
+    while state["evaluations"] < budget:
+        if es.stop():
+            es = start(state["best_z"])
+        ys = es.ask()
+        k = min(len(ys), budget - state["evaluations"])
+        zs = [zlo + scale * np.asarray(y, dtype=float) for y in ys[:k]]
+        scores = generation(zs, float(es.sigma))
+        if k < len(ys):
+            break  # the budget ends inside this generation: no update follows
+        es.tell(ys, [s if math.isfinite(s) else _FAIL_SCORE for s in scores])
 
 
 #: Ranges of the held-out robustness plants: true friction and disturbance inside the
@@ -496,6 +610,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = OneLineParser(prog="pneumri tune", description=main.__doc__)
     ap.add_argument("--budget", type=int, default=1000, help="gain sets to evaluate")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--method", choices=METHODS, default="cma",
+                    help="search: cma (CMA-ES, the cma package; default) or es (the earlier "
+                    "(mu, lambda) evolution strategy)")  # fmt: skip
+    ap.add_argument("--population", type=int, default=16, help="gain sets per generation")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="PlantParams override of the nominal plant (repeatable)")  # fmt: skip
     ap.add_argument("--start", default="default", help="gain preset to start from")
@@ -515,7 +633,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return _main(args)
-    except (ParameterError, OSError) as exc:
+    except (ParameterError, OSError, ImportError) as exc:
         print(f"pneumri tune: error: {exc}", file=sys.stderr)
         return 2
 
@@ -556,6 +674,8 @@ def _main(args) -> int:
         plants=plants,
         budget=args.budget,
         seed=args.seed,
+        method=args.method,
+        population=args.population,
         robust_factor=args.robust_factor,
         workers=args.workers,
     )

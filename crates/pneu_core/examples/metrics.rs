@@ -1,5 +1,5 @@
 #![allow(clippy::indexing_slicing)]
-//! Prints the SCENARIOS.md metrics of the three references and both controllers.
+//! Prints the metrics (docs/scenarios.md) of the three references and both controllers.
 //! `cargo run --release --example metrics [field=value ...]` overrides gains.
 use pneu_core::*;
 

@@ -1,4 +1,4 @@
-//! Gains of the adaptive dynamic surface controller (MODEL.md section 6, Table 1, E7).
+//! Gains of the adaptive dynamic surface controller (docs/model.md section 5, Table 1, E7).
 
 use crate::error::{non_negative, positive, ParameterError};
 use crate::params::named_fields;
@@ -73,7 +73,7 @@ named_fields! {
         /// to swing the line pressure. 0 (the default) is no preview.
         friction_lead = 0.0954;
         /// Observer output injection from the measured valve pressure, 1/s (extension,
-        /// MODEL.md section 5: not in the paper; 0, the default, is the paper's Eq. 7).
+        /// docs/model.md section 4: not in the paper; 0, the default, is the paper's Eq. 7).
         obs_injection = 0.0;
         /// Reference preview of the velocity feedforward, s (extension, not in the paper):
         /// the virtual velocity of Eq. 12 uses `dx_d + ref_lead ddx_d`, the reference

@@ -2,7 +2,8 @@
 //!
 //! Simulation and control of a pneumatic servo actuator driven through a long transmission
 //! line, after "Pressure Observer Based Adaptive Dynamic Surface Control of Pneumatic
-//! Actuator with Long Transmission Lines" with the corrections of the project's MODEL.md.
+//! Actuator with Long Transmission Lines" with the corrections of the project's
+//! docs/model.md (E1-E7).
 //!
 //! Modules: [`plant`] (the lumped and the high-fidelity plant behind one trait),
 //! [`observer`] and [`controller`] (the paper's pressure observer and adaptive DSC, and the

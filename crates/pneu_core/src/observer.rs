@@ -1,4 +1,4 @@
-//! Pressure observer (MODEL.md section 5, Eq. 7), discretised by an exponential
+//! Pressure observer (docs/model.md section 4, Eq. 7), discretised by an exponential
 //! Rosenbrock-Euler step over each control period.
 //!
 //! Over one period the measured position, the velocity, the valve pressure and the command

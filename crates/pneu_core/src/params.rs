@@ -1,4 +1,4 @@
-//! Plant parameters (MODEL.md section 3, Table 1 with errata E1, E6).
+//! Plant parameters (docs/model.md section 9, Table 1 with errata E1, E6).
 
 use crate::error::{finite, non_negative, positive, ParameterError};
 
@@ -286,7 +286,7 @@ mod tests {
         let p = PlantParams::default();
         p.validate().unwrap();
         // (3e5 * 6.597e-5 + 1e5 * 1.257e-5 + 1) / 7.854e-5 = 22.048 N / 7.854e-5 m^2.
-        // MODEL.md quotes "about 2.93 bar"; its own formula gives 2.807 bar.
+        // An earlier spec quoted "about 2.93 bar"; the formula gives 2.807 bar (docs/model.md).
         let hand = 22.048 / 7.854e-5;
         assert!((p.rest_pressure() - hand).abs() < 1e-6);
     }

@@ -1,4 +1,4 @@
-//! Reference trajectories of SCENARIOS.md, each with analytic derivatives, and sampled
+//! Reference trajectories of docs/scenarios.md, each with analytic derivatives, and sampled
 //! user references.
 
 use crate::error::ParameterError;
@@ -47,7 +47,7 @@ pub enum Reference {
     },
 }
 
-/// Named references of SCENARIOS.md (the `disturbance` scenario is `sine` plus a sensor
+/// Named references of docs/scenarios.md (the `disturbance` scenario is `sine` plus a sensor
 /// step; see `Scenario`).
 pub const REFERENCE_NAMES: &[&str] = &["sine", "smooth-square", "periodic-4s", "disturbance"];
 

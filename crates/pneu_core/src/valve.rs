@@ -1,4 +1,4 @@
-//! Valve flow (MODEL.md section 4, Eq. 5 in the ISO 6358 form of erratum E3) and the
+//! Valve flow (docs/model.md section 3, Eq. 5 in the ISO 6358 form of erratum E3) and the
 //! voltage map of the proportional valve.
 
 use crate::params::PlantParams;
@@ -341,8 +341,8 @@ mod tests {
 
     #[test]
     fn a_max_matches_rated_flow() {
-        // MPYE-5-M5: 100 l/min (ANR, rho = 1.185 kg/m^3) from 7 to 6 bar abs; MODEL.md
-        // derives A_max = 2.0e-6 m^2 from it by Eq. 5.
+        // MPYE-5-M5: 100 l/min (ANR, rho = 1.185 kg/m^3) from 7 to 6 bar abs; docs/model.md
+        // (section 3) derives A_max = 2.0e-6 m^2 from it by Eq. 5.
         let p = params();
         let mdot = p.A_max * k_q(&p, 7e5, 6e5);
         let rated = 100.0 / 60_000.0 * 1.185;

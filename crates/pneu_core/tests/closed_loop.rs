@@ -11,7 +11,7 @@ fn run(reference: Reference, f: impl FnOnce(&mut RunSpec)) -> RunResult {
 }
 
 /// The DSC with the default gains tracks the paper's sine on the lumped plant, observer
-/// started at 2.0 bar (SCENARIOS.md): errors of a few millimetres on a 125 mm stroke, with
+/// started at 2.0 bar (docs/scenarios.md): errors of a few millimetres on a 125 mm stroke, with
 /// the valve mostly unsaturated.
 #[test]
 fn dsc_tracks_the_sine() {

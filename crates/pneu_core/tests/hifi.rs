@@ -1,4 +1,4 @@
-//! Integration tests of the high-fidelity plant (MODEL.md section 8). References are
+//! Integration tests of the high-fidelity plant (docs/model.md section 10). References are
 //! closed-form or independent: the mass balance, the lumped plant, the wave speed
 //! `sqrt(R T_s)` and the line length, and the analytic frequency response of a uniform
 //! lossy transmission line (telegrapher's equations) closed by the chamber's compliance.

@@ -234,7 +234,7 @@ fn kwargs_pairs(
     Ok(out)
 }
 
-/// Physical parameters of the plant (MODEL.md section 3), validated on construction.
+/// Physical parameters of the plant (docs/model.md section 9), validated on construction.
 #[pyclass(module = "pneumri._core", name = "PlantParams", frozen, from_py_object)]
 #[derive(Clone)]
 pub struct PyPlantParams {

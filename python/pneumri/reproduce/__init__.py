@@ -1,6 +1,6 @@
 """Reproduction of the paper's section 4 (figures 4-9) in simulation.
 
-Runs the four scenarios of SCENARIOS.md (``sine``, ``smooth-square``, ``periodic-4s``,
+Runs the four scenarios of docs/scenarios.md (``sine``, ``smooth-square``, ``periodic-4s``,
 ``disturbance``) with the proposed controller (``dsc``) and the comparison controller
 (``no-line-compensation``, the paper's Fig. 4) on the lumped plant, in one parallel batch,
 then writes the figures (PNG) and a report (``report.md``, ``report.json``) to a directory::
@@ -8,7 +8,7 @@ then writes the figures (PNG) and a report (``report.md``, ``report.json``) to a
     pneumri reproduce --out out/          # or: python -m pneumri.reproduce --out out/
     python -c "from pneumri import reproduce; reproduce.run('out')"
 
-The numbers in the report are the metrics computed by the core for each run (SCENARIOS.md:
+The numbers in the report are the metrics computed by the core for each run (docs/scenarios.md:
 ``e = x - x_d`` with the true piston position), set beside the paper's experimental figures.
 
 Modules: :mod:`.experiments` (the runs), :mod:`.figures` (matplotlib), :mod:`.report`

@@ -35,13 +35,13 @@ from ..scenarios import (
 #: The paper's experimental figures (section 4, gel phantom): reference ->
 #: ``{"max_abs_error", "steady_error"}``, m.
 PAPER = PAPER_TARGETS
-#: Proposed controller first, then the comparison controller of MODEL.md section 7.
+#: Proposed controller first, then the comparison controller of docs/model.md section 6.
 CONTROLLERS = ("dsc", "no-line-compensation")
 PLANT = "lumped"
 #: ``--quick``: every run shortened to 30 %.
 QUICK_SCALE = 0.3
 
-CONTROLLER_LABELS = {"dsc": "DSC (proposed)", "no-line-compensation": "no line compensation"}
+CONTROLLER_LABELS = {"dsc": "DSC", "no-line-compensation": "no line compensation"}
 
 #: Labels of the high-fidelity runs (the two controllers, and the DSC with the two-plant
 #: preset instead of the shipped gains).
@@ -347,7 +347,7 @@ def preset_list(gains: DscGains) -> list[tuple[str, DscGains]]:
 def hifi_runs(gains: DscGains, duration_scale: float) -> list[dict[str, Any]]:
     """Both controllers with every preset (and ``gains``) on the high-fidelity plant with
     its default options (the dissipative line, sensor noise on), observer started at
-    ``OBSERVER_INIT``, on the three tracking references (MODEL.md section 8). A run that
+    ``OBSERVER_INIT``, on the three tracking references (docs/model.md section 10). A run that
     fails has its exception as ``"error"`` instead of a ``"result"``."""
     cases = [
         (ref, ctrl, name, g)
@@ -617,3 +617,46 @@ def observer_split(hifi) -> list[dict[str, Any]]:
             row[name] = float(np.sqrt(np.mean(err[m] ** 2))) if m.any() else None
         rows.append(row)
     return rows
+
+
+#: A gain set of the paper's law alone (no extension: ``friction_ref = friction_lead = 0``)
+#: found by a search held to the nominal lumped plant only: it shows that the paper's law can
+#: meet the paper's figures there, and what that costs on the robustness corners.
+PAPER_LAW_NOMINAL = {
+    "k1": 32.4, "k2": 9.3, "h1": 7.3, "eta1": 10.5, "k3": 10.3, "k4": 466.0,
+    "tau1": 3.1e-4, "tau2": 4e-5, "tau3": 5.4e-3, "gamma1": 60.5, "gamma2": 152.0,
+    "gamma3": 33.6, "omega_v": 1140.0, "friction_ref": 0.0, "friction_lead": 0.0,
+}  # fmt: skip
+
+
+def paper_law_nominal(duration_scale: float) -> dict[str, Any]:
+    """``PAPER_LAW_NOMINAL`` on the nominal lumped plant (the three tracking references) and
+    on the tuner's robustness corners (``tune.DEFAULT_CORNERS``): per-reference metrics and the
+    worst corner's max and steady errors."""
+    from .. import tune
+
+    gains = DscGains(**PAPER_LAW_NOMINAL)
+    base = [{"reference": r, "gains": gains, "record": False,
+             "duration": durations(duration_scale)[r]} for r in TRACKING]  # fmt: skip
+    nominal = simulate_many(base, errors="return")
+    corners = [(c, b) for c in tune.DEFAULT_CORNERS for b in base]
+    rows = simulate_many([{**b, "params": PlantParams(**c)} for c, b in corners], errors="return")
+    worst = {"max_abs_error": 0.0, "steady_error": 0.0, "corner": None, "failed": 0}
+    for (c, _), r in zip(corners, rows):
+        if isinstance(r, Exception):
+            worst["failed"] += 1
+            continue
+        for key in ("max_abs_error", "steady_error"):
+            v = r.metrics.get(key)
+            if v is not None and v > worst[key]:
+                worst[key] = v
+                if key == "max_abs_error":
+                    worst["corner"] = dict(c)
+    return {
+        "nominal": {
+            r: (None if isinstance(m, Exception) else dict(m.metrics))
+            for r, m in zip(TRACKING, nominal)
+        },
+        "corners": worst,
+        "n_corners": len(tune.DEFAULT_CORNERS),
+    }

@@ -104,9 +104,23 @@ def _fig4(plt, runs, path: Path, g: str = "") -> None:
         ax.set_ylabel("error (mm)")
         ax.set_xlabel("time (s)")
         ax.legend(loc="upper right")
+    comp = max(
+        float(
+            np.max(np.abs(runs[r]["no-line-compensation"].x - runs[r]["no-line-compensation"].x_d))
+        )
+        for r in refs
+    )
+    dsc = max(float(np.max(np.abs(runs[r]["dsc"].x - runs[r]["dsc"].x_d))) for r in refs)
+    caveat = (
+        f"On this plant it does BETTER than the DSC (max {comp * 1e3:.2f} vs {dsc * 1e3:.2f} mm):\n"
+        "the lumped line has no waves; the paper's 'poor' verdict shows on the high-fidelity plant"
+        if comp < dsc
+        else f"max {comp * 1e3:.2f} mm against the DSC's {dsc * 1e3:.2f} mm"
+    )
     fig.suptitle(
         "Fig. 4 - lumped plant, controller without line compensation (line as dead volume, "
-        f"$p_a$ measured), {g}"
+        f"$p_a$ measured)\n{g}. {caveat}",
+        fontsize=9,
     )
     _save(plt, fig, path)
 
@@ -122,7 +136,7 @@ def _fig5(plt, runs, path: Path, g: str = "") -> None:
         _headroom(ax, 0.25)
         ax.legend(loc="upper right", ncol=2)
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle(f"Fig. 5 - tracking response, lumped plant, DSC (proposed), {g}")
+    fig.suptitle(f"Fig. 5 - tracking response, lumped plant, DSC, {g}")
     _save(plt, fig, path)
 
 
@@ -291,6 +305,14 @@ def _fig_tradeoff(plt, trade, path: Path) -> None:
     ax.axhline(1.0, color="r", ls="--", lw=1)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        fmt = ScalarFormatter()
+        fmt.set_scientific(False)
+        axis.set_major_formatter(fmt)
+        axis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("lumped plant: worst figure / paper's (target <= 1)")
     ax.set_ylabel("high-fidelity plant: worst figure / (2 x paper's) (target <= 1)")
     ax.set_title(
@@ -320,18 +342,21 @@ def _fig_hifi(plt, hifi, path: Path, g: str = "") -> None:
             fontsize=9,
         )
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(
         f"Both controllers with {g}; DSC with {gains_label(DscGains.preset('two-plant'))}",
         fontsize=9,
     )
+    fig.tight_layout()
     _save(plt, fig, path)
 
 
 def _fig_line_response(plt, resp, gains: DscGains, path: Path, closed=()) -> None:
     f = np.array(resp["freqs"])
-    fig, (ax, axp) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    fig, (ax, axc, axp) = plt.subplots(
+        3, 1, figsize=(11, 9), sharex=True, gridspec_kw={"height_ratios": [3, 2, 2]}
+    )
     for name, style in (
         ("high-fidelity", "-o"),
         ("high-fidelity, plain ladder (steady laminar friction)", "-s"),
@@ -362,23 +387,42 @@ def _fig_line_response(plt, resp, gains: DscGains, path: Path, closed=()) -> Non
         label = f"closed loop |x/x_d|, {cl['name']} ({cl['plant']})"
         if cl["bandwidth_hz"]:
             label += f", -3 dB at {cl['bandwidth_hz']:.2f} Hz"
-        ax.plot(cl["freqs"], cl["gain"], style, ms=3, lw=0.9, label=label)
+        axc.plot(cl["freqs"], cl["gain"], style, ms=3, lw=0.9, label=label)
     p = PlantParams()
     c = np.sqrt(1.4 * p.R * p.T_s)
     ax.axvline(c / (4 * p.L_l), color="k", lw=0.8, alpha=0.5)
     ax.set_xscale("log")
-    ax.set_ylabel("|p_a / p_v|, |x / x_d|")
+    ax.set_ylabel("line |p_a / p_v|")
     ax.set_title(
-        "Line response |p_a/p_v| (small valve excitation at mid-stroke), the DSC loop "
-        f"gains ({gains_label(gains)}) and the measured closed-loop response (DSC)",
+        "Line response |p_a/p_v| (small valve excitation at mid-stroke) and the DSC loop gains\n"
+        f"({gains_label(gains)}); below: the measured closed-loop response (DSC)",
         fontsize=10,
     )
-    ax.legend(fontsize=8, loc="center left")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(True, which="both", alpha=0.3)
+    axc.set_ylabel("closed loop |x / x_d|")
+    axc.grid(True, which="both", alpha=0.3)
+    if closed:
+        axc.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axp.set_ylabel("phase of p_a vs p_v (deg)")
     axp.set_xlabel("frequency (Hz); black line: sqrt(1.4 R T_s) / (4 L_l)")
     axp.grid(True, which="both", alpha=0.3)
+    _plain_log_ticks(axp, np.concatenate([f] + [np.asarray(cl["freqs"]) for cl in closed]))
+    fig.tight_layout()
     _save(plt, fig, path)
+
+
+def _plain_log_ticks(ax, values) -> None:
+    """Decimal tick labels (0.5, 1, 2, 5, 10, ...) on a log axis, within ``values``' range."""
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+
+    lo, hi = float(np.min(values)), float(np.max(values))
+    ticks = [t for t in (0.1, 0.2, 0.3, 0.5, 1, 2, 3, 5, 10, 20, 30, 50, 100) if lo <= t <= hi]
+    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    fmt = ScalarFormatter()
+    fmt.set_scientific(False)
+    ax.xaxis.set_major_formatter(fmt)
+    ax.xaxis.set_minor_formatter(NullFormatter())
 
 
 def _fig_robustness(plt, rows, path: Path, g: str = "") -> None:
@@ -398,12 +442,19 @@ def _fig_robustness(plt, rows, path: Path, g: str = "") -> None:
     ax.set_xticklabels(refs, rotation=20, ha="right")
     ax.set_ylabel("max |x - x_d| (mm, log scale)")
     ax.set_title(
-        f"Robustness: lumped plant, DSC, {g}, on random plants (b, F_f, d_f, p_b); blue: tuned-on "
-        "references, green: held out; black: median; red dashed: paper",
-        fontsize=9,
+        f"Robustness: lumped plant, DSC, {g}, on random plants (b, F_f, d_f, p_b)", fontsize=9
     )
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D([], [], marker="o", ls="", color="tab:blue", label="tuned-on reference"),
+        Line2D([], [], marker="o", ls="", color="tab:green", label="held-out reference"),
+        Line2D([], [], color="k", lw=1.5, label="median"),
+        Line2D([], [], color="r", ls="--", lw=1, label="paper's figure"),
+    ]
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(True, which="both", alpha=0.3)
-    fig.subplots_adjust(bottom=0.25)
+    fig.tight_layout()
     _save(plt, fig, path)
 
 

@@ -75,6 +75,8 @@ def run(
         f"disturbance_{ctrl}": experiments.sensor_error_stats(runs["disturbance"][ctrl])
         for ctrl in CONTROLLERS
     }
+    _log(progress, "the paper's law with gains for the nominal plant, and on the corners...")
+    extra["paper_law_nominal"] = experiments.paper_law_nominal(duration_scale)
 
     n_plants = robustness_plants or (24 if duration_scale == 1.0 else 4)
     _log(progress, f"robustness: {n_plants} random plants x 7 references...")
@@ -155,6 +157,7 @@ def run(
             "offset": DISTURBANCE_STEP[2],
         },
         "gains": gains.to_dict(),
+        "gains_label": experiments.gains_label(gains),
         "params": params.to_dict(),
         "pneumri_version": __version__,
         "command": "pneumri reproduce --out DIR" + (" --quick" if duration_scale != 1.0 else ""),

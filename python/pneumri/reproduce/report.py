@@ -117,6 +117,45 @@ def findings(metrics, runs, extra, params: PlantParams) -> list[str]:
         )
     out.append(text + ".")
 
+    pl = extra.get("paper_law_nominal")
+    if pl:
+        nom = pl["nominal"]
+        ok = [
+            r
+            for r in TRACKING
+            if nom.get(r)
+            and nom[r]["max_abs_error"] <= PAPER[r]["max_abs_error"]
+            and nom[r]["steady_error"] is not None
+            and nom[r]["steady_error"] <= PAPER[r]["steady_error"]
+        ]
+        figs = " / ".join(
+            f"{nom[r]['max_abs_error'] * 1e3:.2f}" if nom.get(r) else "failed" for r in TRACKING
+        )
+        sats = " / ".join(
+            f"{nom[r]['valve_saturation'] * 100:.0f}" if nom.get(r) else "-" for r in TRACKING
+        )
+        steadies = " / ".join(
+            f"{nom[r]['steady_error'] * 1e3:.2f}"
+            if nom.get(r) and nom[r]["steady_error"] is not None
+            else "-"
+            for r in TRACKING
+        )
+        w = pl["corners"]
+        corner_steady = (
+            f", {w['steady_error'] * 1e3:.1f} mm steady" if w["steady_error"] > 0 else ""
+        )
+        out.append(
+            "The paper's law alone (no extension), with a gain set found for the nominal lumped "
+            f"plant only, meets both of the paper's figures on {len(ok)} of {len(TRACKING)} "
+            f"references there (max {figs} mm, steady {steadies} mm, saturation {sats} %"
+            + ("; shortened runs reach no steady window" if "-" in steadies.split(" / ") else "")
+            + f"). On the tuner's {pl['n_corners']} robustness corners its worst run has "
+            f"{w['max_abs_error'] * 1e3:.1f} mm max{corner_steady}"
+            + (f" ({w['failed']} corner runs failed)" if w["failed"] else "")
+            + ": the tuner, held to those corners, settled on the `tuned-paper-law` preset for "
+            "the paper's law, and on the desired-compensation extension for the defaults."
+        )
+
     sine = runs["sine"][d]
     drop = float(np.max(np.abs(sine.p_l - sine.p_a)[sine.t >= OBSERVER_START], initial=0.0))
     better = [
@@ -159,11 +198,10 @@ def findings(metrics, runs, extra, params: PlantParams) -> list[str]:
         "Observer (the paper's form, no output injection): the start offset p_a - p^_a is "
         f"{offset / 1e3:.0f} kPa"
     )
-    if abs(offset - 0.93e5) > 5e3:
-        text += (
-            f" (the chamber starts at the force-balance pressure {params.rest_pressure() / 1e5:.2f}"
-            " bar, so not the 0.93 bar SCENARIOS.md mentions)"
-        )
+    text += (
+        f" (the chamber starts at the force-balance pressure {params.rest_pressure() / 1e5:.2f}"
+        f" bar, the observer at {OBSERVER_INIT / 1e5:.1f} bar)"
+    )
     text += f"; on the sine it is {err[-1] / 1e3:.0f} kPa at t = {sine.t[-1]:.0f} s"
     dist = runs["disturbance"][d]
     before = dist.t < DISTURBANCE_STEP[0]
@@ -203,13 +241,18 @@ def findings(metrics, runs, extra, params: PlantParams) -> list[str]:
         out.append(
             "Disturbance: the controller follows the shifted sensor, so the TRUE piston position "
             f"is offset by {de['true_mean_error_in_step'] * 1e3:.1f} mm (mean) during the step, "
-            "and the true-position metrics of SCENARIOS.md (max_abs_error, steady_error, also "
+            "and the true-position metrics of docs/scenarios.md (max_abs_error, steady_error, also "
             "excluding the edges) show that offset. The error seen through the sensor - what the "
             "paper's Fig. 9 plots - has only transients at the two edges (max "
             f"{de['sensor_max_abs_error'] * 1e3:.2f} mm); excluding {EDGE_EXCLUSION:g} s after each "
             f"edge its max over t >= {STEADY_START:g} s is {de['sensor_steady_error_excl_edges'] * 1e3:.2f} mm, against "
-            f"{metrics['sine'][d]['steady_error'] * 1e3:.2f} mm without the step (sine): as the "
-            "paper says, nothing but the edge spikes changes."
+            f"{metrics['sine'][d]['steady_error'] * 1e3:.2f} mm without the step (sine)"
+            + (
+                ": as the paper says, nothing but the edge spikes changes."
+                if de["sensor_steady_error_excl_edges"] <= 1.1 * metrics["sine"][d]["steady_error"]
+                else ': unlike the paper\'s "nothing but transient spikes", the error through '
+                "the sensor stays larger than without the step away from the edges too."
+            )
         )
     return out
 
@@ -426,7 +469,7 @@ def hifi_md(
     opts = HIFI_DEFAULTS
     spool = opts["spool_tau"]
     lines = [
-        "## High-fidelity plant (MODEL.md section 8)",
+        "## High-fidelity plant (docs/model.md section 10)",
         "",
         (
             "The controllers, unchanged, on a plant they have never seen (default options "
@@ -682,11 +725,11 @@ def markdown(settings, rows, findings, figures, elapsed, extra_lines=()) -> str:
         "",
         (
             f"Simulation with pneumri {settings['pneumri_version']}, plant `{settings['plant']}` "
-            "(MODEL.md section 2, default true parameters: "
+            "(docs/model.md section 2, default true parameters: "
             f"b = {settings['params']['b']:g} N s/m, F_f = {settings['params']['F_f']:g} N, "
             f"d_f = {settings['params']['d_f']:g} N), observer started at "
             f"{settings['observer_init'] / 1e5:.1f} bar, control period {settings['dt'] * 1e3:g} ms. "
-            "Errors are `e = x - x_d` with the true piston position (SCENARIOS.md)."
+            "Errors are `e = x - x_d` with the true piston position (docs/scenarios.md)."
         ),
         "",
         "Run lengths: "
@@ -700,7 +743,10 @@ def markdown(settings, rows, findings, figures, elapsed, extra_lines=()) -> str:
         "",
         "## Results",
         "",
-        "| reference | metric | paper experiment | pneumri DSC | comparison controller |",
+        (
+            "| reference | metric | paper experiment | "
+            f"DSC ({settings.get('gains_label', 'run gains')}) | comparison controller |"
+        ),
         "|---|---|---|---|---|",
     ]
     for row in rows:

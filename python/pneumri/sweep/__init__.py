@@ -19,7 +19,10 @@ The space
   runs ``(1, 3), (1, 4), (2, 3), (2, 4)``);
 - a :class:`MonteCarlo` spec: ``count`` samples drawn per field from ``uniform``,
   ``log-uniform`` or ``normal`` distributions with a ``seed``; an optional ``grid`` runs
-  every sample at every grid point (the same samples at each point);
+  every sample at every grid point (the same samples at each point); ``design`` chooses
+  plain pseudo-random samples (``"random"``, the default) or a quasi-random design from
+  ``scipy.stats.qmc``, scrambled and seeded: ``"sobol"`` (``count`` a power of two) or
+  ``"latin-hypercube"`` (:data:`DESIGNS`), each mapped through the same distributions;
 - the same as plain dicts, the form a TOML file gives: ``{"grid": {...}}`` or
   ``{"monte_carlo": {"count": ..., "seed": ..., "fields": {...}}, "grid": {...}}``.
 
@@ -44,7 +47,7 @@ The result
 ----------
 A pandas DataFrame, one row per run in run-id order (the index equals ``run_id``): the
 run id (the run's index in the expanded space), ``sample`` (Monte Carlo only), the swept
-values, then every SCENARIOS.md metric (``max_abs_error``, ``steady_error``,
+values, then every metric of docs/scenarios.md (``max_abs_error``, ``steady_error``,
 ``rms_error``, ``valve_saturation``, ``observer_error``, ``observer_error_p_l``,
 ``steady_error_excl_edges``; m, m, m, fraction, Pa, Pa, m; NaN where a metric is not
 defined, e.g. ``steady_error`` of a run shorter than 5 s or ``steady_error_excl_edges``
@@ -60,6 +63,13 @@ dict ``{"run_id": ..., **swept values}``, or ``True`` for all) keeps the full
 run id -> result (shared, not copied, when pandas copies ``attrs``). Traces are held in
 memory only; on a resume, the chosen runs of chunks already on disk are re-run (results
 are deterministic, so they are the same bit for bit).
+
+A kept trace in one call: ``pneumri.sweep.trace_frame(df, run_id)`` is that run's
+:meth:`pneumri.SimulationResult.to_pandas` (indexed by ``t``, the sweep row in
+``attrs["row"]``), ``trace_frame(df)`` every kept run indexed by ``(run_id, t)``,
+``pneumri.sweep.plot_trace(df, run_id)`` its :meth:`~pneumri.SimulationResult.plot` with
+the swept values in the title, ``pneumri.sweep.trace(df, run_id)`` the result itself
+(:mod:`.traces`).
 
 Execution
 ---------
@@ -124,6 +134,7 @@ TOML file describes (:func:`load_config`) and prints the table. The format::
     [monte_carlo]               # or Monte Carlo ([grid] beside it: every sample at
     count = 200                 # every grid point)
     seed = 1
+    design = "random"           # or "sobol" (count a power of two), "latin-hypercube"
     [monte_carlo.fields]
     b = ["uniform", 0.0, 15.0]
     F_f = ["log-uniform", 0.5, 5.0]
@@ -146,7 +157,8 @@ mid-way: it finishes in the background and its result is dropped.
 
 Modules: :mod:`.space` (grids, :class:`MonteCarlo`, expansion), :mod:`.plan` (run specs,
 spec hashes), :mod:`.executors` (:func:`run_chunk`, :class:`RayExecutor`), :mod:`.store`
-(tables, Parquet chunks, manifest), :mod:`.core` (:func:`sweep`), :mod:`.config` (TOML).
+(tables, Parquet chunks, manifest), :mod:`.core` (:func:`sweep`), :mod:`.config` (TOML),
+:mod:`.traces` (kept traces as tables and plots).
 """
 
 from __future__ import annotations
@@ -155,17 +167,19 @@ import inspect
 import sys
 import types
 
-from . import config, core, executors, plan, space, store
+from . import config, core, executors, plan, space, store, traces
 from .config import load_config
 from .core import SweepInterrupted, sweep
 from .executors import RayExecutor, build_id, run_chunk
 from .plan import FIXED_KEYS
-from .space import DISTRIBUTIONS, LABEL_ARGS, MODEL_PREFIX, NUMBER_ARGS, MonteCarlo
+from .space import DESIGNS, DISTRIBUTIONS, LABEL_ARGS, MODEL_PREFIX, NUMBER_ARGS, MonteCarlo
 from .store import DEFAULT_CHUNK_SIZE, METRICS
 from .store import _Traces as _Traces  # pickled DataFrames name pneumri.sweep._Traces
+from .traces import plot_trace, trace, trace_frame
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
+    "DESIGNS",
     "DISTRIBUTIONS",
     "FIXED_KEYS",
     "LABEL_ARGS",
@@ -181,10 +195,14 @@ __all__ = [
     "executors",
     "load_config",
     "plan",
+    "plot_trace",
     "run_chunk",
     "space",
     "store",
     "sweep",
+    "trace",
+    "trace_frame",
+    "traces",
 ]
 
 

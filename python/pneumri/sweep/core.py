@@ -78,7 +78,7 @@ def sweep(
 ):
     """Runs every point of ``space`` (a grid dict or a :class:`MonteCarlo`) through
     :func:`pneumri.simulate` and returns a pandas DataFrame, one row per run: ``run_id``,
-    the swept values and every SCENARIOS.md metric (see the module documentation).
+    the swept values and every metric of docs/scenarios.md (see the module documentation).
 
     ``simulate_kwargs`` (``reference``, ``controller``, ``params``, ``gains``,
     ``duration``, ...) hold for every run; ``out`` streams chunks to a directory and

@@ -27,6 +27,12 @@ DISTRIBUTIONS = {
     "log-uniform": "(low, high), 0 < low",
     "normal": "(mean, std) or (mean, std, low, high) truncated to [low, high]",
 }
+#: Monte Carlo sampling designs: name -> what it draws.
+DESIGNS = {
+    "random": "independent pseudo-random samples, one stream per (seed, field)",
+    "sobol": "a scrambled Sobol' sequence (scipy.stats.qmc.Sobol); count a power of two",
+    "latin-hypercube": "a Latin hypercube (scipy.stats.qmc.LatinHypercube)",
+}
 #: Prefix of a swept field of the controller's model of the plant (``model.L_l``): it goes
 #: to the run's ``simulate(model=...)`` overrides, as plain fields go to ``params``.
 MODEL_PREFIX = "model."
@@ -84,9 +90,39 @@ def _unit_samples(seed: int, name: str, count: int) -> np.ndarray:
     return ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
 
 
+def _design_key(design: str, names: Sequence[str]) -> int:
+    h = hashlib.sha256(design.encode())
+    for n in names:
+        h.update(b"\0" + n.encode())
+    return int.from_bytes(h.digest()[:8], "little")
+
+
+def _qmc_samples(design: str, seed: int, names: Sequence[str], count: int) -> np.ndarray:
+    """A ``(count, len(names))`` array in [0, 1) of the quasi-random ``design``: scrambled
+    by a generator seeded from ``(seed, design, field names in order)``."""
+    try:
+        from scipy.stats import qmc
+    except ImportError as exc:  # pragma: no cover - scipy is in the sweep and test extras
+        raise ImportError(
+            f"MonteCarlo(design={design!r}) needs scipy (scipy.stats.qmc): pip install scipy"
+        ) from exc
+    rng = np.random.default_rng(np.random.SeedSequence([seed, _design_key(design, names)]))
+    cls = qmc.Sobol if design == "sobol" else qmc.LatinHypercube
+    try:
+        engine = cls(len(names), scramble=True, rng=rng)
+    except TypeError:  # pragma: no cover - scipy < 1.15 names the generator ``seed``
+        engine = cls(len(names), scramble=True, seed=rng)
+    if design == "sobol":
+        bits = int(getattr(engine, "bits", 30))
+        # Scrambled Sobol' points are multiples of 2**-bits (0 included): move each to the
+        # middle of its cell, inside (0, 1), keeping every stratum's count.
+        return engine.random_base2(int(count).bit_length() - 1) + 2.0 ** -(bits + 1)
+    return engine.random(count)
+
+
 @dataclass(frozen=True)
 class MonteCarlo:
-    """A Monte Carlo space: ``count`` random samples of ``fields``, reproducible by ``seed``.
+    """A Monte Carlo space: ``count`` samples of ``fields``, reproducible by ``seed``.
 
     ``fields`` maps a sweepable numeric name to a distribution tuple:
     ``("uniform", low, high)``, ``("log-uniform", low, high)`` (``0 < low``: uniform in
@@ -95,9 +131,28 @@ class MonteCarlo:
     ``grid`` (optional, a dict of name -> list) runs every sample at every grid point; run
     ``g * count + i`` is sample ``i`` at grid point ``g``.
 
-    Each field has its own random stream derived from ``(seed, field name)``: the same seed
-    gives the same samples on every machine, another seed other samples, and adding or
-    removing a field leaves the other fields' samples as they were.
+    ``design`` (:data:`DESIGNS`) chooses how the unit numbers behind the samples are drawn;
+    each field maps them through its distribution's inverse CDF, the same map for every
+    design:
+
+    - ``"random"`` (default): each field has its own pseudo-random stream derived from
+      ``(seed, field name)``: the same seed gives the same samples on every machine,
+      another seed other samples, and adding or removing a field leaves the other fields'
+      samples as they were.
+    - ``"sobol"``: a scrambled Sobol' sequence (``scipy.stats.qmc.Sobol``, Owen-type
+      scrambling seeded from ``seed``), one dimension per field in the order of
+      ``fields``. ``count`` must be a power of two (2, 4, ..., 2**23; anything else is
+      refused with a :class:`pneumri.ParameterError`, as the balance properties that make
+      Sobol' worth choosing hold only there): each field's samples then fall exactly one
+      in each of ``count`` equal-probability bins, and every pair of fields is balanced in
+      the same way on elementary boxes.
+    - ``"latin-hypercube"``: a Latin hypercube (``scipy.stats.qmc.LatinHypercube``, any
+      ``count``, seeded from ``seed``): each field's samples fall exactly one in each of
+      ``count`` equal-probability bins, in an independently shuffled order per field.
+
+    The quasi-random designs need scipy, and their samples depend on the whole spec
+    (seed, the field names and their order, count): the same spec gives the same samples
+    with the same scipy version, but adding a field changes every field's samples.
 
     Example::
 
@@ -106,12 +161,15 @@ class MonteCarlo:
             "F_f": ("log-uniform", 0.5, 5),
             "p_b": ("normal", 3e5, 1e4),
         }, grid={"controller": ["dsc", "no-line-compensation"]})
+
+        pneumri.MonteCarlo(count=256, seed=1, design="sobol", fields={...})
     """
 
     count: int
     seed: int
     fields: Mapping[str, Sequence[Any]]
     grid: Mapping[str, Sequence[Any]] | None = None
+    design: str = "random"
 
     def __post_init__(self):
         for name in ("count", "seed"):
@@ -120,6 +178,15 @@ class MonteCarlo:
                 raise _error(f"monte_carlo.{name}", v, "an int >= 0")
         if not 1 <= self.count <= MAX_COUNT:
             raise _error("monte_carlo.count", self.count, f"an int in [1, {MAX_COUNT}]")
+        if not isinstance(self.design, str) or self.design not in DESIGNS:
+            raise _error("monte_carlo.design", self.design, f"one of {', '.join(DESIGNS)}")
+        if self.design == "sobol" and (self.count < 2 or self.count & (self.count - 1)):
+            raise _error(
+                "monte_carlo.count",
+                self.count,
+                "a power of two (2, 4, 8, ...) for design='sobol' (its balance properties "
+                "hold only there; use design='latin-hypercube' for any count)",
+            )
         if not isinstance(self.fields, Mapping) or not self.fields:
             raise _error("monte_carlo.fields", self.fields, "a non-empty dict name -> dist")
         fields = {}
@@ -142,24 +209,39 @@ class MonteCarlo:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], grid: Mapping[str, Any] | None = None):
-        """From ``{"count": ..., "seed": ..., "fields": {...}[, "grid": {...}]}``."""
+        """From ``{"count": ..., "seed": ..., "fields": {...}[, "grid": {...}][, "design":
+        ...]}``."""
         if not isinstance(d, Mapping):
             raise _error("monte_carlo", d, "a dict with count, seed and fields")
-        unknown = sorted(set(d) - {"count", "seed", "fields", "grid"})
+        unknown = sorted(set(d) - {"count", "seed", "fields", "grid", "design"})
         if unknown:
-            raise _error(f"monte_carlo.{unknown[0]}", unknown[0], "count, seed, fields, grid")
+            raise _error(
+                f"monte_carlo.{unknown[0]}", unknown[0], "count, seed, fields, grid, design"
+            )
         for key in ("count", "seed", "fields"):
             if key not in d:
                 raise _error(f"monte_carlo.{key}", None, "given")
         if grid is not None and d.get("grid") is not None:
             raise _error("grid", grid, "given once (top level or inside monte_carlo)")
-        return cls(d["count"], d["seed"], d["fields"], grid if grid is not None else d.get("grid"))
+        return cls(
+            d["count"],
+            d["seed"],
+            d["fields"],
+            grid if grid is not None else d.get("grid"),
+            d.get("design", "random"),
+        )
 
     def samples(self) -> dict[str, np.ndarray]:
         """The drawn values: field name -> float64 array of ``count`` samples."""
+        if self.design == "random":
+            return {
+                name: _draw(dist, _unit_samples(self.seed, name, self.count))
+                for name, dist in self.fields.items()
+            }
+        u = _qmc_samples(self.design, self.seed, list(self.fields), self.count)
         return {
-            name: _draw(dist, _unit_samples(self.seed, name, self.count))
-            for name, dist in self.fields.items()
+            name: _draw(dist, np.ascontiguousarray(u[:, j]))
+            for j, (name, dist) in enumerate(self.fields.items())
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -171,6 +253,8 @@ class MonteCarlo:
         }
         if self.grid is not None:
             d["grid"] = {k: [_describe(v) for v in vs] for k, vs in self.grid.items()}
+        if self.design != "random":  # absent for "random": earlier sweeps keep their hash
+            d["design"] = self.design
         return d
 
 

@@ -19,7 +19,7 @@ from .space import _describe, _Plan
 
 #: Runs per chunk when ``chunk_size`` is not given.
 DEFAULT_CHUNK_SIZE = 256
-#: The SCENARIOS.md metrics, one float column each (m, m, m, fraction, Pa, Pa, m).
+#: The metrics of docs/scenarios.md, one float column each (m, m, m, fraction, Pa, Pa, m).
 METRICS = (
     "max_abs_error",
     "steady_error",

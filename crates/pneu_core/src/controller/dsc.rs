@@ -1,10 +1,10 @@
-//! The adaptive dynamic surface control law (paper section 3.2, MODEL.md section 6, Eq.
-//! 11-26 with errata E4, E5) and the comparison law without line compensation (MODEL.md
-//! section 7), one function per step of the design. Each step reads the surface errors and
+//! The adaptive dynamic surface control law (paper section 3.2, docs/model.md section 5, Eq.
+//! 11-26 with errata E4, E5) and the comparison law without line compensation (docs/model.md
+//! section 6), one function per step of the design. Each step reads the surface errors and
 //! filter states of `ControllerState` and writes its own; `Controller::step` calls them in
 //! order.
 //!
-//! Discretisation at the control period `T` (MODEL.md section 6): each first-order filter
+//! Discretisation at the control period `T` (docs/model.md section 7): each first-order filter
 //! is exact for a held input, its derivative is taken before the update, and the
 //! projection (Eq. 19) is a clamp of the explicit Euler update.
 
@@ -187,7 +187,7 @@ impl DscLaw {
         a * (p_l - p_a) + self.vl_rt * (dzd - self.gains.k4 * st.s3)
     }
 
-    /// Steps 3-4 of the comparison law without line compensation (MODEL.md section 7,
+    /// Steps 3-4 of the comparison law without line compensation (docs/model.md section 6,
     /// paper Fig. 4): one volume `V = V_a + V_l` at the measured chamber pressure `p_a`,
     /// Pa: `s_2 = p_a - sd`, `q_d = (V/(R T_s)) [sd' - k_3 s_2 + (A_a v^/V) p_a]`. Sets `s2`
     /// and `s3 = 0`; returns `q_d`, kg/s.
@@ -239,7 +239,7 @@ impl DscLaw {
 }
 
 /// One step of the first-order filter `tau y' + y = ybar` discretised exactly for a held
-/// input (the DSC filters, Eq. 13, 20, 23; MODEL.md section 6): returns the output at this
+/// input (the DSC filters, Eq. 13, 20, 23; docs/model.md section 7): returns the output at this
 /// sample and its derivative `(ybar - y)/tau` (`rate = 1/tau`, `factor = 1 - exp(-T/tau)`),
 /// both before the update; `first` sets `y(0) = ybar(0)`.
 #[inline(always)]

@@ -1,5 +1,5 @@
 //! Signal conditioning of the measured position: the velocity estimator (an alpha-beta
-//! filter, MODEL.md section 6's `v^`) and the optional notch on the position feedback
+//! filter, the `v^` of docs/model.md section 7) and the optional notch on the position feedback
 //! (extension `DscGains::notch_freq`, not in the paper). Each is an immutable model built
 //! once for the control period and a plain state that its step updates in place.
 

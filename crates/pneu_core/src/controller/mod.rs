@@ -1,6 +1,6 @@
-//! Adaptive dynamic surface controller with the pressure observer (MODEL.md sections 5-6,
+//! Adaptive dynamic surface controller with the pressure observer (docs/model.md sections 4-5,
 //! Eq. 7, 11-26 with errata E4, E5) and the comparison controller without line
-//! compensation (section 7, paper Fig. 4).
+//! compensation (section 6, paper Fig. 4).
 //!
 //! `Controller` is the immutable model (the law of `dsc`, the `Observer`, the position
 //! conditioning of `estimator`), `ControllerState` the data one `Controller::step` updates.

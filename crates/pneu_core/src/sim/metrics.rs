@@ -5,7 +5,7 @@
 use crate::scenario::{EDGE_EXCLUSION, OBSERVER_START, STEADY_START};
 use crate::sim::SensorStep;
 
-/// The SCENARIOS.md metrics of one run (SI units). A window that the run does not reach
+/// The metrics of one run (docs/scenarios.md) (SI units). A window that the run does not reach
 /// gives `None`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Metrics {

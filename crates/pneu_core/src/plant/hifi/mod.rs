@@ -1,4 +1,4 @@
-//! The high-fidelity plant of MODEL.md section 8: the transmission line as an N-segment
+//! The high-fidelity plant of docs/model.md section 10: the transmission line as an N-segment
 //! RLC ladder (waves, delay, quarter-wave resonance), a polytropic chamber, a valve spool
 //! with first-order lag, dead band and leakage, noisy quantized sensors and an optional
 //! needle-tissue force. The controller's model stays the lumped plant of section 2
@@ -63,7 +63,7 @@
 //!   alpha_out mdot_out) - alpha_work (p_a/V_a) A_a v`, `mdot_in/out` the positive and
 //!   negative parts of `mdot_a`. With all alphas 1 this is Eq. 2 and `p V` is conserved;
 //!   otherwise `p V/(R T_s)` is not the chamber's mass (its temperature moves).
-//! - Piston, Eq. 1 with the needle force (MODEL.md section 8) added to `d_f`, and the end
+//! - Piston, Eq. 1 with the needle force (docs/model.md section 10) added to `d_f`, and the end
 //!   stops of the lumped plant.
 //! - Valve: the command `u` sets the spool's target position `s_cmd = clamp((u-5)/5, -1,
 //!   1)`; the spool follows with a first-order lag `ds/dt = (s_cmd - s)/spool_tau`

@@ -10,7 +10,7 @@ const MAX_SEGMENTS: f64 = 10_000.0;
 const MAX_WALL_MODES: f64 = 20.0;
 
 named_fields! {
-    /// Options of the high-fidelity plant (MODEL.md section 8), SI units. The physical
+    /// Options of the high-fidelity plant (docs/model.md section 10), SI units. The physical
     /// cylinder, line and valve values come from [`PlantParams`]; these add the line's
     /// discretization, the chamber's thermodynamics, the valve's imperfections, the
     /// sensors and the needle. Integer-valued and switch fields are `f64` so that every
