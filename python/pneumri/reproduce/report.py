@@ -243,7 +243,7 @@ def findings(metrics, runs, extra, params: PlantParams) -> list[str]:
             f"is offset by {de['true_mean_error_in_step'] * 1e3:.1f} mm (mean) during the step, "
             "and the true-position metrics of docs/scenarios.md (max_abs_error, steady_error, also "
             "excluding the edges) show that offset. The error seen through the sensor - what the "
-            "paper's Fig. 9 plots - has only transients at the two edges (max "
+            "paper's Fig. 9 plots - peaks at the two edges (max "
             f"{de['sensor_max_abs_error'] * 1e3:.2f} mm); excluding {EDGE_EXCLUSION:g} s after each "
             f"edge its max over t >= {STEADY_START:g} s is {de['sensor_steady_error_excl_edges'] * 1e3:.2f} mm, against "
             f"{metrics['sine'][d]['steady_error'] * 1e3:.2f} mm without the step (sine)"
