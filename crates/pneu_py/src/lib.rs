@@ -728,28 +728,9 @@ fn open_loop<'py>(
     let params = params.map(|p| p.inner).unwrap_or_default();
     let tr = match kind {
         core::PlantKind::Lumped => {
-            if hifi.is_some() {
-                return Err(pe(core::ParameterError::other(
-                    "hifi",
-                    "options",
-                    "None with plant = lumped (high-fidelity options need plant = high-fidelity)",
-                )));
-            }
+            no_hifi_for_lumped(&hifi).map_err(pe)?;
             let pl = core::LumpedPlant::new(params, integrator).map_err(pe)?;
-            let s0 = match state0 {
-                Some((x, v, p_a, p_l)) => {
-                    let s = core::PlantState {
-                        t: 0.0,
-                        x,
-                        v,
-                        p_a,
-                        p_l,
-                    };
-                    pl.validate_state(&s).map_err(pe)?;
-                    s
-                }
-                None => pl.rest_state(x0).map_err(pe)?,
-            };
+            let s0 = lumped_state0(&pl, state0, x0).map_err(pe)?;
             interruptible(py, move |cancel| {
                 core::sim::open_loop_plant_cancellable(&pl, s0, &u, dt, cancel)
             })?
@@ -757,12 +738,7 @@ fn open_loop<'py>(
         core::PlantKind::HighFidelity => {
             let pl = core::HiFiPlant::with_integrator(params, hifi.unwrap_or_default(), integrator)
                 .map_err(pe)?;
-            let s0 = match state0 {
-                Some((x, v, p_a, p_l)) => pl
-                    .initial_state(x, v, p_a, &vec![p_l; pl.n_segments()])
-                    .map_err(pe)?,
-                None => pl.rest_state(x0).map_err(pe)?,
-            };
+            let s0 = hifi_state0(&pl, state0, x0).map_err(pe)?;
             interruptible(py, move |cancel| {
                 core::sim::open_loop_plant_cancellable(&pl, s0, &u, dt, cancel)
             })?
@@ -780,6 +756,53 @@ fn open_loop<'py>(
     d.set_item("p_v_sensor", tr.p_v_sensor.into_pyarray(py))?;
     d.set_item("warnings", warnings_dict(py, &tr.warnings)?)?;
     Ok(d)
+}
+
+/// The refusal of high-fidelity options given with the lumped plant.
+fn no_hifi_for_lumped(hifi: &Option<core::HiFiParams>) -> Result<(), core::ParameterError> {
+    match hifi {
+        Some(_) => Err(core::ParameterError::other(
+            "hifi",
+            "options",
+            "None with plant = lumped (high-fidelity options need plant = high-fidelity)",
+        )),
+        None => Ok(()),
+    }
+}
+
+/// A lumped plant's start: `(x, v, p_a, p_l)` checked, or at rest at `x0`.
+fn lumped_state0(
+    pl: &core::LumpedPlant,
+    state0: Option<(f64, f64, f64, f64)>,
+    x0: f64,
+) -> Result<core::PlantState, core::ParameterError> {
+    match state0 {
+        Some((x, v, p_a, p_l)) => {
+            let s = core::PlantState {
+                t: 0.0,
+                x,
+                v,
+                p_a,
+                p_l,
+            };
+            pl.validate_state(&s)?;
+            Ok(s)
+        }
+        None => pl.rest_state(x0),
+    }
+}
+
+/// A high-fidelity plant's start: `(x, v, p_a, p_l)` with a uniform line at `p_l`, or at
+/// rest at `x0`.
+fn hifi_state0(
+    pl: &core::HiFiPlant,
+    state0: Option<(f64, f64, f64, f64)>,
+    x0: f64,
+) -> Result<core::HiFiState, core::ParameterError> {
+    match state0 {
+        Some((x, v, p_a, p_l)) => pl.initial_state(x, v, p_a, &vec![p_l; pl.n_segments()]),
+        None => pl.rest_state(x0),
+    }
 }
 
 /// Two float64 arrays.
@@ -803,12 +826,8 @@ fn frequency_response<'py>(
     let params = params.map(|p| p.inner).unwrap_or_default();
     let kind = core::PlantKind::from_name(plant).map_err(pe)?;
     let hifi = parse_hifi(py, hifi)?;
-    if kind == core::PlantKind::Lumped && hifi.is_some() {
-        return Err(pe(core::ParameterError::other(
-            "hifi",
-            "options",
-            "None with plant = lumped",
-        )));
+    if kind == core::PlantKind::Lumped {
+        no_hifi_for_lumped(&hifi).map_err(pe)?;
     }
     let hifi = hifi.unwrap_or_default();
     let points = py
@@ -1415,40 +1434,14 @@ impl PyPlant {
         core::scenario::check_dt("dt", dt).map_err(pe)?;
         let inner = match kind {
             core::PlantKind::Lumped => {
-                if hifi.is_some() {
-                    return Err(pe(core::ParameterError::other(
-                        "hifi",
-                        "options",
-                        "None with plant = lumped (high-fidelity options need plant = high-fidelity)",
-                    )));
-                }
+                no_hifi_for_lumped(&hifi).map_err(pe)?;
                 let pl = core::LumpedPlant::new(params, core::Integrator::default()).map_err(pe)?;
-                let st = match state0 {
-                    Some((x, v, p_a, p_l)) => {
-                        let st = core::PlantState {
-                            t: 0.0,
-                            x,
-                            v,
-                            p_a,
-                            p_l,
-                        };
-                        pl.validate_state(&st).map_err(pe)?;
-                        st
-                    }
-                    None => pl.rest_state(0.0).map_err(pe)?,
-                };
+                let st = lumped_state0(&pl, state0, 0.0).map_err(pe)?;
                 PlantKindState::Lumped(Box::new(pl), st)
             }
             core::PlantKind::HighFidelity => {
                 let pl = core::HiFiPlant::new(params, hifi.unwrap_or_default()).map_err(pe)?;
-                let st = match state0 {
-                    // A uniform line at p_l, at rest.
-                    Some((x, v, p_a, p_l)) => {
-                        let nodes = vec![p_l; pl.n_segments()];
-                        pl.initial_state(x, v, p_a, &nodes).map_err(pe)?
-                    }
-                    None => pl.rest_state(0.0).map_err(pe)?,
-                };
+                let st = hifi_state0(&pl, state0, 0.0).map_err(pe)?;
                 PlantKindState::HiFi(Box::new(pl), st)
             }
         };
