@@ -9,8 +9,9 @@ import sys
 import time
 
 from . import _core
-from ._api import FAULTS, METRIC_UNITS, Reference, _error, simulate
+from ._api import FAULTS, Reference, _error, simulate
 from ._core import DscGains, ParameterError, SimulationError
+from .results import METRIC_UNITS
 from .scenarios import DT, DURATIONS, OBSERVER_INIT, TITLES
 
 

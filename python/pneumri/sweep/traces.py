@@ -84,7 +84,7 @@ def trace_frame(df, run_id: int | None = None):
         frame.attrs["row"] = row
         frame.attrs["swept"] = _swept(df, row)
         return frame
-    from .._api import _pandas
+    from ..results import _pandas
 
     pd = _pandas("trace_frame()")
     traces = _traces(df)
