@@ -310,22 +310,16 @@ impl Line {
         }
     }
 
-    /// The mass flow of link `j` into `out[0]` (a helper of the stiffness estimate).
-    pub fn link_flow_at(
-        &self,
-        nodes: &[f64],
-        rest: &[f64],
-        p_a: f64,
-        j: usize,
-        out: &mut [f64; 1],
-    ) {
+    /// The mass flow of link `j` of the dissipative line, kg/s (0 for the plain ladder; a
+    /// helper of the stiffness estimate).
+    pub fn link_flow_at(&self, nodes: &[f64], rest: &[f64], p_a: f64, j: usize) -> f64 {
         let Some(md) = &self.modes else {
-            return;
+            return 0.0;
         };
         let p_j = nodes.get(j).copied().unwrap_or(p_a);
         let p_k = nodes.get(j + 1).copied().unwrap_or(p_a);
         let q = rest.get(j * md.m..(j + 1) * md.m).unwrap_or(&[]);
-        out[0] = self.modal_link(md, p_j, p_k, q).0;
+        self.modal_link(md, p_j, p_k, q).0
     }
 
     /// The rates of the dissipative line (see `rates`).

@@ -480,12 +480,12 @@ impl HiFiPlant {
         let k_a = alpha_mass * self.chamber.rt / v_a;
         // The largest link flow sets the turbulent friction's rate (dissipative line only).
         let mut q_max = 0.0f64;
-        if self.line.modes.is_some() {
-            let mut q = [0.0f64; 1];
+        if self.line.modes.as_ref().is_some_and(|md| md.turbulent) {
             for j in 0..self.line.n {
-                self.line
-                    .link_flow_at(s.pressures(), s.line_states(), p_a, j, &mut q);
-                q_max = q_max.max(q[0].abs());
+                let q = self
+                    .line
+                    .link_flow_at(s.pressures(), s.line_states(), p_a, j);
+                q_max = q_max.max(q.abs());
             }
         }
         let (wave, mut real) = self.line.stiffness(k_a, p_min, p_max, q_max);
