@@ -1,13 +1,16 @@
 """Soak: one simulated hour (3.6 million 1 ms steps) of the ``sine`` reference through the
-step API (``pneumri.Controller`` + ``pneumri.Plant``), the way a real-time host runs.
+step API (``pneumri.Controller`` + ``pneumri.Plant``), the way a real-time host runs, for
+any controller on either plant.
 
-Every 5 simulated minutes it prints the window's max tracking error, the observer errors,
-the adaptive estimates and the process's resident memory, then checks: errors bounded
-(every window within 1.5x of the first steady window), estimates inside their bounds, no
-drift of the observer (its error does not grow), memory flat (RSS growth < 5 MB after
-the first window). Exit status 1 if a check fails.
+Every 5 simulated minutes it prints the window's max tracking error, the pressure
+estimate's error, the adaptive estimates and the process's resident memory, then checks:
+errors bounded (every window within 1.5x of the first steady window), estimates inside
+their bounds and not drifting (between the second window and the last, ``b^`` moves less
+than 2 N s/m and ``F^`` less than 0.5 N: a controller that leans on its friction estimate
+cannot afford more), no drift of the pressure estimate (its error does not grow), memory
+flat (RSS growth < 5 MB after the first window). Exit status 1 if a check fails.
 
-    python benches/soak.py [--minutes 60]
+    python benches/soak.py [--minutes 60] [--controller line-preview] [--plant high-fidelity]
 """
 
 from __future__ import annotations
@@ -30,13 +33,16 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--window", type=float, default=300.0, help="report window, s")
+    ap.add_argument("--controller", default="dsc", choices=pneumri.CONTROLLER_NAMES)
+    ap.add_argument("--plant", default="lumped", choices=pneumri.PLANT_NAMES)
     args = ap.parse_args()
+    print(f"soak: controller {args.controller}, {args.plant} plant, {args.minutes:g} min")
     dt = 1e-3
     g = pneumri.DscGains()
     p_eq = pneumri.PlantParams().rest_pressure()
     amp, w = 0.0625, math.pi
-    ctrl = pneumri.Controller()
-    plant = pneumri.Plant(state0=(-amp, 0.0, p_eq, p_eq))
+    ctrl = pneumri.Controller(controller=args.controller)
+    plant = pneumri.Plant(state0=(-amp, 0.0, p_eq, p_eq), plant=args.plant)
     x, p_v = plant.measure()
     steps = round(args.minutes * 60 / dt)
     per_window = round(args.window / dt)
@@ -76,6 +82,12 @@ def main() -> int:
         for r in rows
     ):
         print("FAIL: estimate out of bounds")
+        ok = False
+    if len(rows) > 2 and (abs(rows[-1][3] - rows[1][3]) > 2.0 or abs(rows[-1][4] - rows[1][4]) > 0.5):
+        print(
+            f"FAIL: estimates drifted (b^ {rows[1][3]:.2f} -> {rows[-1][3]:.2f} N s/m, "
+            f"F^ {rows[1][4]:.2f} -> {rows[-1][4]:.2f} N)"
+        )
         ok = False
     if len(rows) > 2 and rows[-1][2] > 1.05 * rows[1][2] + 50.0:
         print("FAIL: observer error grew")

@@ -361,7 +361,7 @@ def _model(model, params: PlantParams | None) -> PlantParams | None:
 def _spec(
     reference: str | Reference,
     *,
-    controller: str = "dsc",
+    controller: str = _core.DEFAULT_CONTROLLER,
     plant: str = "lumped",
     params: PlantParams | Mapping[str, float] | None = None,
     model: PlantParams | Mapping[str, float] | None = None,
@@ -444,7 +444,7 @@ def _result(raw, labels) -> SimulationResult:
 def simulate(
     reference: str | Reference,
     *,
-    controller: str = "dsc",
+    controller: str = _core.DEFAULT_CONTROLLER,
     plant: str = "lumped",
     params: PlantParams | Mapping[str, float] | None = None,
     model: PlantParams | Mapping[str, float] | None = None,
@@ -460,15 +460,18 @@ def simulate(
     """Runs one closed loop in Rust (GIL released).
 
     ``reference`` is a name of ``Reference.NAMES`` or a :class:`Reference`; ``controller``
-    ``"dsc"`` (the paper's) or ``"no-line-compensation"`` (paper Fig. 4); ``params`` (the
-    true plant) and ``gains`` default to the model documentation's values; ``model`` is the
-    controller's model of the plant: ``None`` (it knows the truth), a ``PlantParams``, or a
-    dict of the fields that differ from ``params`` (``{"L_l": 11.0}``: the controller
-    believes in a 10 % longer line; its ``b``, ``F_f``, ``d_f`` are never used, the
-    controller adapts its own estimates); ``duration`` defaults to the scenario's (10 s, 40 s
-    for ``"disturbance"``); ``observer_init`` is the observer's start for both pressures,
-    Pa (the ``no-line-compensation`` controller has no observer: a value other than the
-    default is refused for it); ``dt`` the control period, s. ``record=False`` computes the metrics only.
+    ``"line-preview"`` (the default: an extension built for a line with waves, see
+    docs/controllers.md), ``"dsc"`` (the paper's) or ``"no-line-compensation"`` (paper
+    Fig. 4); ``params`` (the true plant) and ``gains`` default to the model documentation's
+    values (a gain the chosen controller does not use, set away from its default, is
+    refused); ``model`` is the controller's model of the plant: ``None`` (it knows the
+    truth), a ``PlantParams``, or a dict of the fields that differ from ``params``
+    (``{"L_l": 11.0}``: the controller believes in a 10 % longer line; the DSC never uses
+    its ``b``, ``F_f``, ``d_f`` and adapts its own estimates from ``gains``, the
+    line-preview controller starts its estimates of ``b`` and ``F_f`` from them);
+    ``duration`` defaults to the scenario's (10 s, 40 s for ``"disturbance"``);
+    ``observer_init`` is the DSC observer's start for both pressures, Pa (the other
+    controllers have no observer: a value other than the default is refused for them); ``dt`` the control period, s. ``record=False`` computes the metrics only.
     ``integrator`` selects the plant scheme (default RK4 with the stiffness substep rule;
     ``("rk4-fixed", n)`` for n equal substeps per period; the high-fidelity plant takes
     RK4 only). The result's ``warnings`` count the periods whose substep count hit the cap. ``faults`` injects rig faults,

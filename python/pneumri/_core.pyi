@@ -43,6 +43,7 @@ _IntegratorArg: TypeAlias = tuple[str, float | None, int | None, int | None]
 SIGNALS: list[str]
 REFERENCE_NAMES: list[str]
 CONTROLLER_NAMES: list[str]
+DEFAULT_CONTROLLER: str
 PLANT_NAMES: list[str]
 #: The controller's fault flags, name -> bit (all 7).
 FAULT_FLAGS: dict[str, int]
@@ -135,6 +136,24 @@ class DscGains:
     notch_freq: float
     notch_q: float
     stale_time: float
+    lp_preview: float
+    lp_preview_lag: float
+    lp_friction_preview: float
+    lp_friction_width: float
+    lp_impedance: float
+    lp_pv_filter: float
+    lp_flow_ff: float
+    lp_kp: float
+    lp_kd: float
+    lp_ki: float
+    lp_omega_v: float
+    lp_est_delay: float
+    lp_est_bandwidth: float
+    lp_est_memory: float
+    lp_est_v_min: float
+    lp_b_spread: float
+    lp_F_spread: float
+    lp_d_spread: float
     def __new__(cls, **overrides: float) -> DscGains: ...
     @staticmethod
     def preset(name: str, **overrides: float) -> DscGains: ...

@@ -308,8 +308,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     sim.add_argument("reference", choices=Reference.NAMES, metavar="REFERENCE",
                      help=_reference_help())  # fmt: skip
-    sim.add_argument("--controller", default="dsc", choices=_core.CONTROLLER_NAMES,
-                     help="the paper's DSC (default) or the comparison controller of Fig. 4")  # fmt: skip
+    sim.add_argument("--controller", default=_core.DEFAULT_CONTROLLER,
+                     choices=_core.CONTROLLER_NAMES,
+                     help="line-preview (default; an extension built for a line with waves), "
+                     "the paper's DSC, or the comparison controller of Fig. 4")  # fmt: skip
     sim.add_argument("--plant", default="lumped", choices=_core.PLANT_NAMES,
                      help="the paper's lumped plant (default) or the high-fidelity one")  # fmt: skip
     sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",

@@ -15,7 +15,11 @@ reproduction report, the tuner and the benchmarks read one source. Units are SI 
   ``observer_error`` window, s; ``EDGE_EXCLUSION``: time excluded after each sensor-step edge
   in ``steady_error_excl_edges``, s.
 - ``DT``: the control period, s; ``OBSERVER_INIT``: the observer's default start, Pa.
-- ``SATURATION_LIMIT``: the largest ``valve_saturation`` a target allows (fraction of steps).
+- ``SATURATION_LIMIT``: the largest ``valve_saturation`` a target allows (fraction of steps);
+  ``COMMAND_VARIATION_LIMIT`` the largest ``command_variation`` (V/s).
+- ``HIFI_TARGET_FACTOR``: the allowance on the paper's figures on the high-fidelity plant
+  (1.5: its line has waves); ``MISMATCH_TARGET_FACTOR`` the allowance with a controller model
+  that is not the truth (2).
 """
 
 from __future__ import annotations
@@ -38,9 +42,15 @@ EDGE_EXCLUSION: float = _S["edge_exclusion"]
 DT: float = _S["dt"]
 OBSERVER_INIT: float = _S["observer_init"]
 SATURATION_LIMIT: float = _S["saturation_limit"]
+COMMAND_VARIATION_LIMIT: float = _S["command_variation_limit"]
+HIFI_TARGET_FACTOR: float = _S["hifi_target_factor"]
+MISMATCH_TARGET_FACTOR: float = _S["mismatch_target_factor"]
 
 __all__ = [
+    "COMMAND_VARIATION_LIMIT",
     "DISTURBANCE_STEP",
+    "HIFI_TARGET_FACTOR",
+    "MISMATCH_TARGET_FACTOR",
     "DT",
     "DURATIONS",
     "EDGE_EXCLUSION",

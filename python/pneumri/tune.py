@@ -81,6 +81,28 @@ DEFAULT_SPACE: dict[str, tuple[float, float]] = {
 }
 
 
+#: The line-preview controller's search space (``controller="line-preview"``): the ranges
+#: its shipped defaults were searched in (with the nominal plant on both plants at the
+#: targets of docs/scenarios.md).
+LINE_PREVIEW_SPACE: dict[str, tuple[float, float]] = {
+    "lp_preview": (0.0, 0.09),
+    "lp_preview_lag": (0.0, 0.06),
+    "lp_pv_filter": (15.0, 300.0),
+    "lp_friction_preview": (0.0, 0.06),
+    "lp_friction_width": (3e-4, 0.02),
+    "lp_impedance": (0.4, 1.5),
+    "lp_flow_ff": (0.0, 2.5),
+    "lp_kp": (30.0, 800.0),
+    "lp_kd": (1.0, 50.0),
+    "lp_ki": (0.5, 2000.0),
+    "lp_omega_v": (50.0, 1500.0),
+    "lp_est_delay": (0.02, 0.05),
+    "lp_est_bandwidth": (3.0, 40.0),
+    "lp_est_memory": (0.5, 30.0),
+    "lp_est_v_min": (0.001, 0.02),
+}
+
+
 @dataclass
 class TuneResult:
     """Best gains found, their score (<= 1 meets every target), the figures per case, and
@@ -121,10 +143,13 @@ def _cases(plants, references: Sequence[str]):
 
 
 def _runs(gains, cases, simulate_kwargs):
+    # The tuner's spaces are a controller's gains: the DSC's unless the caller says
+    # otherwise (``controller="line-preview"`` with ``space=LINE_PREVIEW_SPACE``).
     return [
-        {"reference": r, "params": p, "gains": gains, "record": False, **simulate_kwargs, **extra}
+        {"reference": r, "params": p, "gains": gains, "record": False, "controller": "dsc",
+         **simulate_kwargs, **extra}
         for _, p, r, extra, _ in cases
-    ]
+    ]  # fmt: skip
 
 
 def score_runs(
@@ -628,6 +653,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="also search ref_lead and obs_injection (the line extensions)",
     )
+    ap.add_argument("--controller", choices=("dsc", "line-preview"), default="dsc",
+                    help="whose gains: the DSC's (default; run them with --controller dsc) or "
+                    "the line-preview controller's (its lp_* fields, LINE_PREVIEW_SPACE)")  # fmt: skip
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default="gains.json")
     args = ap.parse_args(argv)
@@ -665,6 +693,13 @@ def _main(args) -> int:
     space = dict(DEFAULT_SPACE if args.paper_law else DEFAULTS_SPACE)
     if args.line_extensions:
         space.update(LINE_SPACE)
+    if args.controller == "line-preview":
+        if args.paper_law or args.line_extensions or args.start != "default":
+            raise _error(
+                "--controller", args.controller,
+                "dsc with --paper-law, --line-extensions or --start (DSC options)",
+            )  # fmt: skip
+        space = dict(LINE_PREVIEW_SPACE)
     base = DscGains.preset(args.start)
     if args.paper_law:
         base = base.replace(friction_ref=0.0, friction_lead=0.0)
@@ -678,6 +713,7 @@ def _main(args) -> int:
         population=args.population,
         robust_factor=args.robust_factor,
         workers=args.workers,
+        controller=args.controller,
     )
     with open(args.out, "w", encoding="utf-8") as f:
         json.dump(result.gains.to_dict(), f, indent=2)

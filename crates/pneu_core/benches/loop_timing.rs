@@ -19,7 +19,11 @@ fn closed_loop_spec(integrator: Integrator) -> RunSpec {
 fn controller_step(c: &mut Criterion) {
     let params = PlantParams::default();
     let mut g = c.benchmark_group("controller_step");
-    for kind in [ControllerKind::Dsc, ControllerKind::NoLineCompensation] {
+    for kind in [
+        ControllerKind::Dsc,
+        ControllerKind::NoLineCompensation,
+        ControllerKind::LinePreview,
+    ] {
         let ctrl = Controller::new(params, DscGains::default(), kind, 1e-3).unwrap();
         let mut st = ctrl.initial_state(2.0e5).unwrap();
         let reference = Reference::sine();
@@ -78,6 +82,12 @@ fn closed_loop_10s(c: &mut Criterion) {
             b.iter(|| black_box(simulate(black_box(&spec)).unwrap().metrics))
         });
     }
+    // The line-preview controller in the same loop (default integrator), beside the DSC's.
+    let mut spec = closed_loop_spec(Integrator::default());
+    spec.controller = ControllerKind::LinePreview;
+    g.bench_function("line-preview, rk4-adaptive", |b| {
+        b.iter(|| black_box(simulate(black_box(&spec)).unwrap().metrics))
+    });
     g.finish();
 }
 

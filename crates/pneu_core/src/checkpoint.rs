@@ -10,20 +10,21 @@
 //! uninterrupted run would have.
 
 use crate::controller::estimator::{NotchState, VelocityState};
-use crate::controller::{Controller, ControllerKind, ControllerState};
+use crate::controller::{Controller, ControllerKind, ControllerState, LineState, LINE_WORDS};
 use crate::error::ParameterError;
 use crate::observer::ObserverState;
 use crate::plant::PlantState;
 
-/// Tag and version of a controller checkpoint (version 03: kind and `dt` in the header).
-pub const CONTROLLER_MAGIC: [u8; 8] = *b"PNEUCS03";
+/// Tag and version of a controller checkpoint (version 03: kind and `dt` in the header;
+/// 04: the line-preview law's state appended).
+pub const CONTROLLER_MAGIC: [u8; 8] = *b"PNEUCS04";
 /// Tags of older controller checkpoints, refused with a message saying so.
-const OLD_CONTROLLER_MAGICS: [[u8; 8]; 2] = [*b"PNEUCS01", *b"PNEUCS02"];
+const OLD_CONTROLLER_MAGICS: [[u8; 8]; 3] = [*b"PNEUCS01", *b"PNEUCS02", *b"PNEUCS03"];
 /// Tag and version of a plant checkpoint.
 pub const PLANT_MAGIC: [u8; 8] = *b"PNEUPS01";
 
 /// Length of a controller checkpoint, bytes.
-pub const CONTROLLER_BYTES: usize = 8 + 8 * 32;
+pub const CONTROLLER_BYTES: usize = 8 + 8 * (32 + LINE_WORDS);
 /// Length of a plant checkpoint, bytes.
 pub const PLANT_BYTES: usize = 8 + 8 * 5;
 
@@ -114,6 +115,7 @@ fn kind_code(kind: ControllerKind) -> u64 {
     match kind {
         ControllerKind::Dsc => 0,
         ControllerKind::NoLineCompensation => 1,
+        ControllerKind::LinePreview => 2,
     }
 }
 
@@ -121,6 +123,7 @@ fn kind_from_code(code: u64) -> Option<ControllerKind> {
     match code {
         0 => Some(ControllerKind::Dsc),
         1 => Some(ControllerKind::NoLineCompensation),
+        2 => Some(ControllerKind::LinePreview),
         _ => None,
     }
 }
@@ -160,6 +163,19 @@ impl Controller {
         if let Some((name, v)) = values.iter().find(|(_, v)| !v.is_finite()) {
             return Err(ParameterError::new(
                 format!("checkpoint.{name}"),
+                *v,
+                "a finite value",
+            ));
+        }
+        if let Some((i, v)) = s
+            .line
+            .to_words()
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite())
+        {
+            return Err(ParameterError::new(
+                format!("checkpoint.line[{i}]"),
                 *v,
                 "a finite value",
             ));
@@ -251,6 +267,9 @@ impl ControllerState {
         w.u64(self.fault_count);
         w.u64(self.gap);
         w.u64(self.stale);
+        for v in self.line.to_words() {
+            w.f64(v);
+        }
         buf
     }
 
@@ -274,6 +293,17 @@ impl ControllerState {
         let fault_count = r.u64();
         let gap = r.u64();
         let stale = r.u64();
+        let mut words = [0.0f64; LINE_WORDS];
+        for v in words.iter_mut() {
+            *v = r.f64();
+        }
+        let line = LineState::from_words(&words).ok_or_else(|| {
+            ParameterError::other(
+                "checkpoint",
+                "a line-preview state with an invalid delay-line index",
+                "a checkpoint written by Controller::checkpoint",
+            )
+        })?;
         let state = Self {
             steps,
             started,
@@ -300,6 +330,7 @@ impl ControllerState {
             fault_count,
             gap,
             stale,
+            line,
         };
         Ok((kind, dt, state))
     }
@@ -343,19 +374,25 @@ mod tests {
     /// notch's history is part of the checkpoint).
     #[test]
     fn resume_is_bit_identical() {
-        resume_is_bit_identical_with(DscGains::default());
-        resume_is_bit_identical_with(DscGains {
-            notch_freq: 8.0,
-            ref_lead: 0.03,
-            obs_injection: 100.0,
-            ..DscGains::default()
-        });
+        resume_is_bit_identical_with(DscGains::default(), ControllerKind::Dsc);
+        resume_is_bit_identical_with(
+            DscGains {
+                notch_freq: 8.0,
+                ref_lead: 0.03,
+                obs_injection: 100.0,
+                ..DscGains::default()
+            },
+            ControllerKind::Dsc,
+        );
+        // The line-preview law: its delay line, covariance and filters are in the bytes
+        // (a checkpoint at step 1234 is mid-motion, the estimator learning).
+        resume_is_bit_identical_with(DscGains::default(), ControllerKind::LinePreview);
     }
 
-    fn resume_is_bit_identical_with(gains: DscGains) {
+    fn resume_is_bit_identical_with(gains: DscGains, kind: ControllerKind) {
         let params = PlantParams::default();
         let plant = LumpedPlant::new(params, Integrator::default()).unwrap();
-        let ctrl = Controller::new(params, gains, ControllerKind::Dsc, 1e-3).unwrap();
+        let ctrl = Controller::new(params, gains, kind, 1e-3).unwrap();
         let r = Reference::sine();
         let run = |cs: &mut ControllerState,
                    ps: &mut PlantState,

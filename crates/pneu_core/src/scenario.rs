@@ -21,6 +21,14 @@ pub const OBSERVER_START: f64 = 1.0;
 pub const EDGE_EXCLUSION: f64 = 0.5;
 /// Largest `valve_saturation` the accuracy targets allow (fraction of control steps).
 pub const SATURATION_LIMIT: f64 = 0.25;
+/// The largest `command_variation` a target allows, V/s: a command that follows a 0.5 Hz
+/// sine smoothly needs some tens of V/s; a chattering one wears the valve and rings the line.
+pub const COMMAND_VARIATION_LIMIT: f64 = 100.0;
+/// The allowance on the paper's figures on the high-fidelity plant (its line has waves the
+/// paper's model lacks; the aim is 1x: the paper's rig did it).
+pub const HIFI_TARGET_FACTOR: f64 = 1.5;
+/// The allowance on the paper's figures with a controller model that is not the truth.
+pub const MISMATCH_TARGET_FACTOR: f64 = 2.0;
 
 /// The figures the paper measured on its rig (section 4, gel phantom), m.
 #[derive(Debug, Clone, Copy, PartialEq)]

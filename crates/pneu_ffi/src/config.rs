@@ -16,6 +16,9 @@ pub const PNEU_CONTROLLER_DSC: c_int = 0;
 /// Controller code of the comparison law that counts the line as dead volume of chamber A
 /// (measures the chamber pressure `p_a`).
 pub const PNEU_CONTROLLER_NO_LINE_COMPENSATION: c_int = 1;
+/// Controller code of the line-preview controller (previewed feedforward through the line,
+/// valve matched to the line's impedance, friction estimator; measures `p_v`).
+pub const PNEU_CONTROLLER_LINE_PREVIEW: c_int = 2;
 
 /// Config name of the controller kind (its value a `PNEU_CONTROLLER_*` code).
 const CONTROLLER: &str = "controller";
@@ -38,7 +41,7 @@ impl Default for PneuConfig {
         Self {
             params: PlantParams::default(),
             gains: DscGains::default(),
-            kind: ControllerKind::Dsc,
+            kind: ControllerKind::DEFAULT,
             observer_init: OBSERVER_INIT,
         }
     }
@@ -49,6 +52,7 @@ pub(crate) fn kind_code(kind: ControllerKind) -> c_int {
     match kind {
         ControllerKind::Dsc => PNEU_CONTROLLER_DSC,
         ControllerKind::NoLineCompensation => PNEU_CONTROLLER_NO_LINE_COMPENSATION,
+        ControllerKind::LinePreview => PNEU_CONTROLLER_LINE_PREVIEW,
     }
 }
 
@@ -58,11 +62,13 @@ fn kind_from_code(code: f64) -> Result<ControllerKind, Failure> {
         Ok(ControllerKind::Dsc)
     } else if code == PNEU_CONTROLLER_NO_LINE_COMPENSATION as f64 {
         Ok(ControllerKind::NoLineCompensation)
+    } else if code == PNEU_CONTROLLER_LINE_PREVIEW as f64 {
+        Ok(ControllerKind::LinePreview)
     } else {
         Err(fail(
             PNEU_ERR_RANGE,
             format_args!(
-                "controller = {code} is not allowed: a code {PNEU_CONTROLLER_DSC} (dsc) or {PNEU_CONTROLLER_NO_LINE_COMPENSATION} (no-line-compensation)"
+                "controller = {code} is not allowed: a code {PNEU_CONTROLLER_DSC} (dsc), {PNEU_CONTROLLER_NO_LINE_COMPENSATION} (no-line-compensation) or {PNEU_CONTROLLER_LINE_PREVIEW} (line-preview)"
             ),
         ))
     }
@@ -240,7 +246,7 @@ pub unsafe extern "C" fn pneu_config_preset(c: *mut PneuConfig, preset: *const c
     })
 }
 
-/// Selects the controller kind by name: `dsc` or `no-line-compensation` (unknown name:
+/// Selects the controller kind by name: `dsc`, `no-line-compensation` or `line-preview` (unknown name:
 /// `PNEU_ERR_FIELD`). The same as `pneu_config_set(c, "controller", code)`.
 ///
 /// # Safety

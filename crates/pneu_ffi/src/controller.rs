@@ -12,7 +12,7 @@ use crate::error::{
 };
 
 /// Length of a controller checkpoint, bytes (`pneu_controller_state_size`).
-pub const PNEU_CONTROLLER_STATE_BYTES: usize = 264;
+pub const PNEU_CONTROLLER_STATE_BYTES: usize = 928;
 
 /// Fault flag: the position measurement was not finite.
 pub const PNEU_FAULT_X_NON_FINITE: u32 = 1;

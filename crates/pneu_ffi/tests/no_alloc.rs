@@ -21,7 +21,11 @@ static GLOBAL: common::Counting = common::Counting;
 
 #[test]
 fn steps_and_checkpoints_do_not_allocate() {
-    for kind in [PNEU_CONTROLLER_DSC, PNEU_CONTROLLER_NO_LINE_COMPENSATION] {
+    for kind in [
+        PNEU_CONTROLLER_DSC,
+        PNEU_CONTROLLER_NO_LINE_COMPENSATION,
+        PNEU_CONTROLLER_LINE_PREVIEW,
+    ] {
         let c = pneu_config_new();
         let name = c"controller";
         let state0 = [-0.0625, 0.0, 2.807e5, 2.807e5];
@@ -41,7 +45,7 @@ fn steps_and_checkpoints_do_not_allocate() {
                 let r = reference.at(i, 1e-3);
                 // Every 1000th sample is garbage: the fault path must not allocate either.
                 let x_meas = if i % 1000 == 999 { f64::NAN } else { x };
-                let p_meas = if kind == PNEU_CONTROLLER_DSC {
+                let p_meas = if kind != PNEU_CONTROLLER_NO_LINE_COMPENSATION {
                     p_v
                 } else {
                     s[2]

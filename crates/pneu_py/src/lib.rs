@@ -923,7 +923,7 @@ impl PyController {
         let gains = gains_arg(py, gains)?;
         let controller = match controller {
             Some(c) if !c.is_none() => text(py, "controller", c)?,
-            _ => "dsc".to_string(),
+            _ => core::ControllerKind::DEFAULT.name().to_string(),
         };
         let dt = match dt {
             Some(v) if !v.is_none() => real(py, "dt", v)?,
@@ -1505,6 +1505,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SIGNALS", core::SIGNALS.to_vec())?;
     m.add("REFERENCE_NAMES", core::reference::REFERENCE_NAMES.to_vec())?;
     m.add("CONTROLLER_NAMES", core::ControllerKind::NAMES.to_vec())?;
+    m.add("DEFAULT_CONTROLLER", core::ControllerKind::DEFAULT.name())?;
     m.add("PLANT_NAMES", core::PlantKind::NAMES.to_vec())?;
     m.add("HIFI_FIELDS", core::hifi::HiFiParams::FIELDS.to_vec())?;
     let hifi_defaults = PyDict::new(m.py());
@@ -1558,5 +1559,8 @@ fn scenarios_dict(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     out.set_item("observer_start", sc::OBSERVER_START)?;
     out.set_item("edge_exclusion", sc::EDGE_EXCLUSION)?;
     out.set_item("saturation_limit", sc::SATURATION_LIMIT)?;
+    out.set_item("command_variation_limit", sc::COMMAND_VARIATION_LIMIT)?;
+    out.set_item("hifi_target_factor", sc::HIFI_TARGET_FACTOR)?;
+    out.set_item("mismatch_target_factor", sc::MISMATCH_TARGET_FACTOR)?;
     Ok(out)
 }

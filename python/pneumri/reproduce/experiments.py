@@ -136,6 +136,7 @@ def presets(duration_scale: float) -> list[dict[str, Any]]:
     kwargs = [
         {
             "reference": ref,
+            "controller": "dsc",
             "gains": DscGains.preset(name),
             "record": False,
             "plant": plant,
@@ -181,6 +182,7 @@ def both_plants(variants: list[tuple[str, DscGains]], duration_scale: float):
     kwargs = [
         {
             "reference": ref,
+            "controller": "dsc",
             "gains": g,
             "duration": durations(duration_scale)[ref],
             "record": False,
@@ -284,6 +286,7 @@ def hifi_causes(gains: DscGains, duration_scale: float) -> list[dict[str, Any]]:
     kwargs = [
         {
             "reference": ref,
+            "controller": "dsc",
             "gains": gains,
             "plant": "high-fidelity",
             "hifi": opts,
@@ -573,7 +576,9 @@ def closed_loop_response(
         dx_d = amplitude * (ramp * w * np.cos(w * t) + (t < 1.0) * np.sin(w * t))
         ddx_d = amplitude * (-ramp * w * w * np.sin(w * t) + 2 * (t < 1.0) * w * np.cos(w * t))
         ref = Reference.from_arrays(t, x_d, dx_d, ddx_d)
-        runs.append({"reference": ref, "gains": gains, "plant": plant, "duration": dur})
+        runs.append(
+            {"reference": ref, "controller": "dsc", "gains": gains, "plant": plant, "duration": dur}
+        )
     gain, phase = [], []
     for f, res in zip(freqs, simulate_many(runs)):
         sel = res.t >= res.t[-1] - 2.0
@@ -636,7 +641,7 @@ def paper_law_nominal(duration_scale: float) -> dict[str, Any]:
     from .. import tune
 
     gains = DscGains(**PAPER_LAW_NOMINAL)
-    base = [{"reference": r, "gains": gains, "record": False,
+    base = [{"reference": r, "controller": "dsc", "gains": gains, "record": False,
              "duration": durations(duration_scale)[r]} for r in TRACKING]  # fmt: skip
     nominal = simulate_many(base, errors="return")
     corners = [(c, b) for c in tune.DEFAULT_CORNERS for b in base]

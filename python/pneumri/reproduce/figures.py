@@ -11,6 +11,7 @@ import numpy as np
 from .._core import DscGains, PlantParams
 from ..scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT, OBSERVER_START, STEADY_START, TRACKING
 from ..scenarios import TITLES as SCENARIO_TITLES
+from . import line_preview
 from .experiments import (
     CONTROLLER_LABELS,
     CONTROLLERS,
@@ -34,6 +35,7 @@ FIGURES = (
     "fig_line_response.png",
     "fig_tradeoff.png",
     "fig_command.png",
+    "fig_line_preview.png",
 )
 
 #: Plot title of each reference (the core's scenario table).
@@ -502,7 +504,16 @@ def _fig_command(plt, runs, hifi_rows, gains: DscGains, path: Path) -> None:
 
 
 def writers(
-    runs, params: PlantParams, rob_rows, hifi, line_resp, gains, closed, trade, hifi_rows=()
+    runs,
+    params: PlantParams,
+    rob_rows,
+    hifi,
+    line_resp,
+    gains,
+    closed,
+    trade,
+    hifi_rows=(),
+    line_preview_runs=None,
 ) -> dict:
     """Figure name -> a function writing that figure to a path, for every name of
     ``FIGURES``, from the results of the reproduction's runs."""
@@ -521,4 +532,5 @@ def writers(
         "fig_line_response.png": lambda p: _fig_line_response(plt, line_resp, gains, p, closed),
         "fig_tradeoff.png": lambda p: _fig_tradeoff(plt, trade, p),
         "fig_command.png": lambda p: _fig_command(plt, runs, hifi_rows, gains, p),
+        "fig_line_preview.png": lambda p: line_preview.figure(plt, line_preview_runs or {}, p),
     }

@@ -14,7 +14,7 @@ from .. import __version__, tune
 from .._api import simulate_many
 from .._core import DscGains, PlantParams
 from ..scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT, REFERENCES
-from . import experiments, figures, report
+from . import experiments, figures, line_preview, report
 from .experiments import CONTROLLERS, PAPER, PLANT, PRESET_NAMES
 from .figures import FIGURES
 from .report import SI_UNITS
@@ -98,6 +98,7 @@ def run(
         [
             {
                 "reference": "sine",
+                "controller": "dsc",
                 "gains": g,
                 "plant": "high-fidelity",
                 "hifi": opts,
@@ -130,8 +131,12 @@ def run(
         for plant in ("lumped", "high-fidelity")
     ]
 
+    _log(progress, "the line-preview controller beside the others, and with a wrong model...")
+    lp_rows, lp_sine = line_preview.comparison(duration_scale)
+    lp_mismatch = line_preview.mismatch(duration_scale)
+
     writers = figures.writers(
-        runs, params, rob_rows, hifi, line_resp, gains, closed, trade, hifi_rows
+        runs, params, rob_rows, hifi, line_resp, gains, closed, trade, hifi_rows, lp_sine
     )
     paths: dict[str, str] = {}
     t0 = time.perf_counter()
@@ -207,6 +212,7 @@ def run(
             for r in hifi_rows
         ],
         "fig4_verdict_high_fidelity": report.fig4_verdict(hifi_rows),
+        "line_preview": {"comparison": lp_rows, "model_mismatch": lp_mismatch},
         "figures": list(FIGURES),
         "elapsed_s": elapsed,
     }
@@ -214,6 +220,7 @@ def run(
     extra_lines = report.robustness_md(rob_spread, tune.ROBUSTNESS_RANGES, n_plants, preset_rows)
     extra_lines += report.hifi_md(hifi_rows, split, closed, causes, phys, line_resp, gains)
     extra_lines += report.tradeoff_md(trade)
+    extra_lines += line_preview.markdown(lp_rows, lp_mismatch)
     report_md.write_text(
         report.markdown(settings, rows, findings, FIGURES, elapsed, extra_lines), encoding="utf-8"
     )

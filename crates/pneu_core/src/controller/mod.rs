@@ -9,9 +9,12 @@
 
 mod dsc;
 pub mod estimator;
+mod line;
 
 use self::dsc::DscLaw;
 use self::estimator::{Notch, NotchState, VelocityEstimator, VelocityState};
+use self::line::LineLaw;
+pub use self::line::{LineState, LINE_HISTORY, LINE_WORDS};
 use crate::error::ParameterError;
 use crate::gains::DscGains;
 use crate::observer::{Observer, ObserverInput, ObserverState};
@@ -26,17 +29,26 @@ pub enum ControllerKind {
     /// The same algorithm with the line counted as dead volume of chamber A and `p_a`
     /// measured (section 7).
     NoLineCompensation,
+    /// The line-preview controller (extension, `line` module): feedforward previewed
+    /// through the line, the valve as a source matched to the line's impedance on the
+    /// measured `p_v`, position PID and a friction estimator in the line's delayed frame.
+    LinePreview,
 }
 
 impl ControllerKind {
+    /// The default controller: the line-preview controller, the one built for a line with
+    /// waves (the DSC stays selectable as `"dsc"`).
+    pub const DEFAULT: Self = Self::LinePreview;
+
     /// Names as the Python API and the CLI spell them.
-    pub const NAMES: &'static [&'static str] = &["dsc", "no-line-compensation"];
+    pub const NAMES: &'static [&'static str] = &["dsc", "no-line-compensation", "line-preview"];
 
     /// Parses a name of `NAMES`.
     pub fn from_name(name: &str) -> Result<Self, ParameterError> {
         match name {
             "dsc" => Ok(Self::Dsc),
             "no-line-compensation" => Ok(Self::NoLineCompensation),
+            "line-preview" => Ok(Self::LinePreview),
             _ => Err(ParameterError::other(
                 "controller",
                 name,
@@ -50,13 +62,15 @@ impl ControllerKind {
         match self {
             Self::Dsc => "dsc",
             Self::NoLineCompensation => "no-line-compensation",
+            Self::LinePreview => "line-preview",
         }
     }
 
-    /// The pressure this kind measures: `p_v` for `Dsc`, `p_a` for `NoLineCompensation`.
+    /// The pressure this kind measures: `p_v` for `Dsc` and `LinePreview`, `p_a` for
+    /// `NoLineCompensation`.
     pub fn measured_pressure(&self) -> MeasuredPressure {
         match self {
-            Self::Dsc => MeasuredPressure::ValvePort,
+            Self::Dsc | Self::LinePreview => MeasuredPressure::ValvePort,
             Self::NoLineCompensation => MeasuredPressure::Chamber,
         }
     }
@@ -192,6 +206,8 @@ pub struct ControllerState {
     pub gap: u64,
     /// Consecutive samples with an unchanged position reading while the reference moved.
     pub stale: u64,
+    /// The line-preview law's state (`LinePreview` only; inert for the other kinds).
+    pub line: LineState,
 }
 
 /// The controller's immutable part: model parameters it believes in, gains, control
@@ -205,6 +221,8 @@ pub struct Controller {
     kind: ControllerKind,
     dt: f64,
     law: DscLaw,
+    /// The line-preview law (built for every kind, used by `LinePreview`).
+    line: LineLaw,
     observer: Observer,
     velocity: VelocityEstimator,
     /// The position notch, when on.
@@ -225,10 +243,19 @@ impl Controller {
     ) -> Result<Self, ParameterError> {
         params.validate()?;
         gains.validate()?;
+        gains.check_used_by(kind)?;
         crate::scenario::check_dt("dt", dt)?;
+        let omega_v = match kind {
+            ControllerKind::LinePreview => {
+                LineLaw::check(&gains, dt)?;
+                gains.lp_omega_v
+            }
+            _ => gains.omega_v,
+        };
         Ok(Self {
             notch: Notch::new(gains.notch_freq, gains.notch_q, dt)?,
-            velocity: VelocityEstimator::new(gains.omega_v, dt)?,
+            velocity: VelocityEstimator::new(omega_v, dt)?,
+            line: LineLaw::new(&params, &gains, dt),
             observer: Observer::new(&params, gains.obs_injection)?,
             law: DscLaw::new(&params, &gains, dt),
             stale_limit: (gains.stale_time / dt).round() as u64,
@@ -311,6 +338,7 @@ impl Controller {
             fault_count: 0,
             gap: 0,
             stale: 0,
+            line: LineState::new(&self.gains),
         })
     }
 
@@ -376,6 +404,7 @@ impl Controller {
             && next.b_hat.is_finite()
             && next.F_f_hat.is_finite()
             && next.d_f_hat.is_finite()
+            && (self.kind != ControllerKind::LinePreview || next.line.carried_finite())
         {
             *st = next;
             u
@@ -408,12 +437,16 @@ impl Controller {
         // After a gap the DSC filters restart on their inputs (as at t = 0): their held
         // outputs would otherwise turn the jump of the inputs into a derivative spike.
         let restart = !st.started || st.gap > 0;
+        let first = !st.started;
         let x_fb = self.feedback_position(st, x, restart);
         self.propagate_estimates(st, x, x_fb, p_meas);
         st.x_prev = x;
         st.p_prev = p_meas;
         st.gap = 0;
         st.started = true;
+        if self.kind == ControllerKind::LinePreview {
+            return self.line_step(st, inp, x_fb, p_meas, restart, first);
+        }
 
         let law = &self.law;
         let v = st.velocity.v_hat;
@@ -429,10 +462,41 @@ impl Controller {
                 let zd = law.virtual_line_pressure(st, p_a, p_meas, v, v_a, sd, restart);
                 (law.line_flow(st, p_a, p_l, p_meas, zd), p_l)
             }
-            ControllerKind::NoLineCompensation => (law.lumped_flow(st, p_meas, v, v_a, sd), p_meas),
+            ControllerKind::NoLineCompensation | ControllerKind::LinePreview => {
+                (law.lumped_flow(st, p_meas, v, v_a, sd), p_meas)
+            }
         };
         // Step 5 (Eq. 26): orifice area and voltage.
         law.valve_command(st, q_d, p_port)
+    }
+
+    /// The line-preview step (`line` module): start or restart, the estimator on the
+    /// measured `p_v`, then the wanted valve flow and its command (Eq. 26 at `p_v`).
+    #[inline(always)]
+    fn line_step(
+        &self,
+        st: &mut ControllerState,
+        inp: &ControllerInput,
+        x_fb: f64,
+        p_v: f64,
+        restart: bool,
+        first: bool,
+    ) -> f64 {
+        if first {
+            self.line.start(st, p_v);
+        } else if restart {
+            self.line.restart(st, p_v);
+        }
+        self.line.estimate(st, p_v);
+        let q_d = self
+            .line
+            .valve_flow(st, x_fb, p_v, inp.x_d, inp.dx_d, inp.ddx_d, restart);
+        self.law.valve_command(st, q_d, p_v)
+    }
+
+    /// The line's characteristic impedance the line-preview law uses, `c / A_l`, Pa s/kg.
+    pub fn line_impedance(&self) -> f64 {
+        self.line.impedance()
     }
 
     /// The feedback position: the clamped measurement `x`, m, or (extension `notch_freq`)
@@ -736,6 +800,7 @@ mod tests {
         for (kind, name) in [
             (ControllerKind::Dsc, "p_v"),
             (ControllerKind::NoLineCompensation, "p_a"),
+            (ControllerKind::LinePreview, "p_v"),
         ] {
             let c = controller(kind);
             assert_eq!(c.measured_pressure().name(), name);
@@ -748,7 +813,7 @@ mod tests {
                 ddx_d: 0.0,
             };
             let (ignored, checked) = match kind {
-                ControllerKind::Dsc => (
+                ControllerKind::Dsc | ControllerKind::LinePreview => (
                     ControllerInput {
                         p_a: f64::NAN,
                         ..read

@@ -125,7 +125,8 @@ pub fn run_loop_cancellable<P: Plant>(
         };
         let mut u = ctrl.step(&mut cs, &input);
         let (p_a_hat, p_l_hat) = match spec.controller {
-            ControllerKind::Dsc => (cs.observer.p_a, cs.observer.p_l),
+            // The line-preview law reconstructs p_a `lp_est_delay` late (both signals).
+            ControllerKind::Dsc | ControllerKind::LinePreview => (cs.observer.p_a, cs.observer.p_l),
             // A single volume at the measured p_a: that is its estimate of both.
             ControllerKind::NoLineCompensation => (p_a, p_a),
         };

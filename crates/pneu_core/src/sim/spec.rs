@@ -99,7 +99,7 @@ impl RunSpec {
         Self {
             reference,
             faults: Faults::default(),
-            controller: ControllerKind::Dsc,
+            controller: ControllerKind::DEFAULT,
             plant: PlantKind::Lumped,
             hifi: None,
             params: PlantParams::default(),
@@ -141,6 +141,7 @@ impl RunSpec {
             model.validate().map_err(|e| e.prefixed("model"))?;
         }
         self.gains.validate()?;
+        self.gains.check_used_by(self.controller)?;
         let integrator = self.plant_integrator();
         integrator.validate()?;
         match self.plant {
@@ -184,15 +185,16 @@ impl RunSpec {
                 "a finite pressure > 0 Pa",
             ));
         }
-        if self.controller == ControllerKind::NoLineCompensation
+        if self.controller != ControllerKind::Dsc
             && self.observer_init.to_bits() != OBSERVER_INIT.to_bits()
         {
             return Err(ParameterError::new(
                 "observer_init",
                 self.observer_init,
                 format!(
-                    "the default {OBSERVER_INIT:e} Pa with controller = no-line-compensation \
-                     (it has no observer)"
+                    "the default {OBSERVER_INIT:e} Pa with controller = {} (it has no \
+                     observer)",
+                    self.controller.name()
                 ),
             ));
         }

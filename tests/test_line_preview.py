@@ -1,0 +1,149 @@
+"""The line-preview controller (``controller="line-preview"``, an extension): the paper's
+figures on the lumped plant, 1.5x them on the high-fidelity plant with sensor noise, a
+smooth valve command on both, a wrong model of the line, the valve, the dead volume and the
+gas temperature within twice the paper's figures, estimates that converge to the true
+friction and stay bounded, and the argument checks. Every threshold is a target of
+docs/scenarios.md or the true plant's parameters, not an output of the code."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pneumri
+from pneumri import scenarios
+
+TARGETS = scenarios.PAPER_TARGETS
+TRACKING = scenarios.TRACKING
+NOMINAL = pneumri.PlantParams()
+
+
+def _runs(plant: str, **kw):
+    return pneumri.simulate_many(
+        [
+            {"reference": ref, "controller": "line-preview", "plant": plant, "record": False, **kw}
+            for ref in TRACKING
+        ]
+    )
+
+
+def _check(res, ref: str, factor: float) -> list[str]:
+    m, t = res.metrics, TARGETS[ref]
+    bad = []
+    for key in ("max_abs_error", "steady_error"):
+        if not m[key] <= factor * t[key]:
+            bad.append(f"{ref} {key} {m[key] * 1e3:.2f} mm > {factor:g} x {t[key] * 1e3:.2f} mm")
+    if not m["valve_saturation"] <= scenarios.SATURATION_LIMIT:
+        bad.append(f"{ref} valve_saturation {m['valve_saturation']:.3f}")
+    if not m["command_variation"] <= scenarios.COMMAND_VARIATION_LIMIT:
+        bad.append(f"{ref} command_variation {m['command_variation']:.0f} V/s")
+    return bad
+
+
+@pytest.mark.parametrize(
+    ("plant", "factor"),
+    [("lumped", 1.0), ("high-fidelity", scenarios.HIFI_TARGET_FACTOR)],
+)
+def test_meets_the_targets_on_both_plants(plant, factor):
+    bad = []
+    for ref, res in zip(TRACKING, _runs(plant)):
+        bad += _check(res, ref, factor)
+    assert not bad, bad
+
+
+@pytest.mark.parametrize(
+    "model",
+    [
+        {"L_l": NOMINAL.L_l * 0.9},
+        {"L_l": NOMINAL.L_l * 1.1},
+        {"A_max": NOMINAL.A_max * 0.8},
+        {"A_max": NOMINAL.A_max * 1.2},
+        {"V_a0": NOMINAL.V_a0 * 2.0},
+        {"T_s": 293.0},
+    ],
+    ids=["L_l-10%", "L_l+10%", "A_max-20%", "A_max+20%", "V_a0x2", "T_s293"],
+)
+@pytest.mark.parametrize("plant", ["lumped", "high-fidelity"])
+def test_a_wrong_model_of_line_valve_volume_or_temperature_stays_within_2x(plant, model):
+    bad = []
+    for ref, res in zip(TRACKING, _runs(plant, model=model)):
+        bad += _check(res, ref, scenarios.MISMATCH_TARGET_FACTOR)
+    assert not bad, bad
+
+
+@pytest.mark.parametrize("plant", ["lumped", "high-fidelity"])
+def test_estimates_converge_to_the_true_friction_from_a_wrong_model(plant):
+    """The model believes b = 7 N s/m, F_f = 1.5 N and d_f = 0; the truth is the default
+    plant (10, 2, 1). After a minute of the sine the estimates are near the truth."""
+    res = pneumri.simulate(
+        "sine",
+        controller="line-preview",
+        plant=plant,
+        duration=60.0,
+        model={"b": 7.0, "F_f": 1.5, "d_f": 0.0},
+    )
+    b, f, d = res.b_hat[-1], res.F_hat[-1], res.d_hat[-1]
+    assert abs(b - NOMINAL.b) < 0.25 * NOMINAL.b, b
+    assert abs(f - NOMINAL.F_f) < 0.4, f
+    assert abs(d - NOMINAL.d_f) < 0.4, d
+
+
+def test_estimates_stay_bounded_and_hold_at_rest():
+    """A long run with holds (smooth square, 4 s period) on the high-fidelity plant: the
+    estimates stay inside their projection bounds, and over the last hold (the piston at
+    rest) they do not move."""
+    g = pneumri.DscGains()
+    res = pneumri.simulate("smooth-square", controller="line-preview", plant="high-fidelity",
+                           duration=120.0)  # fmt: skip
+    for name, lo, hi in (("b_hat", g.b_min, g.b_max), ("F_hat", g.F_f_min, g.F_f_max),
+                         ("d_hat", g.d_f_min, g.d_f_max)):  # fmt: skip
+        v = getattr(res, name)
+        assert np.all((v >= lo) & (v <= hi)), name
+    # The last hold is [119, 120) s; over its last 0.2 s the piston and the estimator's
+    # filtered velocity have settled.
+    hold = (res.t >= 119.8) & (res.t < 120.0)
+    assert np.ptp(res.x_d[hold]) == 0.0
+    assert np.ptp(res.b_hat[hold]) == 0.0
+    assert np.ptp(res.F_hat[hold]) == 0.0
+
+
+def test_observer_init_is_refused_for_the_line_preview_controller():
+    with pytest.raises(pneumri.ParameterError, match="observer_init"):
+        pneumri.simulate("sine", controller="line-preview", observer_init=3e5)
+
+
+def test_its_gains_take_effect_and_only_for_it():
+    """An lp_ gain changes the line-preview run; it leaves the DSC's run bit-identical."""
+    base = pneumri.simulate("sine", controller="line-preview", duration=3.0)
+    other = pneumri.simulate("sine", controller="line-preview", duration=3.0,
+                             gains={"lp_kp": 100.0})  # fmt: skip
+    assert not np.array_equal(base.u, other.u)
+    d0 = pneumri.simulate("sine", duration=3.0)
+    d1 = pneumri.simulate("sine", duration=3.0, gains={"lp_kp": 100.0})
+    assert np.array_equal(d0.u, d1.u)
+
+
+def test_an_estimator_delay_beyond_its_history_is_refused():
+    with pytest.raises(pneumri.ParameterError, match="lp_est_delay"):
+        pneumri.simulate("sine", controller="line-preview", gains={"lp_est_delay": 0.5})
+
+
+def test_step_api_equals_the_batch_run_and_checkpoints_resume():
+    """The step API (for a real-time host) gives the batch run's commands bit for bit, and a
+    checkpoint mid-run resumes identically."""
+    run = pneumri.simulate("sine", controller="line-preview", duration=2.0)
+    ctrl = pneumri.Controller(controller="line-preview")
+    plant = pneumri.Plant(state0=(run.x[0], 0.0, NOMINAL.rest_pressure(), NOMINAL.rest_pressure()))
+    x_d, dx_d, ddx_d = pneumri._core.reference_samples("sine", len(run.t), scenarios.DT)
+    x, p_v = plant.measure()
+    u = []
+    saved = None
+    for k in range(len(run.t)):
+        if k == 700:
+            saved = ctrl.state_bytes()
+        u.append(ctrl.step(x, p_v, x_d[k], dx_d[k], ddx_d[k]))
+        x, p_v = plant.step(u[-1])
+    assert np.array_equal(np.asarray(u), run.u)
+    again = pneumri.Controller(controller="line-preview")
+    again.restore(saved)
+    assert again.state_bytes() == saved
