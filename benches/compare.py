@@ -385,9 +385,11 @@ def format_table(rows):
 
 def trace_agreement(duration, n_sub, model=None, gains=None):
     """Max |x - x_pneumri| (m) and |u - u_pneumri| (V) of the Python (or numba) closed loop
-    against ``pneumri.simulate("sine", integrator=("rk4-fixed", n_sub))``."""
+    against ``pneumri.simulate("sine", controller="dsc", integrator=("rk4-fixed", n_sub))``."""
     mine = run_plain(duration, n_sub, record=True, model=model, gains=gains)
-    ref = pneumri.simulate("sine", duration=duration, integrator=("rk4-fixed", n_sub), gains=gains)
+    ref = pneumri.simulate(
+        "sine", controller="dsc", duration=duration, integrator=("rk4-fixed", n_sub), gains=gains
+    )
     return {
         "duration_s": duration,
         "substeps": n_sub,
@@ -423,7 +425,7 @@ def main(argv=None):
     n10 = steps_of(DURATION)
 
     _log("references: pneumri fine run, Radau open loop ...")
-    fine = pneumri.simulate("sine", integrator=("rk4-fixed", FINE_SUB))
+    fine = pneumri.simulate("sine", controller="dsc", integrator=("rk4-fixed", FINE_SUB))
     u_ol, ol_ref = open_loop_reference()
     rows = []
 
@@ -447,25 +449,30 @@ def main(argv=None):
 
     # 1. pneumri.
     _log("pneumri ...")
-    times, res = timed(lambda: pneumri.simulate("sine", record=False), rep_fast)
+    times, res = timed(lambda: pneumri.simulate("sine", controller="dsc", record=False), rep_fast)
     base = add(
         "pneumri (default integrator)",
         times,
         DURATION,
-        _pneumri_result(pneumri.simulate("sine")),
+        _pneumri_result(pneumri.simulate("sine", controller="dsc")),
         _pneumri_open_loop(u_ol, None),
         "record=False",
     )
-    times, res = timed(lambda: pneumri.simulate("sine", record=True), rep_fast)
+    times, res = timed(lambda: pneumri.simulate("sine", controller="dsc", record=True), rep_fast)
     add("pneumri, record=True", times, DURATION, _pneumri_result(res), None)
     times, res = timed(
-        lambda: pneumri.simulate("sine", integrator=("rk4-fixed", N_SUB), record=False), rep_fast
+        lambda: pneumri.simulate(
+            "sine", controller="dsc", integrator=("rk4-fixed", N_SUB), record=False
+        ),
+        rep_fast,
     )
     add(
         f"pneumri rk4-fixed {N_SUB}",
         times,
         DURATION,
-        _pneumri_result(pneumri.simulate("sine", integrator=("rk4-fixed", N_SUB))),
+        _pneumri_result(
+            pneumri.simulate("sine", controller="dsc", integrator=("rk4-fixed", N_SUB))
+        ),
         _pneumri_open_loop(u_ol, ("rk4-fixed", N_SUB)),
         "record=False",
     )
@@ -482,7 +489,7 @@ def main(argv=None):
         open_loop_plain(u_ol[:2], N_SUB, model=model)
         compile_s = time.perf_counter() - start
         _, times, ratios, _ = paired(
-            lambda: pneumri.simulate("sine", record=False),
+            lambda: pneumri.simulate("sine", controller="dsc", record=False),
             lambda: run_plain(DURATION, N_SUB, record=False, model=model),
             rep_mid,
         )
@@ -544,7 +551,7 @@ def main(argv=None):
             _log(f"python-control, {args.control_duration} s ...")
             advance = control_advance()
             _, times, ratios, res = paired(
-                lambda: pneumri.simulate("sine", record=False),
+                lambda: pneumri.simulate("sine", controller="dsc", record=False),
                 lambda: closed_loop_stepper(steps_of(args.control_duration), advance),
                 2,
             )

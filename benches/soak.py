@@ -83,7 +83,9 @@ def main() -> int:
     ):
         print("FAIL: estimate out of bounds")
         ok = False
-    if len(rows) > 2 and (abs(rows[-1][3] - rows[1][3]) > 2.0 or abs(rows[-1][4] - rows[1][4]) > 0.5):
+    if len(rows) > 2 and (
+        abs(rows[-1][3] - rows[1][3]) > 2.0 or abs(rows[-1][4] - rows[1][4]) > 0.5
+    ):
         print(
             f"FAIL: estimates drifted (b^ {rows[1][3]:.2f} -> {rows[-1][3]:.2f} N s/m, "
             f"F^ {rows[1][4]:.2f} -> {rows[-1][4]:.2f} N)"

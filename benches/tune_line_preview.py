@@ -90,16 +90,23 @@ def perturb(rng: random.Random, best: dict, scale: float) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--iterations", type=int, default=500)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--start", help="JSON file of lp_* gains to start from (default: the shipped ones)")
+    ap.add_argument(
+        "--start", help="JSON file of lp_* gains to start from (default: the shipped ones)"
+    )
     ap.add_argument("--hifi-factor", type=float, default=scenarios.HIFI_TARGET_FACTOR)
     ap.add_argument("--valve-errors", action="store_true", help="add the +-20 %% valve-area cases")
     ap.add_argument("--out", help="write the best gains to this JSON file")
     args = ap.parse_args(argv)
     d = pneumri.DscGains()
-    start = json.load(open(args.start)) if args.start else {}
+    start = {}
+    if args.start:
+        with open(args.start, encoding="utf-8") as f:
+            start = json.load(f)
     best = {k: float(start.get(k, getattr(d, k))) for k in LINE_PREVIEW_SPACE}
     runs = cases(args.hifi_factor, args.valve_errors)
     rng = random.Random(args.seed)
@@ -112,7 +119,9 @@ def main(argv: list[str] | None = None) -> int:
         if s < best_score:
             best, best_score, rows = g, s, r
             print(f"{it} {s:.3f} {r}", flush=True)
-    print(f"best {best_score:.3f} after {args.iterations} candidates, {time.perf_counter() - t0:.0f} s")
+    print(
+        f"best {best_score:.3f} after {args.iterations} candidates, {time.perf_counter() - t0:.0f} s"
+    )
     print(json.dumps(best))
     if args.out:
         with open(args.out, "w") as f:

@@ -126,12 +126,14 @@ def assert_results_identical(a, b):
 
 @pytest.fixture(scope="module")
 def sine_run():
-    return simulate("sine")
+    # The paper's law: most of this module's simulate tests check the DSC's observer and
+    # estimates (tests/test_line_preview.py covers the default line-preview controller).
+    return simulate("sine", controller="dsc")
 
 
 @pytest.fixture(scope="module")
 def disturbance_run():
-    return simulate("disturbance")
+    return simulate("disturbance", controller="dsc")
 
 
 # --------------------------------------------------------------------------- exceptions
@@ -145,7 +147,8 @@ def test_exception_hierarchy():
 
 def test_module_name_lists():
     assert tuple(pneumri.REFERENCE_NAMES) == ("sine", "smooth-square", "periodic-4s", "disturbance")
-    assert set(pneumri.CONTROLLER_NAMES) == {"dsc", "no-line-compensation"}
+    assert set(pneumri.CONTROLLER_NAMES) == {"dsc", "no-line-compensation", "line-preview"}
+    assert pneumri._core.DEFAULT_CONTROLLER == "line-preview"
     assert "lumped" in pneumri.PLANT_NAMES
     assert list(pneumri.SIGNALS) == [
         "t",
@@ -664,7 +667,7 @@ def test_default_gains_meet_scenarios_targets(reference, max_abs, steady):
 
 
 def test_simulate_record_false(sine_run):
-    res = simulate("sine", record=False)
+    res = simulate("sine", controller="dsc", record=False)
     assert res.trace is None
     assert res.metrics == sine_run.metrics
     assert res.to_dict() == {}
@@ -729,17 +732,22 @@ def test_simulate_unknown_reference():
 
 
 def test_simulate_params_and_gains_as_dicts():
-    a = simulate("sine", params={"b": 5.0}, gains={"k1": 30.0}, duration=2.0)
-    b = simulate("sine", params=PlantParams(b=5.0), gains=DscGains(k1=30.0), duration=2.0)
+    a = simulate("sine", controller="dsc", params={"b": 5.0}, gains={"k1": 30.0}, duration=2.0)
+    b = simulate("sine", controller="dsc", params=PlantParams(b=5.0), gains=DscGains(k1=30.0),
+                 duration=2.0)  # fmt: skip
     assert_results_identical(a, b)
-    c = simulate("sine", duration=2.0)
+    c = simulate("sine", controller="dsc", duration=2.0)
     assert not np.array_equal(a.x, c.x)  # the overrides were used
     with pytest.raises(ParameterError) as info:
         simulate("sine", params={"m": 0.0})
     assert info.value.field == "m"
     with pytest.raises(ParameterError) as info:
-        simulate("sine", gains={"b_hat0": 30.0})
+        simulate("sine", controller="dsc", gains={"b_hat0": 30.0})
     assert info.value.field == "b_hat0"
+    # A gain the chosen controller does not use is refused, not ignored.
+    with pytest.raises(ParameterError) as info:
+        simulate("sine", gains={"k1": 30.0})
+    assert info.value.field == "k1" and "line-preview" in info.value.allowed
     with pytest.raises(ParameterError) as info:
         simulate("sine", params=3)
     assert info.value.field == "params"
@@ -784,12 +792,12 @@ def test_simulate_bad_arguments(kwargs, field):
 
 
 def test_simulate_observer_init_used():
-    res = simulate("sine", duration=0.1, observer_init=2.5e5)
+    res = simulate("sine", controller="dsc", duration=0.1, observer_init=2.5e5)
     assert res.p_a_hat[0] == 2.5e5 and res.p_l_hat[0] == 2.5e5
 
 
 def test_simulate_deterministic(sine_run):
-    again = simulate("sine")
+    again = simulate("sine", controller="dsc")
     assert_results_identical(again, sine_run)
 
 
@@ -806,11 +814,12 @@ def _many_runs():
         {"reference": "sine", "controller": "no-line-compensation", "duration": 4.0},
         {
             "reference": "smooth-square",
+            "controller": "dsc",
             "gains": {"k1": 30.0, "gamma1": 50.0},
             "observer_init": 2.5e5,
             "duration": 5.0,
         },
-        {"reference": custom, "gains": DscGains(k4=80.0)},
+        {"reference": custom, "controller": "dsc", "gains": DscGains(k4=80.0)},
         {"reference": "periodic-4s", "duration": 3.0, "record": False},
     ]
 
@@ -1005,7 +1014,7 @@ def _closed_loop(steps, controller="dsc"):
 
 def test_controller_plant_loop_matches_simulate():
     xs, us, ctrl = _closed_loop(2000)
-    res = simulate("sine", duration=2.0)
+    res = simulate("sine", controller="dsc", duration=2.0)
     assert np.array_equal(xs, res.x)
     assert np.array_equal(us, res.u)
     assert ctrl.state["steps"] == 2000
@@ -1026,7 +1035,7 @@ def test_controller_plant_loop_no_line_compensation():
 
 
 def test_controller_state_and_reset():
-    ctrl = Controller()
+    ctrl = Controller(controller="dsc")
     fresh = ctrl.state
     expected_keys = {
         "steps",
@@ -1071,7 +1080,7 @@ def test_controller_state_and_reset():
 
 
 def test_controller_custom_construction():
-    ctrl = Controller(gains=DscGains(b_hat0=3.0), observer_init=2.5e5, dt=2e-3)
+    ctrl = Controller(gains=DscGains(b_hat0=3.0), observer_init=2.5e5, dt=2e-3, controller="dsc")
     assert ctrl.b_hat == 3.0
     assert ctrl.p_a_hat == 2.5e5 and ctrl.p_l_hat == 2.5e5
     assert ctrl.dt == 2e-3
@@ -1089,7 +1098,7 @@ def test_controller_custom_construction():
 
 
 def test_controller_fault_handling():
-    ctrl = Controller()
+    ctrl = Controller(controller="dsc")
     p_eq = PlantParams().rest_pressure()
     u0 = ctrl.step(0.0, p_eq, 0.0, 0.0)
     assert ctrl.fault == 0

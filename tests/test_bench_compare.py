@@ -133,8 +133,8 @@ def _pneumri_controller_case(bench, name):
     gains = pneumri.DscGains()
     if name == "extensions":
         gains = gains.replace(**EXTENSION_GAINS)
-    res = pneumri.simulate("sine", gains=gains)
-    ctrl = pneumri.Controller(gains=gains)
+    res = pneumri.simulate("sine", controller="dsc", gains=gains)
+    ctrl = pneumri.Controller(gains=gains, controller="dsc")
     u = np.empty(res.x.size)
     for k in range(res.x.size):
         ref = bench.replica.sine_reference(k * 1e-3, 0.0625, 0.5)
@@ -169,7 +169,7 @@ def test_replica_closed_loop_meets_the_target_against_pneumri(bench, impl, gains
     g = pneumri.DscGains()
     if gains == "extensions":
         g = g.replace(**EXTENSION_GAINS)
-    res = pneumri.simulate("sine", gains=g)
+    res = pneumri.simulate("sine", controller="dsc", gains=g)
     mine = bench.run_plain(bench.DURATION, bench.N_SUB, model=impl[1], gains=g)
     scale = res.metrics["max_abs_error"]
     dx = float(np.max(np.abs(mine["x"] - res.x)))
@@ -219,7 +219,7 @@ def test_ivp_plants_meet_the_target_against_pneumri(bench, kind):
     else:
         pytest.importorskip("control")
         advance = bench.control_advance()
-    res = pneumri.simulate("sine", duration=0.2)
+    res = pneumri.simulate("sine", controller="dsc", duration=0.2)
     mine = bench.closed_loop_stepper(bench.steps_of(0.2), advance)
     scale = res.metrics["max_abs_error"]
     assert float(np.max(np.abs(mine["x"] - res.x))) <= CL_REL * scale

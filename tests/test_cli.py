@@ -67,7 +67,7 @@ def test_json_output(runner):
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     assert METRIC_KEYS <= set(data)
-    assert data["reference"] == "sine" and data["controller"] == "dsc"
+    assert data["reference"] == "sine" and data["controller"] == "line-preview"  # the default
     expected = pneumri.simulate("sine", record=False).metrics
     for key in METRIC_KEYS:
         assert data[key] == expected[key], key
@@ -103,11 +103,16 @@ def test_json_options_are_applied():
 
 
 def test_gains_preset_option():
-    out = run_module("simulate", "sine", "--json", "--gains", "paper-table1", "--duration", "3")
+    out = run_module("simulate", "sine", "--json", "--controller", "dsc", "--gains", "paper-table1",
+                     "--duration", "3")  # fmt: skip
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     expected = pneumri.simulate(
-        "sine", gains=pneumri.DscGains.preset("paper-table1"), duration=3.0, record=False
+        "sine",
+        controller="dsc",
+        gains=pneumri.DscGains.preset("paper-table1"),
+        duration=3.0,
+        record=False,
     ).metrics
     assert data["rms_error"] == expected["rms_error"]
 
@@ -220,14 +225,19 @@ def test_high_fidelity_plant_and_options():
 
 
 def test_preset_and_gain_overrides():
-    data = sim_json("sine", "--preset", "paper-table1", "--gains", "k1=20", "--duration", "1")
+    dsc = ("--controller", "dsc")
+    data = sim_json("sine", *dsc, "--preset", "paper-table1", "--gains", "k1=20", "--duration", "1")
     gains = pneumri.DscGains.preset("paper-table1").replace(k1=20.0)
-    expected = pneumri.simulate("sine", gains=gains, duration=1.0, record=False).metrics
+    expected = pneumri.simulate("sine", controller="dsc", gains=gains, duration=1.0,
+                                record=False).metrics  # fmt: skip
     assert_same_metrics(data, expected)
     assert data["gains"] == "paper-table1 k1=20"
     # A bare preset name given to --gains is the same as --preset.
-    same = sim_json("sine", "--gains", "paper-table1", "--gains", "k1=20", "--duration", "1")
+    same = sim_json("sine", *dsc, "--gains", "paper-table1", "--gains", "k1=20", "--duration", "1")
     assert_same_metrics(same, expected)
+    # A DSC gain for the default controller (line-preview) is refused, naming it.
+    out = run_module("simulate", "sine", "--gains", "k1=20", "--duration", "1")
+    assert out.returncode == 2 and "k1" in out.stderr and "line-preview" in out.stderr
 
 
 def test_faults_option():
@@ -273,7 +283,7 @@ def test_text_output_labels_every_unit():
     out = run_module("simulate", "disturbance", "--duration", "8")
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
-    assert "plant=lumped" in lines[0] and "controller=dsc" in lines[0]
+    assert "plant=lumped" in lines[0] and "controller=line-preview" in lines[0]
     for line in lines[2:]:
         assert line.rstrip().endswith(("mm", "kPa", "%", "V/s", "n/a")), line
 

@@ -164,12 +164,12 @@ def test_an_out_with_a_non_utf8_name_is_refused(tmp_path):
 
 
 def test_controller_restore_checks_kind_dt_format_and_finiteness():
-    c = Controller()
+    c = Controller(controller="dsc")
     good = c.state_bytes()
     with pytest.raises(ParameterError, match="no-line-compensation|dsc"):
         Controller(controller="no-line-compensation").restore(good)
     with pytest.raises(ParameterError, match="dt"):
-        Controller(dt=2e-3).restore(good)
+        Controller(controller="dsc", dt=2e-3).restore(good)
     old = b"PNEUCS02" + good[8:]
     with pytest.raises(ParameterError, match="no longer read"):
         c.restore(old)
@@ -392,14 +392,14 @@ def test_valid_numpy_scalars_are_accepted():
     a = simulate("sine", duration=np.float32(0.25), dt=np.float64(1e-3))
     b = simulate("sine", duration=0.25)
     assert np.array_equal(a.trace, b.trace)
-    c = Controller(dt=np.float32(0.5) * 2e-3 / np.float32(1.0))
+    c = Controller(controller="dsc", dt=np.float32(0.5) * 2e-3 / np.float32(1.0))
     assert math.isfinite(c.step(np.float32(-0.06), np.int64(280000), -0.0625, 0.0))
 
 
 def test_a_reentrant_step_runs_in_order_not_already_borrowed():
     """An argument whose __float__ steps the same controller: the arguments are converted
     first, so the inner step runs, then the outer one; no 'Already borrowed'."""
-    c = Controller()
+    c = Controller(controller="dsc")
     u = c.step(_Reenter(c), 2.8e5, -0.0625, 0.0)
     assert math.isfinite(u) and c.state["steps"] == 2
 

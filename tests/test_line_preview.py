@@ -112,15 +112,30 @@ def test_observer_init_is_refused_for_the_line_preview_controller():
         pneumri.simulate("sine", controller="line-preview", observer_init=3e5)
 
 
-def test_its_gains_take_effect_and_only_for_it():
-    """An lp_ gain changes the line-preview run; it leaves the DSC's run bit-identical."""
+def test_its_gains_take_effect_and_the_dscs_are_refused():
+    """An lp_ gain changes the line-preview run; a DSC gain given to it, or an lp_ gain given
+    to the DSC, is refused naming the field (never accepted and ignored)."""
     base = pneumri.simulate("sine", controller="line-preview", duration=3.0)
     other = pneumri.simulate("sine", controller="line-preview", duration=3.0,
                              gains={"lp_kp": 100.0})  # fmt: skip
     assert not np.array_equal(base.u, other.u)
-    d0 = pneumri.simulate("sine", duration=3.0)
-    d1 = pneumri.simulate("sine", duration=3.0, gains={"lp_kp": 100.0})
-    assert np.array_equal(d0.u, d1.u)
+    with pytest.raises(pneumri.ParameterError) as e:
+        pneumri.simulate("sine", controller="line-preview", gains={"k1": 20.0})
+    assert e.value.field == "k1"
+    with pytest.raises(pneumri.ParameterError) as e:
+        pneumri.simulate("sine", controller="dsc", gains={"lp_kp": 100.0})
+    assert e.value.field == "lp_kp"
+    with pytest.raises(pneumri.ParameterError) as e:
+        pneumri.Controller(controller="line-preview", gains=pneumri.DscGains.preset("two-plant"))
+    assert e.value.field == "k1"
+
+
+def test_step_api_requires_the_reference_acceleration():
+    ctrl = pneumri.Controller(controller="line-preview")
+    with pytest.raises(pneumri.ParameterError) as e:
+        ctrl.step(0.0, 2.8e5, 0.0, 0.0)
+    assert e.value.field == "ddx_d"
+    assert ctrl.state["steps"] == 0
 
 
 def test_an_estimator_delay_beyond_its_history_is_refused():
@@ -147,3 +162,44 @@ def test_step_api_equals_the_batch_run_and_checkpoints_resume():
     again = pneumri.Controller(controller="line-preview")
     again.restore(saved)
     assert again.state_bytes() == saved
+
+
+#: The tuner's friction and load corners the line-preview controller meets at twice the
+#: paper's figures with the default model (b = 10 N s/m, F_f = 2 N, d_f = 1 N): measured,
+#: the others are outside (issue 14: a friction error at the first motion, through the
+#: line's delay, moves the piston before the estimator can see it; the low-damping corners
+#: run into the end stops). A strict xfail turns into a failure the day a corner passes.
+PASSING_CORNERS = {4}
+
+
+@pytest.mark.parametrize(
+    "i",
+    [
+        i if i in PASSING_CORNERS else pytest.param(i, marks=pytest.mark.xfail(strict=True))
+        for i in range(len(pneumri.tune.DEFAULT_CORNERS))
+    ],
+)
+def test_friction_and_load_corners_with_the_default_model(i):
+    corner = pneumri.tune.DEFAULT_CORNERS[i]
+    model = {k: getattr(NOMINAL, k) for k in corner}
+    bad = []
+    for plant in ("lumped", "high-fidelity"):
+        res = pneumri.simulate_many(
+            [
+                {
+                    "reference": ref,
+                    "controller": "line-preview",
+                    "plant": plant,
+                    "record": False,
+                    "params": dict(corner),
+                    "model": model,
+                }
+                for ref in TRACKING
+            ]
+        )
+        for ref, r in zip(TRACKING, res):
+            m, t = r.metrics, TARGETS[ref]
+            for key in ("max_abs_error", "steady_error"):
+                if not m[key] <= scenarios.MISMATCH_TARGET_FACTOR * t[key]:
+                    bad.append(f"{plant} {ref} {key} {m[key] * 1e3:.2f} mm")
+    assert not bad, bad

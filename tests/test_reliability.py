@@ -111,7 +111,7 @@ def test_bad_fault_specs_are_refused(faults):
 
 
 def test_faulty_measurement_commands_neutral_holds_and_recovers():
-    c = Controller()
+    c = Controller(controller="dsc")
     c.step(-0.0625, 2.8e5, -0.0625, 0.0)
     before = c.state
     for bad in [(math.nan, 2.8e5), (0.3, 2.8e5), (-0.06, -1.0), (-0.06, math.inf)]:
@@ -131,7 +131,7 @@ def test_faulty_measurement_commands_neutral_holds_and_recovers():
 
 
 def test_strict_mode_raises():
-    c = Controller(strict=True)
+    c = Controller(strict=True, controller="dsc")
     c.step(0.0, 2.8e5, 0.0, 0.0)
     with pytest.raises(MeasurementError) as exc:
         c.step(math.nan, 2.8e5, 0.0, 0.0)
@@ -157,7 +157,7 @@ def _loop(ctrl, plant, k0, k1, log):
 
 def _fresh():
     p_eq = PlantParams().rest_pressure()
-    return Controller(), Plant(state0=(-0.0625, 0.0, p_eq, p_eq))
+    return Controller(controller="dsc"), Plant(state0=(-0.0625, 0.0, p_eq, p_eq))
 
 
 @pytest.mark.parametrize("how", ["pickle", "bytes"])
@@ -258,7 +258,7 @@ def test_simulate_result_or_value_error(field, value, duration, init):
 @settings(max_examples=60, deadline=None)
 @given(x=floats, p=floats, x_d=floats, dx_d=floats)
 def test_controller_step_never_raises_in_default_mode(x, p, x_d, dx_d):
-    c = Controller()
+    c = Controller(controller="dsc")
     u = c.step(x, p, x_d, dx_d)
     assert 0.0 <= u <= 10.0
 

@@ -35,6 +35,7 @@ FIGURES = (
     "fig_line_response.png",
     "fig_tradeoff.png",
     "fig_command.png",
+    "fig_line_preview.png",
 )
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SCALE = 0.25
@@ -168,7 +169,9 @@ def test_report_numbers_equal_a_direct_simulation(report, reference, controller)
 
 def test_sensor_view_of_the_disturbance_matches_the_traces(report):
     # 10 s run: no sensor step yet, so the sensor view equals the true error
-    res = pneumri.simulate("disturbance", duration=FULL_DURATION["disturbance"] * SCALE)
+    res = pneumri.simulate(
+        "disturbance", controller="dsc", duration=FULL_DURATION["disturbance"] * SCALE
+    )
     seen = report["disturbance_sensor_view"]["disturbance_dsc"]
     assert seen["sensor_max_abs_error"] == pytest.approx(float(max(abs(res.x - res.x_d))))
 
@@ -183,9 +186,11 @@ def test_gains_are_used_and_progress_goes_to_stderr(tmp_path, capsys):
     assert captured.out == ""
     doc = json.loads(Path(res["report_json"]).read_text(encoding="utf-8"))
     assert doc["settings"]["gains"]["k1"] == 30.0
-    direct = pneumri.simulate("sine", gains=gains, duration=0.5, record=False).metrics
+    direct = pneumri.simulate(
+        "sine", controller="dsc", gains=gains, duration=0.5, record=False
+    ).metrics
     assert doc["runs"]["sine"]["dsc"]["max_abs_error"] == direct["max_abs_error"]
-    default = pneumri.simulate("sine", duration=0.5, record=False).metrics
+    default = pneumri.simulate("sine", controller="dsc", duration=0.5, record=False).metrics
     assert direct["max_abs_error"] != default["max_abs_error"]
 
 

@@ -60,7 +60,7 @@ def test_to_pandas_is_indexed_by_time_with_units(run):
     assert units["p_a"] == units["p_a_hat"] == "Pa" and units["u"] == "V"
     assert all(units.values())
     assert df.attrs["reference"] == "sine"
-    assert df.attrs["controller"] == "dsc"
+    assert df.attrs["controller"] == "line-preview"
     assert df.attrs["plant"] == "lumped"
     assert df.attrs["metrics"] == run.metrics
     assert df.attrs["warnings"] == run.warnings
@@ -96,7 +96,7 @@ def test_plot_shows_position_error_pressures_and_command(run):
     axes = fig.axes
     assert len(axes) == 4
     title = fig._suptitle.get_text()
-    assert "lumped" in title and "dsc" in title and "sine" in title
+    assert "lumped" in title and "line-preview" in title and "sine" in title
     ylabels = [ax.get_ylabel() for ax in axes]
     assert "mm" in ylabels[0] and "mm" in ylabels[1]
     assert "kPa" in ylabels[2] and "V" in ylabels[3]

@@ -117,10 +117,12 @@ def test_disturbance_metric_and_reference_sweep():
 
 def test_base_params_and_gains_are_overridden():
     base = pneumri.PlantParams(b=6.0, F_f=3.0)
-    df = sweep({"F_f": [1.0, 4.0], "tau1": [0.001]}, params=base, gains="paper-table1", **FAST)
+    df = sweep({"F_f": [1.0, 4.0], "tau1": [0.001]}, params=base, gains="paper-table1",
+               controller="dsc", **FAST)  # fmt: skip
     for row in df.itertuples():
         direct = pneumri.simulate(
             "sine",
+            controller="dsc",
             params=base.replace(F_f=row.F_f),
             gains=pneumri.DscGains.preset("paper-table1", tau1=row.tau1),
             duration=0.3,
@@ -494,7 +496,7 @@ def test_kept_traces_of_finished_chunks_are_rerun_on_resume(tmp_path, monkeypatc
     df = sweep(SPACE, out=out, keep_traces=[0, 5], **FAST)
     assert counter.runs == 2 + 1  # chunk 2, then run 0 alone for its trace
     assert sorted(df.attrs["traces"]) == [0, 5]
-    direct = pneumri.simulate("sine", params={"b": 2.0}, duration=0.3)
+    direct = pneumri.simulate("sine", controller="dsc", params={"b": 2.0}, duration=0.3)
     assert np.array_equal(df.attrs["traces"][0].trace, direct.trace)
 
 

@@ -107,9 +107,11 @@ def test_plant_cases_carry_their_own_run_options_and_factor():
     hifi = tune.PlantCase(simulate={"plant": "high-fidelity"}, factor=2.0, name="hi-fi")
     s, rows = tune.evaluate(gains, plants=[PlantParams(), hifi], references=("sine",),
                             duration=2.0)  # fmt: skip
-    lumped = pneumri.simulate("sine", gains=gains, duration=2.0, record=False).metrics
+    # The tuner tunes the DSC unless told otherwise.
+    lumped = pneumri.simulate("sine", controller="dsc", gains=gains, duration=2.0,
+                              record=False).metrics  # fmt: skip
     hi = pneumri.simulate(
-        "sine", gains=gains, duration=2.0, record=False, plant="high-fidelity"
+        "sine", controller="dsc", gains=gains, duration=2.0, record=False, plant="high-fidelity"
     ).metrics
     assert rows[0]["max_abs_error"] == lumped["max_abs_error"]
     assert rows[1]["max_abs_error"] == hi["max_abs_error"]

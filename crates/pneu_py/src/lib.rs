@@ -983,7 +983,8 @@ impl PyController {
     /// One control step: measured position `x` (m) and pressure `p` (Pa): the pressure
     /// `measures` names, the valve-port pressure `p_v` for `dsc`, the chamber pressure
     /// `p_a` for `no-line-compensation` (a sensor at the cylinder); reference `x_d`,
-    /// `dx_d` (`ddx_d` is used only by the `friction_lead` extension). Returns the valve
+    /// `dx_d` and `ddx_d` (required by `line-preview`; the DSC uses it only in its
+    /// `friction_lead` and `ref_lead` extensions, 0 when omitted). Returns the valve
     /// voltage, V. An unusable measurement returns 5 V and sets `fault`.
     ///
     /// With `strict=True` an unusable measurement raises `MeasurementError` instead (the
@@ -1010,8 +1011,8 @@ impl PyController {
             real(py, "dx_d", dx_d)?,
         );
         let ddx_d = match ddx_d {
-            Some(v) => real(py, "ddx_d", v)?,
-            None => 0.0,
+            Some(v) => Some(real(py, "ddx_d", v)?),
+            None => None,
         };
         let mut this = slf.try_borrow_mut().map_err(|_| {
             PyRuntimeError::new_err(
@@ -1019,6 +1020,22 @@ impl PyController {
                  thread, or a callback inside a step); one step at a time",
             )
         })?;
+        let ddx_d = match ddx_d {
+            Some(v) => v,
+            // The line-preview feedforward previews the reference with its acceleration.
+            None if this.ctrl.kind() == core::ControllerKind::LinePreview => {
+                return Err(parameter_error(
+                    py,
+                    &core::ParameterError::other(
+                        "ddx_d",
+                        "None",
+                        "the reference acceleration, m/s^2: controller line-preview previews \
+                         the reference with it",
+                    ),
+                ))
+            }
+            None => 0.0,
+        };
         this.step_values(py, x, p, x_d, dx_d, ddx_d)
     }
 
@@ -1128,12 +1145,15 @@ impl PyController {
         let pe = |e: core::ParameterError| parameter_error(py, &e);
         let kind = core::ControllerKind::from_name(controller).map_err(pe)?;
         let default_init = core::scenario::OBSERVER_INIT;
-        if kind == core::ControllerKind::NoLineCompensation {
+        if kind != core::ControllerKind::Dsc {
             if let Some(v) = observer_init.filter(|v| v.to_bits() != default_init.to_bits()) {
                 return Err(pe(core::ParameterError::new(
                     "observer_init",
                     v,
-                    "None with controller = no-line-compensation (it has no observer)",
+                    format!(
+                        "None with controller = {} (it has no observer)",
+                        kind.name()
+                    ),
                 )));
             }
         }

@@ -220,7 +220,9 @@ def blend(a: DscGains, b: DscGains, w: float) -> DscGains:
     out = {}
     for k, va in da.items():
         vb = db[k]
-        if va > 0 and vb > 0 and math.isfinite(va) and math.isfinite(vb):
+        if va == vb:
+            out[k] = va  # exact: fields the two share (e.g. the lp_* ones) stay bit for bit
+        elif va > 0 and vb > 0 and math.isfinite(va) and math.isfinite(vb):
             out[k] = math.exp((1 - w) * math.log(va) + w * math.log(vb))
         else:
             out[k] = (1 - w) * va + w * vb

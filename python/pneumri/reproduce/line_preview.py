@@ -172,7 +172,7 @@ def markdown(comp: list[dict[str, Any]], mism: list[dict[str, Any]]) -> list[str
         "## The line-preview controller (extension) beside the others, on both plants",
         "",
         (
-            "`controller=\"line-preview\"` is not the paper's law: feedforward previewed "
+            '`controller="line-preview"` is not the paper\'s law: feedforward previewed '
             "through the line, the valve as a source matched to the line's impedance on the "
             "measured p_v, position PID, friction estimator in the line's delayed frame "
             "(docs/controllers.md). Each cell: max / steady error, valve saturation, "
@@ -212,12 +212,16 @@ def markdown(comp: list[dict[str, Any]], mism: list[dict[str, Any]]) -> list[str
         + ", ".join(f"{label} {k}" for label, k in met.items())
         + ".",
         "",
-        "**The line-preview controller with a controller model that is not the truth** "
-        f"(target: {MISMATCH_TARGET_FACTOR:g}x the paper's figures on both plants; worst "
-        "ratio to that target over the three references, and the worst cell):",
+        (
+            "**The line-preview controller with a controller model that is not the truth** "
+            f"(target: {MISMATCH_TARGET_FACTOR:g}x the paper's figures on both plants; worst "
+            "ratio to that target over the three references, and the worst cell):"
+        ),
         "",
-        "| case | lumped: worst ratio | lumped: worst run | high-fidelity: worst ratio | "
-        "high-fidelity: worst run |",
+        (
+            "| case | lumped: worst ratio | lumped: worst run | high-fidelity: worst ratio | "
+            "high-fidelity: worst run |"
+        ),
         "|---|---|---|---|---|",
     ]
     cases = list(dict.fromkeys(r["case"] for r in mism))
@@ -251,16 +255,18 @@ def markdown(comp: list[dict[str, Any]], mism: list[dict[str, Any]]) -> list[str
     m = PlantParams().m
     lines += [
         "",
-        f"Within the target: {len(ok)} of {len(cases)} cases. With the true model the worst "
-        f"ratio to {MISMATCH_TARGET_FACTOR:g}x the paper is {nominal:.2f}; the model's line, "
-        f"valve, volume and temperature errors give at most {worst(model_cases):.2f}; the "
-        f"friction and load corners up to {worst(corners):.2f} "
-        f"({sum(1 for c in corners if c not in ok)} of {len(corners)} outside). The "
-        "controller starts from the model's b and F_f, and through the line's delay a "
-        f"friction error at the first motion moves the piston before any estimate can see it "
-        f"(1 N too much on a plant with little damping accelerates the {m:g} kg piston at "
-        f"{1.0 / m:.1f} m/s^2 for the tens of milliseconds the line takes to answer). "
-        "Identifying b and F_f from a log (`pneumri.identify`) gives the controller its model.",
+        (
+            f"Within the target: {len(ok)} of {len(cases)} cases. With the true model the worst "
+            f"ratio to {MISMATCH_TARGET_FACTOR:g}x the paper is {nominal:.2f}; the model's line, "
+            f"valve, volume and temperature errors give at most {worst(model_cases):.2f}; the "
+            f"friction and load corners up to {worst(corners):.2f} "
+            f"({sum(1 for c in corners if c not in ok)} of {len(corners)} outside). The "
+            "controller starts from the model's b and F_f, and through the line's delay a "
+            f"friction error at the first motion moves the piston before any estimate can see it "
+            f"(1 N too much on a plant with little damping accelerates the {m:g} kg piston at "
+            f"{1.0 / m:.1f} m/s^2 for the tens of milliseconds the line takes to answer). "
+            "Identifying b and F_f from a log (`pneumri.identify`) gives the controller its model."
+        ),
         "",
     ]
     return lines
