@@ -4,8 +4,11 @@
 
 use pneu_core::*;
 
+/// A run of the paper's DSC (this file's subject; the default controller is the
+/// line-preview one, tests/line_preview.rs).
 fn run(reference: Reference, f: impl FnOnce(&mut RunSpec)) -> RunResult {
     let mut spec = RunSpec::new(reference);
+    spec.controller = ControllerKind::Dsc;
     f(&mut spec);
     simulate(&spec).unwrap()
 }
