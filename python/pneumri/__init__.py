@@ -71,7 +71,29 @@ __version__ = "0.1.0"
 
 # The submodules, available after ``import pneumri``. ``pneumri.sweep`` is the sweep
 # package and is callable: ``pneumri.sweep(space, ...)`` is ``pneumri.sweep.sweep(space, ...)``.
-from . import reproduce, scenarios, sweep, tune
+from . import identification, reproduce, scenarios, sweep, tune
+from .identification import (
+    Excitation,
+    IdentificationResult,
+    excitation,
+    identify,
+    load_params,
+    simulate_log,
+)
 from .sweep import MonteCarlo, SweepInterrupted
 
-__all__ += ["MonteCarlo", "SweepInterrupted", "reproduce", "scenarios", "sweep", "tune"]
+__all__ += [
+    "Excitation",
+    "IdentificationResult",
+    "MonteCarlo",
+    "SweepInterrupted",
+    "excitation",
+    "identification",
+    "identify",
+    "load_params",
+    "reproduce",
+    "scenarios",
+    "simulate_log",
+    "sweep",
+    "tune",
+]

@@ -30,6 +30,7 @@ __all__ = [
     "_restore_plant",
     "frequency_response",
     "open_loop",
+    "open_loop_windows",
     "reference_samples",
     "simulate",
     "simulate_many",
@@ -267,3 +268,18 @@ def _restore_plant(
     plant: str = "lumped",
     hifi: dict[str, float] | None = None,
 ) -> Plant: ...
+
+# identification (pneumri.identification): batched open-loop replays of a log's windows
+def open_loop_windows(
+    u: npt.NDArray[np.float64],
+    starts: list[int],
+    window: int,
+    states: list[tuple[float, float, float, float]],
+    params: PlantParams | None = None,
+    dt: float = 1e-3,
+    integrator: _IntegratorArg | None = None,
+    *,
+    plant: str = "lumped",
+    hifi: dict[str, float] | None = None,
+    workers: int | None = None,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...

@@ -1523,6 +1523,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(open_loop, m)?)?;
     m.add_function(wrap_pyfunction!(reference_samples, m)?)?;
     m.add_function(wrap_pyfunction!(frequency_response, m)?)?;
+    register_identification(m)?;
     Ok(())
 }
 
@@ -1559,4 +1560,162 @@ fn scenarios_dict(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     out.set_item("edge_exclusion", sc::EDGE_EXCLUSION)?;
     out.set_item("saturation_limit", sc::SATURATION_LIMIT)?;
     Ok(out)
+}
+
+// ------------------------------------------------------------------ identification
+// Batched open-loop replays of many short windows of one log (multiple shooting in
+// `pneumri.identification`): one call, the GIL released once, the windows split over
+// `workers` scoped threads. (Thread-parallel calls of `open_loop` from Python serialise
+// on re-acquiring the GIL after each short replay: measured 10x slower than one thread.)
+
+/// The registration of this block's functions (one line in `_core`).
+fn register_identification(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(open_loop_windows, m)?)?;
+    Ok(())
+}
+
+/// Replays `window` steps of `u` from each start index of `starts`, from the matching
+/// `states` (`(x, v, p_a, p_l)`, as `open_loop`'s `state0`), on the lumped plant or the
+/// high-fidelity one (`hifi` options). Returns the true `(x, p_v, p_a)` at the `window`
+/// samples after each start as three float64 arrays of `len(starts) * window` values
+/// (window after window). `workers`: threads (None: the cores, never more than windows).
+#[pyfunction]
+#[pyo3(signature = (u, starts, window, states, params=None, dt=1e-3, integrator=None, *, plant="lumped", hifi=None, workers=None))]
+#[allow(clippy::too_many_arguments)]
+fn open_loop_windows<'py>(
+    py: Python<'py>,
+    u: PyReadonlyArray1<'py, f64>,
+    starts: Vec<usize>,
+    window: usize,
+    states: Vec<(f64, f64, f64, f64)>,
+    params: Option<PyPlantParams>,
+    dt: f64,
+    integrator: IntegratorArg<'_>,
+    plant: &str,
+    hifi: Option<&Bound<'_, PyDict>>,
+    workers: Option<usize>,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    let pe = |e: core::ParameterError| parameter_error(py, &e);
+    let kind = core::PlantKind::from_name(plant).map_err(pe)?;
+    let integrator =
+        parse_integrator(py, integrator, kind)?.unwrap_or_else(|| kind.default_integrator());
+    let hifi = parse_hifi(py, hifi)?;
+    let u = u.as_slice()?.to_vec();
+    if states.len() != starts.len() {
+        return Err(pe(core::ParameterError::other(
+            "states",
+            format!("{} states", states.len()),
+            format!("one state per start ({})", starts.len()),
+        )));
+    }
+    if window == 0 {
+        return Err(pe(core::ParameterError::other("window", "0", "at least 1 step")));
+    }
+    if let Some(i) = starts.iter().position(|&k| k.saturating_add(window) > u.len()) {
+        return Err(pe(core::ParameterError::other(
+            format!("starts[{i}]"),
+            format!("{}", starts.get(i).copied().unwrap_or(0)),
+            format!("a start with {window} samples of u after it ({} in u)", u.len()),
+        )));
+    }
+    let workers = match workers {
+        Some(0) => {
+            return Err(pe(core::ParameterError::other("workers", "0", "None or an int >= 1")))
+        }
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    }
+    .min(starts.len().max(1));
+    let params = params.map(|p| p.inner).unwrap_or_default();
+    let out = match kind {
+        core::PlantKind::Lumped => {
+            no_hifi_for_lumped(&hifi).map_err(pe)?;
+            let pl = core::LumpedPlant::new(params, integrator).map_err(pe)?;
+            let s0 = states
+                .iter()
+                .map(|&s| lumped_state0(&pl, Some(s), 0.0))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(pe)?;
+            interruptible(py, move |cancel| {
+                replay_windows(&pl, &s0, &u, &starts, window, dt, workers, cancel)
+            })?
+        }
+        core::PlantKind::HighFidelity => {
+            let pl = core::HiFiPlant::with_integrator(params, hifi.unwrap_or_default(), integrator)
+                .map_err(pe)?;
+            let s0 = states
+                .iter()
+                .map(|&s| hifi_state0(&pl, Some(s), 0.0))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(pe)?;
+            interruptible(py, move |cancel| {
+                replay_windows(&pl, &s0, &u, &starts, window, dt, workers, cancel)
+            })?
+        }
+    }
+    .map_err(|e| to_py(py, &e, None))?;
+    let (x, p_v, p_a) = out;
+    Ok((x.into_pyarray(py), p_v.into_pyarray(py), p_a.into_pyarray(py)))
+}
+
+/// The three output columns of [`replay_windows`].
+type WindowColumns = (Vec<f64>, Vec<f64>, Vec<f64>);
+
+/// The windows of [`open_loop_windows`], split into `workers` contiguous chunks.
+#[allow(clippy::too_many_arguments)]
+fn replay_windows<P>(
+    pl: &P,
+    states: &[P::State],
+    u: &[f64],
+    starts: &[usize],
+    window: usize,
+    dt: f64,
+    workers: usize,
+    cancel: &AtomicBool,
+) -> Result<WindowColumns, core::PneuError>
+where
+    P: core::Plant + Sync,
+    P::State: Send + Sync,
+{
+    let one = |i: usize| -> Result<WindowColumns, core::PneuError> {
+        let (Some(&k), Some(s0)) = (starts.get(i), states.get(i)) else {
+            return Ok((Vec::new(), Vec::new(), Vec::new()));
+        };
+        let seg = u.get(k..k + window).unwrap_or(&[]);
+        let tr = core::sim::open_loop_plant_cancellable(pl, s0.clone(), seg, dt, cancel)?;
+        let tail = |v: Vec<f64>| v.get(1..).map(<[f64]>::to_vec).unwrap_or_default();
+        Ok((tail(tr.x), tail(tr.p_v), tail(tr.p_a)))
+    };
+    let n = starts.len();
+    let chunk = n.div_ceil(workers.max(1)).max(1);
+    let parts: Vec<Result<Vec<WindowColumns>, core::PneuError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..n)
+            .step_by(chunk)
+            .map(|lo| {
+                let one = &one;
+                scope.spawn(move || (lo..(lo + chunk).min(n)).map(one).collect())
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(core::ParameterError::other("windows", "a replay", "no panic").into())
+                })
+            })
+            .collect()
+    });
+    let (mut x, mut p_v, mut p_a) = (
+        Vec::with_capacity(n * window),
+        Vec::with_capacity(n * window),
+        Vec::with_capacity(n * window),
+    );
+    for part in parts {
+        for (a, b, c) in part? {
+            x.extend(a);
+            p_v.extend(b);
+            p_a.extend(c);
+        }
+    }
+    Ok((x, p_v, p_a))
 }
