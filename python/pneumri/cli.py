@@ -1,4 +1,5 @@
-"""Command line: pneumri simulate | reproduce | sweep | tune (see pneumri CMD --help)."""
+"""Command line: pneumri simulate | reproduce | sweep | tune | identify (see pneumri CMD
+--help)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import time
 
 from . import _core
 from ._api import FAULTS, Reference, _error, simulate
-from ._core import DscGains, ParameterError, SimulationError
+from ._core import DscGains, ParameterError, PlantParams, SimulationError
 from .results import METRIC_UNITS
 from .scenarios import DT, DURATIONS, OBSERVER_INIT, TITLES
 
@@ -136,7 +137,7 @@ def _simulate(args: argparse.Namespace) -> int:
         args.reference,
         controller=args.controller,
         plant=args.plant,
-        params=_pairs("--param", args.param, "a PlantParams field") or None,
+        params=plant_params(args.params, args.param),
         model=_pairs("--model", args.model, "a PlantParams field") or None,
         hifi=_pairs("--hifi", args.hifi, "a high-fidelity option (pneumri.HIFI_FIELDS)") or None,
         gains=gains,
@@ -194,6 +195,19 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.out is not None:
         print(f"  trace               {args.out} ({m['steps']} rows, SI units: s, m, m/s, Pa, V)")
     return 0
+
+
+def plant_params(path: str | None, items: list[str]):
+    """The true plant of ``--params FILE.json`` (``pneumri identify --out``'s file or a
+    JSON object of PlantParams fields; an unknown field is refused) with the ``--param
+    NAME=VALUE`` overrides on top; None when neither is given (the defaults)."""
+    overrides = _pairs("--param", items, "a PlantParams field")
+    if path is None:
+        return PlantParams(**overrides) if overrides else None
+    from .identification import load_params
+
+    base = load_params(path)
+    return base.replace(**overrides) if overrides else base
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -288,12 +302,14 @@ def main(argv: list[str] | None = None) -> int:
         from . import tune
 
         return tune.main(argv[1:])
+    if argv[:1] == ["identify"]:
+        return identify_main(argv[1:])
     parser = OneLineParser(
         prog="pneumri",
         description="Simulation and control of pneumatic actuators with long transmission "
         "lines. Commands: simulate (one closed loop), reproduce (the paper's Fig. 4-9 and a "
         "report), sweep (grids and Monte Carlo from a TOML file), tune (DSC gains for a "
-        "plant). See pneumri COMMAND --help.",
+        "plant), identify (PlantParams from a rig's log). See pneumri COMMAND --help.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser(
@@ -314,6 +330,9 @@ def main(argv: list[str] | None = None) -> int:
                      help="the paper's lumped plant (default) or the high-fidelity one")  # fmt: skip
     sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="a PlantParams field of the true plant, e.g. L_l=5 (repeatable)")  # fmt: skip
+    sim.add_argument("--params", default=None, metavar="FILE.json",
+                     help="the true plant from a JSON file of PlantParams fields, e.g. "
+                     "pneumri identify --out rig.json (--param overrides it)")  # fmt: skip
     sim.add_argument("--model", action="append", default=[], metavar="NAME=VALUE",
                      help="a PlantParams field of the controller's model where it differs "
                      "from the true plant, e.g. L_l=11 (repeatable)")  # fmt: skip
@@ -354,6 +373,11 @@ def main(argv: list[str] | None = None) -> int:
     swp.add_argument("--csv", default=None, help="also write the table as CSV")
     swp.add_argument("--no-progress", action="store_true", help="no progress bar")
     sub.add_parser("tune", help="tune DSC gains for a plant (pneumri tune --help)", add_help=False)
+    sub.add_parser(
+        "identify",
+        help="fit PlantParams fields to a rig's log (pneumri identify --help)",
+        add_help=False,
+    )
     args = parser.parse_args(argv)
     # Bad input, a failed run or a file that cannot be read or written: one line, status 2.
     try:
@@ -366,6 +390,60 @@ def main(argv: list[str] | None = None) -> int:
         return _simulate(args)
     except (ParameterError, SimulationError, OSError, ImportError) as exc:
         print(f"pneumri: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+
+
+# --------------------------------------------------------------------------- identify
+
+
+def identify_main(argv: list[str]) -> int:
+    """``pneumri identify LOG.csv --fields b,F_f,A_max --out rig.json``: fits PlantParams
+    fields to a log (columns t, u, x, p_v and optionally p_a, SI units; CSV or Parquet) by
+    multiple shooting (pneumri.identify) and writes the fitted plant as JSON, for
+    ``pneumri simulate --params rig.json`` and ``pneumri tune --params rig.json``."""
+    from . import identification as ident
+
+    ap = OneLineParser(prog="pneumri identify", description=identify_main.__doc__)
+    ap.add_argument("log", metavar="LOG.csv|LOG.parquet", help="the log (t, u, x, p_v[, p_a])")
+    ap.add_argument("--fields", default=",".join(ident.DEFAULT_FIELDS),
+                    help="comma-separated PlantParams fields to fit (default "
+                    f"{','.join(ident.DEFAULT_FIELDS)})")  # fmt: skip
+    ap.add_argument("--params", default=None, metavar="FILE.json",
+                    help="the starting plant (what is known of the rig), JSON")  # fmt: skip
+    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a PlantParams field of the starting plant (repeatable)")  # fmt: skip
+    ap.add_argument("--window", type=float, default=0.25, help="window length, s")
+    ap.add_argument("--max-rel-se", type=float, default=0.1,
+                    help="refuse a field whose relative standard error exceeds this")  # fmt: skip
+    ap.add_argument("--no-check", action="store_true", help="fit without the refusals")
+    ap.add_argument("--workers", type=int, default=None, help="threads (default: the cores)")
+    ap.add_argument("--plot", default=None, metavar="FIT.png", help="also save the fit plot")
+    ap.add_argument("--out", default="rig.json", help="the fitted plant, JSON")
+    args = ap.parse_args(argv)
+    try:
+        out_dir = os.path.dirname(os.path.abspath(args.out))
+        if os.path.isdir(args.out) or not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
+            raise _error("--out", args.out, "a file path in an existing, writable directory")
+        start = plant_params(args.params, args.param)
+        res = ident.identify(
+            args.log,
+            fields=args.fields,
+            params=start,
+            window=args.window,
+            max_rel_se=args.max_rel_se,
+            check=not args.no_check,
+            workers=args.workers,
+        )
+        res.save(args.out)
+        print(res.summary())
+        print(f"fitted plant written to {args.out}")
+        if args.plot is not None:
+            fig = res.plot()
+            fig.savefig(args.plot, dpi=120)
+            print(f"fit plot written to {args.plot}")
+        return 0
+    except (ParameterError, SimulationError, OSError, ImportError) as exc:
+        print(f"pneumri identify: error: {_one_line(exc)}", file=sys.stderr)
         return 2
 
 

@@ -603,8 +603,9 @@ def training_plants(params: PlantParams | None = None) -> list[PlantParams]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``pneumri tune``: tunes gains for a plant (default or ``--param NAME=VALUE``) on its
-    robustness corners and writes them as JSON (load with ``DscGains(**json.load(f))``)."""
+    """``pneumri tune``: tunes gains for a plant (default, ``--params rig.json`` from
+    ``pneumri identify`` and/or ``--param NAME=VALUE``) on its robustness corners and
+    writes them as JSON (load with ``DscGains(**json.load(f))``)."""
     from .cli import OneLineParser
 
     ap = OneLineParser(prog="pneumri tune", description=main.__doc__)
@@ -616,6 +617,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--population", type=int, default=16, help="gain sets per generation")
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="PlantParams override of the nominal plant (repeatable)")  # fmt: skip
+    ap.add_argument("--params", default=None, metavar="FILE.json",
+                    help="the nominal plant from a JSON file of PlantParams fields, e.g. "
+                    "pneumri identify --out rig.json (--param overrides it)")  # fmt: skip
     ap.add_argument("--start", default="default", help="gain preset to start from")
     ap.add_argument("--robust-factor", type=float, default=10.0)
     ap.add_argument("--nominal-only", action="store_true", help="no robustness corners")
@@ -642,18 +646,9 @@ def _main(args) -> int:
     import json
     import os
 
-    overrides = {}
-    for item in args.param:
-        name, eq, value = item.partition("=")
-        try:
-            overrides[name.strip()] = float(value)
-        except ValueError:
-            raise _error(
-                "--param", item, "NAME=VALUE with a PlantParams field and a number"
-            ) from None
-        if not eq or not name.strip():
-            raise _error("--param", item, "NAME=VALUE with a PlantParams field and a number")
-    params = PlantParams(**overrides)
+    from .cli import plant_params
+
+    params = plant_params(args.params, args.param) or PlantParams()
     # Refuse an unwritable --out before the budget is spent, not after.
     out_dir = os.path.dirname(os.path.abspath(args.out))
     if os.path.isdir(args.out) or not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
