@@ -365,3 +365,69 @@ def test_sweep_prints_labelled_units(tmp_path):
     # The CSV stays in SI units, unlabelled as the API's table.
     table = pd.read_csv(tmp_path / "table.csv")
     assert table.loc[1, "max_abs_error"] == pytest.approx(expected["max_abs_error"], rel=1e-15)
+
+
+# --------------------------------------------------------------------------- identify
+
+
+@pytest.fixture(scope="module")
+def rig_log_csv(tmp_path_factory):
+    """A closed-loop log of a plant the fit never sees (b, F_f, A_max moved 30-40 %),
+    with the high-fidelity sensor noise, as a rig's logger would write it."""
+    pd = pytest.importorskip("pandas")
+    truth = pneumri.PlantParams(b=13.0, F_f=2.6, A_max=2.6e-6)
+    ex = pneumri.excitation("closed-loop", duration=15.0, seed=2)
+    log = pneumri.simulate_log(ex, params=truth, seed=4)
+    path = tmp_path_factory.mktemp("rig") / "log.csv"
+    pd.DataFrame(log).to_csv(path, index=False)
+    return truth, path
+
+
+def test_identify_then_simulate_and_tune_with_params(rig_log_csv, tmp_path):
+    truth, log = rig_log_csv
+    rig = tmp_path / "rig.json"
+    r = run_module("identify", str(log), "--fields", "b,F_f,A_max", "--out", str(rig))
+    assert r.returncode == 0, r.stderr
+    assert "fitted plant written to" in r.stdout
+    data = json.loads(rig.read_text())
+    for f in ("b", "F_f", "A_max"):
+        assert abs(data["params"][f] - getattr(truth, f)) <= 0.1 * getattr(truth, f)
+        assert data["identified"][f]["se"] > 0
+    sim = run_module("simulate", "sine", "--params", str(rig), "--json")
+    assert sim.returncode == 0, sim.stderr
+    assert METRIC_KEYS <= set(json.loads(sim.stdout))
+    # --param overrides --params
+    both = run_module("simulate", "sine", "--params", str(rig), "--param", "b=30", "--json")
+    assert both.returncode == 0 and both.stdout != sim.stdout
+    gains = tmp_path / "gains.json"
+    tuned = run_module(
+        "tune", "--params", str(rig), "--budget", "2", "--population", "2",
+        "--nominal-only", "--out", str(gains),
+    )  # fmt: skip
+    assert tuned.returncode == 0, tuned.stderr
+    assert pneumri.DscGains(**json.loads(gains.read_text()))
+
+
+def test_params_file_with_an_unknown_field_is_refused(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"params": {"b": 5.0, "stiction": 1.0}}))
+    for args in (
+        ("simulate", "sine", "--params", str(bad)),
+        ("tune", "--params", str(bad), "--budget", "1", "--out", str(tmp_path / "g.json")),
+    ):
+        r = run_module(*args)
+        assert r.returncode == 2
+        assert "params.stiction" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_identify_refuses_a_field_the_log_cannot_determine(tmp_path):
+    """A log at rest: friction has no motion to be seen in; the refusal names F_f."""
+    n = 2000
+    log = tmp_path / "rest.csv"
+    t = np.arange(n) * 1e-3
+    rows = np.column_stack([t, np.full(n, 5.0), np.zeros(n), np.full(n, 2.81e5)])
+    np.savetxt(log, rows, delimiter=",", header="t,u,x,p_v", comments="")
+    r = run_module("identify", str(log), "--fields", "F_f", "--out", str(tmp_path / "r.json"))
+    assert r.returncode == 2
+    assert r.stderr.startswith("pneumri identify: error: F_f =") and "motion" in r.stderr
+    assert not (tmp_path / "r.json").exists()
