@@ -12,12 +12,14 @@ nav:
   - The model: model.md
   - Scenarios and metrics: scenarios.md
   - Controllers and extensions: controllers.md
+  - Identification: identification.md
   - Embedding (C API): embedding.md
   - API reference:
       - pneumri: api/pneumri.md
       - pneumri.scenarios: api/scenarios.md
       - pneumri.sweep: api/sweep.md
       - pneumri.tune: api/tune.md
+      - pneumri.identification: api/identification.md
       - pneumri.reproduce: api/reproduce.md
 
 theme:
