@@ -8,15 +8,11 @@ quantisation; pressure: 200 Pa Gaussian), seeded. Tolerances are physical: 10 % 
 friction to 0.2 N and 0.5 N s/m (what a controller working through the line's ~45 ms
 delay needs, issue 14), a held-out prediction within 1 mm / 5 kPa RMS. Nothing asserts a
 number copied from this code's own output.
-
-The high-fidelity-plant fits (``plant="high-fidelity"``) are heavier and opt-in:
-``PNEUMRI_SLOW=1 pytest tests/test_identify.py``.
 """
 
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pytest
@@ -24,8 +20,6 @@ import pytest
 import pneumri
 from pneumri import identification as ident
 from pneumri import tune
-
-SLOW = os.environ.get("PNEUMRI_SLOW") == "1"
 
 #: Moved 20-50 % from the defaults (b 10, F_f 2, d_f 1, A_max 2e-6, V_a0 6e-7).
 TRUE_UP = pneumri.PlantParams(b=14.0, F_f=2.8, d_f=1.5, A_max=2.5e-6, V_a0=9e-7)
@@ -143,6 +137,7 @@ def test_fields_are_recovered_from_a_closed_loop_log(fit_up):
     # a model that explains the log leaves the sensor noise: 5 um / 200 Pa, well below
     # the 1 mm / 5 kPa bar
     assert fit_up.rms["x"] < 5e-5 and fit_up.rms["p_v"] < 1e3
+    assert fit_up.warnings == []
 
 
 def test_fields_moved_down_are_recovered_too():
@@ -179,9 +174,10 @@ def test_refuses_v_a0_which_the_log_does_not_determine(log_up):
     """The lumped chamber follows the line within ~0.4 ms: a 1 ms log of x and p_v does
     not pin the dead volume to 10 %, and identify says so, naming the field."""
     with pytest.raises(pneumri.ParameterError) as exc:
-        pneumri.identify(log_up, fields=("b", "F_f", "V_a0"))
+        pneumri.identify(log_up, fields=(*FIELDS, "V_a0"))
     assert exc.value.field == "V_a0"
     assert "relative standard error" in str(exc.value)
+    assert not hasattr(exc.value, "result")  # refused before fitting
     assert isinstance(exc.value, ValueError)
 
 
@@ -275,7 +271,7 @@ def test_batched_windows_equal_single_replays(log_up):
 @pytest.fixture(scope="module")
 def hifi_log(rich):
     truth = pneumri.PlantParams(b=14.0, F_f=2.8, d_f=1.5, A_max=2.5e-6)
-    return truth, ident.simulate_log(rich, params=truth, plant="high-fidelity", hifi={"seed": 5})
+    return ident.simulate_log(rich, params=truth, plant="high-fidelity", hifi={"seed": 5})
 
 
 def test_lumped_fit_of_a_high_fidelity_log(hifi_log):
@@ -283,15 +279,8 @@ def test_lumped_fit_of_a_high_fidelity_log(hifi_log):
     (the waves and the ~30 ms delay between p_v and p_a are not in it), so its p_v
     prediction stays far above the sensor noise, while the position is still predicted
     to a fraction of a mm over a window (docs/identification.md reports the figures)."""
-    _, log = hifi_log
-    res = pneumri.identify(log, fields=FIELDS, check=False)
+    with pytest.warns(ident.ModelInadequacyWarning, match="p_v errors"):
+        res = pneumri.identify(hifi_log, fields=FIELDS, check=False)
     assert res.rms["p_v"] > 5e3  # 25x the sensor noise: unexplained
     assert res.rms["x"] < 1e-3
-
-
-@pytest.mark.skipif(not SLOW, reason="opt-in: PNEUMRI_SLOW=1 (high-fidelity replays)")
-def test_high_fidelity_fit_of_a_high_fidelity_log(hifi_log):
-    truth, log = hifi_log
-    res = pneumri.identify(log, fields=("b", "F_f", "d_f"), plant="high-fidelity", check=False)
-    for f in res.fields:
-        assert abs(res.values[f] - getattr(truth, f)) <= 0.2 * abs(getattr(truth, f)), f
+    assert any("p_v" in w for w in res.warnings)

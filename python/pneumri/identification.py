@@ -33,6 +33,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -44,6 +45,7 @@ from ._api import _error, _hifi, _int, _integrator, _plant_params, _real, _worke
 from ._core import DscGains, ParameterError, PlantParams, SimulationError
 
 __all__ = [
+    "ADEQUACY_FACTOR",
     "DEFAULT_FIELDS",
     "DEFAULT_WEIGHTS",
     "EXCITATION_KINDS",
@@ -51,6 +53,7 @@ __all__ = [
     "VALVE_LINE_FIELDS",
     "Excitation",
     "IdentificationResult",
+    "ModelInadequacyWarning",
     "Prediction",
     "excitation",
     "identify",
@@ -221,8 +224,9 @@ def excitation(
     default 0.6 keeps 30 mm from each stop), ``|dx_d| <= max(speeds)``, ``|ddx_d| <=
     accel`` (a little more where a move is too short for its speed), ``|dither| <=
     dither``. The piston stays in the stroke only as well as the controller tracks: keep
-    its tracking error below the margin (the shipped controller stays within about 10 mm on
-    these references on the default plant) and ``dither`` small (0.1-0.3 V).
+    its tracking error below the margin (the shipped controller stays within about 1 mm on
+    the default ``closed-loop`` reference on the lumped plant, within about 10 mm on the
+    high-fidelity one) and ``dither`` small (0.1-0.3 V).
 
     Returns an :class:`Excitation`. Bad arguments are a :class:`pneumri.ParameterError`
     naming the argument, its value and what is allowed."""
@@ -586,6 +590,16 @@ DEFAULT_WEIGHTS = {"x": 1.0 / 1e-5, "p_v": 1.0 / 1e3, "p_a": 1.0 / 1e3}
 #: Speed above which a sample counts as moving for the friction fields, m/s.
 MOTION_SPEED = 0.005
 
+#: A channel whose RMS prediction error exceeds this many times its residual scale
+#: (``1 / weight``: 10 um, 1 kPa by default, i.e. 5-10x the sensor noise) is reported as
+#: not explained by the model.
+ADEQUACY_FACTOR = 5.0
+
+
+class ModelInadequacyWarning(UserWarning):
+    """The fitted model leaves prediction errors far above the sensor noise: it does not
+    describe the log, and its fitted fields may be biased."""
+
 
 @dataclass
 class Prediction:
@@ -633,6 +647,10 @@ class IdentificationResult:
     method: str = "multiple shooting"
     #: The fitted start-pressure corrections of the windows, Pa (``free_start=True``).
     start_offsets: np.ndarray | None = None
+    #: Why the fitted model may not describe the log (also issued as
+    #: :class:`ModelInadequacyWarning`): a channel's RMS error above
+    #: :data:`ADEQUACY_FACTOR` times its residual scale.
+    warnings: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
         """A table of the fitted fields: value, standard error, start value."""
@@ -886,7 +904,9 @@ def identify(
     its samples faster than 5 mm/s, or motion in one direction only for ``F_f``); any
     field whose residuals do not depend on it; and any field whose relative standard error
     exceeds ``max_rel_se`` (default 10 %), first predicted at the start (residuals at the
-    sensor-noise level), then from the fit (the error then carries ``.result``). The
+    sensor-noise level), then from the fit; and any field the fit drove to its bound
+    (a factor 10 from the start; 0 for friction). The errors raised after the fit carry
+    the fit as ``.result``. The
     relative standard error includes the correlation with the other fields, so two fields
     the log cannot tell apart are both refused. ``d_f`` and ``p_b`` are refused together
     (a constant force is all the log sees of either).
@@ -1045,6 +1065,20 @@ def identify(
     se = {f: float(se_z[i] * scale[f]) for i, f in enumerate(fields)}
     rel_se = {f: se[f] / max(abs(values[f]), typical[f]) for f in fields}
     pred = _prediction(sh, current, offsets)
+    notes = []
+    for c, v in pred.rms.items():
+        scale_c = 1.0 / w[c] if w[c] > 0 else math.inf
+        if v > ADEQUACY_FACTOR * scale_c:
+            unit = f"{v * 1e3:.3g} mm" if c == "x" else f"{v / 1e3:.3g} kPa"
+            ref = f"{scale_c * 1e3:.3g} mm" if c == "x" else f"{scale_c / 1e3:.3g} kPa"
+            notes.append(
+                f"the fitted model leaves {c} errors of {unit} RMS, more than "
+                f"{ADEQUACY_FACTOR:g}x its residual scale ({ref}, 1/weight): it does not "
+                "describe this log (e.g. a line with waves fitted with the lumped model), "
+                "and the fitted fields may be biased"
+            )
+    if notes:
+        warnings.warn("; ".join(notes), ModelInadequacyWarning, stacklevel=2)
     result = IdentificationResult(
         params=current,
         fields=fields,
@@ -1060,9 +1094,21 @@ def identify(
         stages=stages,
         prediction=pred,
         start_offsets=offsets.copy(),
+        warnings=notes,
     )
     if check:
         for i, f in enumerate(fields):
+            if r.active_mask[i] != 0:
+                err = _error(
+                    f,
+                    values[f],
+                    "a field the log determines: the fit ran to its bound (a factor 10 "
+                    "from the start, or 0), so the log or the other fields' values do "
+                    "not explain it; fit the fields that set the same force or flow "
+                    "together, or give a better start",
+                )
+                err.result = result
+                raise err
             if not rel_se[f] <= max_rel_se:
                 err = _error(
                     f,
