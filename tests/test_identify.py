@@ -181,6 +181,22 @@ def test_refuses_v_a0_which_the_log_does_not_determine(log_up):
     assert isinstance(exc.value, ValueError)
 
 
+def test_valve_area_from_an_open_loop_pressure_test():
+    """A chirp on the valve, open loop: the piston runs to its stop within a second, and
+    the pressure response then carries the valve. Friction is unknown to the fit (b and
+    F_f moved 40 %), so only the pressure channel is fitted; A_max moved 25 %."""
+    truth = pneumri.PlantParams(A_max=2.5e-6, b=14.0, F_f=2.8)
+    log = ident.simulate_log(ident.excitation("chirp", duration=10.0, seed=2), params=truth)
+    assert np.mean(log["x"] > truth.L_c / 2 - 1e-4) > 0.5  # at the stop most of the time
+    res = pneumri.identify(log, fields=("A_max",))
+    assert res.stages[-1]["channels"] == ["p_v"]
+    assert abs(res.values["A_max"] - truth.A_max) <= 0.1 * truth.A_max
+    # the line length cannot be told from the valve area there: refused, named
+    with pytest.raises(pneumri.ParameterError) as exc:
+        pneumri.identify(log, fields=("A_max", "L_l"))
+    assert exc.value.field == "L_l" and "correlated with A_max" in str(exc.value)
+
+
 def test_refuses_friction_without_motion():
     """A log at rest (valve closed): no motion for b or F_f, no flow for A_max."""
     ex = pneumri.Excitation(kind="hold", t=np.arange(3000) * 1e-3, dt=1e-3, u=np.full(3000, 5.0))

@@ -759,6 +759,10 @@ class _Shooter:
         self.idx = idx
         self.meas = {c: log[c][idx] for c in self.channels}
 
+    def size(self, channels) -> int:
+        """The length of the residual vector over ``channels``."""
+        return sum(self.meas[c].size for c in channels if c in self.channels)
+
     def sparsity(self, n_global: int, channels) -> Any:
         """Jacobian sparsity of the residuals in (globals, one start offset per window)."""
         from scipy.sparse import lil_matrix
@@ -817,8 +821,7 @@ class _Shooter:
         except SimulationError:
             # A parameter set whose replay goes non-finite: a large, finite residual, so
             # the trust region shrinks away from it.
-            size = sum(self.meas[c].size for c in channels if c in self.channels)
-            return np.full(size, 1e4)
+            return np.full(self.size(channels), 1e4)
         parts = [self.weights[c] * (sim[c] - self.meas[c]) for c in channels if c in self.channels]
         return np.concatenate(parts)
 
@@ -872,6 +875,7 @@ def identify(
     window: float = 0.25,
     staged: bool = True,
     max_rel_se: float = 0.1,
+    max_corr: float = 0.99,
     check: bool = True,
     workers: int | None = None,
     hifi: Mapping[str, float] | None = None,
@@ -898,18 +902,22 @@ def identify(
     (:data:`VALVE_LINE_FIELDS`) from the pressure channels alone, then the others
     (friction, load, mass, dead volume) from all channels with the first stage's values,
     then all together from all channels; the standard errors are those of the last stage.
+    When every field is a valve or line field (an open-loop pressure test), the pressure
+    channels alone are fitted: the motion such a test makes is set by the friction, which
+    is not being fitted.
 
     **Refusals** (``check=True``), as a :class:`pneumri.ParameterError` (a ValueError)
     naming the field: ``b`` or ``F_f`` when the log has almost no motion (fewer than 2 % of
     its samples faster than 5 mm/s, or motion in one direction only for ``F_f``); any
     field whose residuals do not depend on it; and any field whose relative standard error
     exceeds ``max_rel_se`` (default 10 %), first predicted at the start (residuals at the
-    sensor-noise level), then from the fit; and any field the fit drove to its bound
-    (a factor 10 from the start; 0 for friction). The errors raised after the fit carry
-    the fit as ``.result``. The
-    relative standard error includes the correlation with the other fields, so two fields
-    the log cannot tell apart are both refused. ``d_f`` and ``p_b`` are refused together
-    (a constant force is all the log sees of either).
+    sensor-noise level), then from the fit; any field the fit drove to its bound (a factor
+    10 from the start; 0 for friction); and a field whose estimate is correlated beyond
+    ``max_corr`` (0.99) with an earlier field's in ``fields`` (``A_max`` and ``L_l``: a
+    change of ``L_l`` changes ``V_l`` too, and a pressure response sees ``A_max / V_l``).
+    The relative standard error includes the correlation with the other fields. ``d_f``
+    and ``p_b`` are refused together (a constant force is all the log sees of either). The
+    errors raised after the fit carry the fit as ``.result``.
 
     Returns an :class:`IdentificationResult`."""
     from scipy.optimize import least_squares
@@ -926,6 +934,9 @@ def identify(
     max_rel_se = _real("max_rel_se", max_rel_se, "a fraction > 0")
     if not max_rel_se > 0:
         raise _error("max_rel_se", max_rel_se, "a fraction > 0")
+    max_corr = _real("max_corr", max_corr, "a correlation in (0, 1]")
+    if not 0 < max_corr <= 1:
+        raise _error("max_corr", max_corr, "a correlation in (0, 1]")
     max_nfev = _int("max_nfev", max_nfev, 1, 100_000)
     workers = _workers(workers)
     hifi_d = None if hifi is None else dict(hifi)
@@ -973,7 +984,13 @@ def identify(
     def fit(names, channels, base, offsets):
         def fun(z):
             zg, offs = split(z, names)
-            return sh.residual(to_params(zg, names, base), channels, offs)
+            try:
+                p = to_params(zg, names, base)
+            except ParameterError:
+                # A combination PlantParams refuses (e.g. a discharge coefficient <= 0):
+                # a large, finite residual, so the trust region shrinks away from it.
+                return np.full(sh.size(channels), 1e4)
+            return sh.residual(p, channels, offs)
 
         z0 = np.array([getattr(base, f) / scale[f] for f in names])
         lo, hi = bounds(names)
@@ -1011,9 +1028,12 @@ def identify(
         return np.column_stack(cols)
 
     all_channels = tuple(sh.channels)
+    vl = [f for f in fields if f in VALVE_LINE_FIELDS]
+    other = [f for f in fields if f not in VALVE_LINE_FIELDS]
+    final_channels = ("p_v", "p_a") if staged and not other else all_channels
     offsets = np.zeros(nw)
     if check:
-        J0 = jacobian(list(fields), params, all_channels, offsets)
+        J0 = jacobian(list(fields), params, final_channels, offsets)
         JtJ0 = J0.T @ J0
         se0 = _se(JtJ0, 1.0)
         for i, f in enumerate(fields):
@@ -1024,6 +1044,7 @@ def identify(
                     "a field the log determines: the log's predictions do not depend on it",
                 )
             rel = se0[i] * scale[f] / typical[f]
+            _check_corr(f, i, list(fields), _cov(JtJ0, 1.0), max_corr, start[f], None)
             if not rel <= max_rel_se:
                 raise _error(
                     f,
@@ -1035,12 +1056,15 @@ def identify(
 
     stages: list[dict[str, Any]] = []
     current = params
-    vl = [f for f in fields if f in VALVE_LINE_FIELDS]
-    other = [f for f in fields if f not in VALVE_LINE_FIELDS]
     plan: list[tuple[list[str], tuple[str, ...]]] = []
     if staged and vl and other:
         plan += [(vl, ("p_v", "p_a")), (other, all_channels)]
-    plan.append((list(fields), all_channels))
+    if staged and not other:
+        # Valve and line only: the pressure channels alone (an open-loop pressure test's
+        # motion to the stop is friction's business, which is not being fitted).
+        plan.append((list(fields), ("p_v", "p_a")))
+    else:
+        plan.append((list(fields), all_channels))
     for names, channels in plan:
         r, current, offsets = fit(names, channels, current, offsets)
         stages.append(
@@ -1067,6 +1091,8 @@ def identify(
     pred = _prediction(sh, current, offsets)
     notes = []
     for c, v in pred.rms.items():
+        if c not in stages[-1]["channels"]:
+            continue
         scale_c = 1.0 / w[c] if w[c] > 0 else math.inf
         if v > ADEQUACY_FACTOR * scale_c:
             unit = f"{v * 1e3:.3g} mm" if c == "x" else f"{v / 1e3:.3g} kPa"
@@ -1109,6 +1135,7 @@ def identify(
                 )
                 err.result = result
                 raise err
+            _check_corr(f, i, list(fields), cov, max_corr, values[f], result)
             if not rel_se[f] <= max_rel_se:
                 err = _error(
                     f,
@@ -1120,6 +1147,32 @@ def identify(
                 err.result = result
                 raise err
     return result
+
+
+def _check_corr(f, i, names, cov, max_corr, value, result) -> None:
+    """Refuses field ``i`` when its estimate is correlated beyond ``max_corr`` with an
+    earlier field's (the pair is then determined only as a combination)."""
+    d = np.sqrt(np.abs(np.diag(cov[: len(names), : len(names)])))
+    for j in range(i):
+        if not (np.isfinite(d[i]) and np.isfinite(d[j]) and d[i] > 0 and d[j] > 0):
+            continue
+        c = abs(float(cov[i, j])) / (d[i] * d[j])
+        if c > max_corr:
+            err = _error(
+                f,
+                value,
+                f"a field the log determines apart from the others: its estimate is {c:.4f} "
+                f"correlated with {names[j]}'s (limit max_corr = {max_corr:g}), so the log "
+                "sets only a combination of the two; fit one of them with the other known"
+                + (
+                    " (L_l also sets V_l = A_l L_l, and a pressure response sees A_max / V_l)"
+                    if {f, names[j]} == {"A_max", "L_l"}
+                    else ""
+                ),
+            )
+            if result is not None:
+                err.result = result
+            raise err
 
 
 def _pct(rel: float) -> str:

@@ -1568,6 +1568,13 @@ fn scenarios_dict(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 // `workers` scoped threads. (Thread-parallel calls of `open_loop` from Python serialise
 // on re-acquiring the GIL after each short replay: measured 10x slower than one thread.)
 
+/// The `(x, p_v, p_a)` float64 arrays of [`open_loop_windows`].
+type WindowArrays<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
+
 /// The registration of this block's functions (one line in `_core`).
 fn register_identification(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(open_loop_windows, m)?)?;
@@ -1594,7 +1601,7 @@ fn open_loop_windows<'py>(
     plant: &str,
     hifi: Option<&Bound<'_, PyDict>>,
     workers: Option<usize>,
-) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+) -> PyResult<WindowArrays<'py>> {
     let pe = |e: core::ParameterError| parameter_error(py, &e);
     let kind = core::PlantKind::from_name(plant).map_err(pe)?;
     let integrator =
@@ -1609,18 +1616,32 @@ fn open_loop_windows<'py>(
         )));
     }
     if window == 0 {
-        return Err(pe(core::ParameterError::other("window", "0", "at least 1 step")));
+        return Err(pe(core::ParameterError::other(
+            "window",
+            "0",
+            "at least 1 step",
+        )));
     }
-    if let Some(i) = starts.iter().position(|&k| k.saturating_add(window) > u.len()) {
+    if let Some(i) = starts
+        .iter()
+        .position(|&k| k.saturating_add(window) > u.len())
+    {
         return Err(pe(core::ParameterError::other(
             format!("starts[{i}]"),
             format!("{}", starts.get(i).copied().unwrap_or(0)),
-            format!("a start with {window} samples of u after it ({} in u)", u.len()),
+            format!(
+                "a start with {window} samples of u after it ({} in u)",
+                u.len()
+            ),
         )));
     }
     let workers = match workers {
         Some(0) => {
-            return Err(pe(core::ParameterError::other("workers", "0", "None or an int >= 1")))
+            return Err(pe(core::ParameterError::other(
+                "workers",
+                "0",
+                "None or an int >= 1",
+            )))
         }
         Some(n) => n,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -1655,7 +1676,11 @@ fn open_loop_windows<'py>(
     }
     .map_err(|e| to_py(py, &e, None))?;
     let (x, p_v, p_a) = out;
-    Ok((x.into_pyarray(py), p_v.into_pyarray(py), p_a.into_pyarray(py)))
+    Ok((
+        x.into_pyarray(py),
+        p_v.into_pyarray(py),
+        p_a.into_pyarray(py),
+    ))
 }
 
 /// The three output columns of [`replay_windows`].
