@@ -8,6 +8,7 @@ import json
 import os
 import sys
 import time
+import warnings
 
 from . import _core
 from ._api import FAULTS, Reference, _error, simulate
@@ -425,15 +426,19 @@ def identify_main(argv: list[str]) -> int:
         if os.path.isdir(args.out) or not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
             raise _error("--out", args.out, "a file path in an existing, writable directory")
         start = plant_params(args.params, args.param)
-        res = ident.identify(
-            args.log,
-            fields=args.fields,
-            params=start,
-            window=args.window,
-            max_rel_se=args.max_rel_se,
-            check=not args.no_check,
-            workers=args.workers,
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ident.ModelInadequacyWarning)
+            res = ident.identify(
+                args.log,
+                fields=args.fields,
+                params=start,
+                window=args.window,
+                max_rel_se=args.max_rel_se,
+                check=not args.no_check,
+                workers=args.workers,
+            )
+        for w in caught:
+            print(f"pneumri identify: warning: {w.message}", file=sys.stderr)
         res.save(args.out)
         print(res.summary())
         print(f"fitted plant written to {args.out}")

@@ -889,14 +889,20 @@ def identify(
     fields not fitted, so give what you know of the rig, e.g. its bore, line and supply).
 
     **Method: multiple shooting** (the module docstring says why): windows of ``window``
-    s, each simulated through the Rust core (``open_loop``, GIL released; ``workers``
-    threads, default the cores) from the state measured at its start; the residuals are
-    the predicted minus the logged ``x``, ``p_v`` (and ``p_a``) over every window,
-    multiplied by ``weights`` (per channel, default :data:`DEFAULT_WEIGHTS`: 1e5 /m and
-    1e-3 /Pa), minimised by ``scipy.optimize.least_squares`` (trust region, bounded:
-    fields other than ``d_f`` stay positive). It works for logs recorded open loop or
-    under any closed-loop controller (only the logged ``u`` is replayed, over windows too
-    short to drift).
+    s, all simulated by one batched call of the Rust core (``_core.open_loop_windows``,
+    GIL released, ``workers`` threads, default the cores) from the state measured at
+    their starts; the residuals are the predicted minus the logged ``x``, ``p_v`` (and
+    ``p_a``) over every window, multiplied by ``weights`` (per channel, default
+    :data:`DEFAULT_WEIGHTS`: 1e5 /m and 1e-3 /Pa), minimised by
+    ``scipy.optimize.least_squares`` (trust region, at most ``max_nfev`` evaluations per
+    stage; fields within a factor 10 of their start, friction from 0, ``d_f`` free). With
+    ``free_start=True`` (default) each window's start pressure is corrected by a fitted
+    offset (a sparse Jacobian block): the measured start pressure carries the sensor's
+    noise, which otherwise drifts the piston within a window and biases ``b``. Only the
+    logged ``u`` is replayed, so logs recorded open loop or under any controller work.
+    ``plant="high-fidelity"`` (options ``hifi``) starts each window from a uniform line at
+    the measured ``p_v``, which misses the waves in flight: not recommended
+    (docs/identification.md).
 
     **Staging** (``staged=True``): first the valve and line fields in ``fields``
     (:data:`VALVE_LINE_FIELDS`) from the pressure channels alone, then the others
