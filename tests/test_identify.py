@@ -141,8 +141,13 @@ def test_fields_are_recovered_from_a_closed_loop_log(fit_up):
 
 
 def test_fields_moved_down_are_recovered_too():
-    ex = ident.excitation("closed-loop", duration=20.0, seed=5, speeds=(0.01, 0.02, 0.05, 0.1))
+    """b, F_f, d_f moved 30-50 % down, A_max 20 %, V_a0 33 % (unknown to the fit); the
+    log has a 0.2 V dither on the controller's output."""
+    ex = ident.excitation(
+        "closed-loop", duration=20.0, seed=5, speeds=(0.01, 0.02, 0.05, 0.1), dither=0.2
+    )
     log = ident.simulate_log(ex, params=TRUE_DOWN, seed=8)
+    assert np.max(np.abs(log["x"])) < TRUE_DOWN.L_c / 2 - 0.02
     res = pneumri.identify(log, fields=FIELDS)
     assert_recovered(res, TRUE_DOWN)
 
