@@ -926,7 +926,12 @@ def identify(
     errors raised after the fit carry the fit as ``.result``.
 
     Returns an :class:`IdentificationResult`."""
-    from scipy.optimize import least_squares
+    try:
+        from scipy.optimize import least_squares
+    except ImportError as exc:
+        raise ImportError(
+            f"pneumri.identify needs scipy ({exc}): pip install 'pneumri[identify]'"
+        ) from None
 
     data = load_log(log)
     fields = _fields(fields)
