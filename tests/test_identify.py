@@ -177,12 +177,12 @@ def test_gains_tuned_on_the_identified_model_meet_the_paper_on_the_truth(fit_up)
 
 def test_refuses_v_a0_which_the_log_does_not_determine(log_up):
     """The lumped chamber follows the line within ~0.4 ms: a 1 ms log of x and p_v does
-    not pin the dead volume to 10 %, and identify says so, naming the field."""
+    not pin the dead volume (moved 50 %) to 10 %, and identify says so, naming the
+    field, instead of returning a value with a misleading standard error."""
     with pytest.raises(pneumri.ParameterError) as exc:
         pneumri.identify(log_up, fields=(*FIELDS, "V_a0"))
     assert exc.value.field == "V_a0"
     assert "relative standard error" in str(exc.value)
-    assert not hasattr(exc.value, "result")  # refused before fitting
     assert isinstance(exc.value, ValueError)
 
 

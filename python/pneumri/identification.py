@@ -211,12 +211,15 @@ def excitation(
     Closed loop, a reference ``x_d`` for a position controller, for friction and load
     (``b``, ``F_f``, ``d_f``, ``p_b``) and everything else at once:
 
-    - ``"ramps"``: constant-velocity moves through ``+-stroke_fraction`` of the half
-      stroke at each of ``speeds`` (m/s) in both directions, with short holds, repeated
-      to fill ``duration``; acceleration limited to ``accel`` m/s^2.
-    - ``"closed-loop"``: the ramps, then a band-limited multisine in position
-      (``f_min`` .. ``min(f_max, 2)`` Hz, amplitude ``amplitude`` m, default a third of the
-      stroke fraction) for velocities of every level and sign; ``dither`` (V, default 0)
+    - ``"ramps"``: constant-velocity moves at each of ``speeds`` (m/s) in both
+      directions, with 0.2 s holds, each speed given an equal share of the time: the slow
+      ones sweep a band around the middle, the fast ones up to ``+-stroke_fraction`` of
+      the half stroke; repeated to fill ``duration``; acceleration limited to ``accel``
+      m/s^2.
+    - ``"closed-loop"``: the ramps over 60 % of ``duration``, then a band-limited
+      multisine in position (``f_min`` .. ``min(f_max, 2)`` Hz, amplitude ``amplitude`` m,
+      default a third of the span, scaled down where needed to keep the speed and
+      acceleration limits) for velocities of every level and sign; ``dither`` (V, default 0)
       is a seeded multisine of that peak to add to the controller's output, which
       excites the valve and the line where the controller alone would hold it still.
 
@@ -307,9 +310,13 @@ def excitation(
     pts: list[tuple[float, float]] = []
     total, x_at = 0.0, 0.0
     ramp_time = duration if kind == "ramps" else 0.6 * duration
+    # Each speed gets an equal share of the ramp time: slow speeds sweep a band around
+    # the middle, fast ones the whole span (each move cruises at its speed).
+    per_move = max(ramp_time / (2 * len(sp)) - 0.2 - max(sp) / accel, 0.2)
     while total < ramp_time:
         for s in sp:
-            for target in (span, -span):
+            a_s = min(span, 0.5 * s * per_move)
+            for target in (a_s, -a_s):
                 d = abs(target - x_at)
                 move = d / s + s / accel
                 pts.append((move, target))
@@ -319,7 +326,7 @@ def excitation(
     x, v, a = _smooth_path(pts, dt, accel)
     # Back to the middle before the multisine (or at the end).
     if x.size < n and kind == "closed-loop":
-        xb, _, _ = _smooth_path([(abs(x[-1]) / max(sp) + 1.0, 0.0)], dt, accel)
+        xb, _, _ = _smooth_path([(abs(x[-1]) / max(sp) + 1.0, -x[-1])], dt, accel)
         x = np.concatenate([x, x[-1] + xb[1:]])
     if x.size < n:
         m_rest = n - x.size
@@ -328,7 +335,17 @@ def excitation(
             tt = np.arange(1, m_rest + 1) * dt
             ms = amp * _multisine(tt, f_min, min(f_max, 2.0), tones, rng)
             ramp_in = np.clip(tt / 1.0, 0, 1) * np.clip((tt[-1] - tt) / 1.0, 0, 1)
-            x = np.concatenate([x, x[-1] + ms * ramp_in])
+            part = ms * ramp_in
+            if part.size > 2:
+                # Within the stated speed and acceleration limits by construction.
+                vp = np.gradient(part, dt)
+                ap = np.gradient(vp, dt)
+                part *= min(
+                    1.0,
+                    max(sp) / max(float(np.max(np.abs(vp))), 1e-12),
+                    accel / max(float(np.max(np.abs(ap))), 1e-12),
+                )
+            x = np.concatenate([x, x[-1] + part])
         else:
             x = np.concatenate([x, np.full(m_rest, x[-1])])
     x = np.clip(x[:n], -span, span)
@@ -622,8 +639,11 @@ class IdentificationResult:
     """The result of :func:`identify`.
 
     ``params`` is the fitted ``PlantParams`` (the fields not fitted as given);
-    ``values``, ``se`` (standard errors: the least-squares Jacobian at the solution,
-    ``cov = s^2 (J^T J)^-1`` with ``s^2`` the residual variance) and ``rel_se`` (the
+    ``values``, ``se`` (standard errors from the least-squares Jacobian ``J`` at the
+    solution: the window-clustered sandwich ``B M B``, ``B = (J^T J)^-1``, ``M`` the sum
+    over windows of ``g g^T``, ``g = J_w^T r_w``, so residuals correlated within a window
+    count once per window; never below the white-residual ``s^2 (J^T J)^-1``) and
+    ``rel_se`` (the
     standard error over ``max(|value|, the field's default)``) per fitted field;
     ``correlation`` the correlation matrix of the estimates (in ``fields`` order);
     ``initial`` the starting values; ``rms`` the fit's RMS prediction error per channel
@@ -1054,8 +1074,11 @@ def identify(
                     start[f],
                     "a field the log determines: the log's predictions do not depend on it",
                 )
+        cov0 = _cov(JtJ0, 1.0)
+        for i, f in enumerate(fields):
+            _check_corr(f, i, list(fields), cov0, max_corr, start[f], None)
+        for i, f in enumerate(fields):
             rel = se0[i] * scale[f] / typical[f]
-            _check_corr(f, i, list(fields), _cov(JtJ0, 1.0), max_corr, start[f], None)
             if not rel <= max_rel_se:
                 raise _error(
                     f,
@@ -1091,7 +1114,8 @@ def identify(
     s2 = 2 * r.cost / max(r.fun.size - n_p, 1)
     J = r.jac
     JtJ = np.asarray((J.T @ J).toarray() if hasattr(J, "toarray") else J.T @ J)
-    cov = _cov(JtJ, s2)[: len(fields), : len(fields)]
+    cov_white = _cov(JtJ, s2)
+    cov = _cluster_cov(J, r.fun, JtJ, sh, cov_white)[: len(fields), : len(fields)]
     se_z = np.sqrt(np.where(np.isfinite(np.diag(cov)), np.abs(np.diag(cov)), np.inf))
     d = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
     with np.errstate(invalid="ignore"):
@@ -1146,7 +1170,10 @@ def identify(
                 )
                 err.result = result
                 raise err
+        # Correlated pairs first (the later field of the pair is named), then the rest.
+        for i, f in enumerate(fields):
             _check_corr(f, i, list(fields), cov, max_corr, values[f], result)
+        for i, f in enumerate(fields):
             if not rel_se[f] <= max_rel_se:
                 err = _error(
                     f,
@@ -1225,6 +1252,30 @@ def _cov(JtJ: np.ndarray, s2: float) -> np.ndarray:
         cov[bad, :] = np.inf
         cov[:, bad] = np.inf
     return s2 * cov
+
+
+def _cluster_cov(J, res, JtJ, sh, cov_white) -> np.ndarray:
+    """The window-clustered ("sandwich") covariance ``B M B``: ``B = (J^T J)^-1``, ``M =
+    sum_w g_w g_w^T`` with ``g_w = J_w^T r_w`` the gradient of window ``w``'s residuals.
+    Residuals correlated within a window (start-state errors, quantisation) count once
+    per window, not once per sample; never smaller than the white-residual covariance."""
+    from scipy.sparse import csr_matrix
+
+    nw, W = len(sh.starts), sh.W
+    rows = np.arange(res.size)
+    A = csr_matrix((np.ones(res.size), ((rows // W) % nw, rows)), shape=(nw, res.size))
+    Jr = J.multiply(res[:, None]) if hasattr(J, "multiply") else J * res[:, None]
+    G = A @ Jr
+    G = G.toarray() if hasattr(G, "toarray") else np.asarray(G)
+    M = G.T @ G
+    B = _cov(JtJ, 1.0)
+    if not np.all(np.isfinite(B)):
+        return cov_white
+    cov = B @ M @ B
+    # never claim more than the white estimate
+    d = np.maximum(np.abs(np.diag(cov)), np.abs(np.diag(cov_white)))
+    scale = np.sqrt(d / np.maximum(np.abs(np.diag(cov)), 1e-300))
+    return cov * np.outer(scale, scale)
 
 
 def _se(JtJ: np.ndarray, s: float) -> np.ndarray:
