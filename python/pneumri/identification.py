@@ -227,7 +227,7 @@ def excitation(
     default 0.6 keeps 30 mm from each stop), ``|dx_d| <= max(speeds)``, ``|ddx_d| <=
     accel`` (a little more where a move is too short for its speed), ``|dither| <=
     dither``. The piston stays in the stroke only as well as the controller tracks: keep
-    its tracking error below the margin (the shipped controller stays within about 1 mm on
+    its tracking error below the margin (the DSC, ``simulate_log``'s default, stays within about 1 mm on
     the default ``closed-loop`` reference on the lumped plant, within about 10 mm on the
     high-fidelity one) and ``dither`` small (0.1-0.3 V).
 
