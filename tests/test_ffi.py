@@ -3,7 +3,7 @@
 ``examples/c/closed_loop.c`` is compiled with the system ``cc`` against the static library
 ``libpneu_ffi.a`` and the committed header, runs the paper's 10 s ``sine`` closed loop and
 writes its trace; the same loop through ``pneumri.Controller`` and ``pneumri.Plant`` must
-give the same doubles, for both controller kinds and with a checkpoint halfway. Skipped
+give the same doubles, for every controller kind and with a checkpoint halfway. Skipped
 when the static library has not been built (``cargo build --release -p pneu_ffi`` or
 ``cargo test --release -p pneu_ffi``) or no C compiler is found.
 """
@@ -108,7 +108,7 @@ def _assert_same(c_rows: list, py_rows: list) -> None:
         assert c_row == py_row, f"first difference at step {c_row[0]}: C {c_row} vs {py_row}"
 
 
-@pytest.mark.parametrize("controller", ["dsc", "no-line-compensation"])
+@pytest.mark.parametrize("controller", ["line-preview", "dsc", "no-line-compensation"])
 def test_c_loop_equals_the_python_step_api(
     closed_loop: Path, tmp_path: Path, controller: str
 ) -> None:

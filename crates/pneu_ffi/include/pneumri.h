@@ -27,9 +27,15 @@
 #define PNEU_CONTROLLER_NO_LINE_COMPENSATION 1
 
 /**
+ * Controller code of the line-preview controller (previewed feedforward through the line,
+ * valve matched to the line's impedance, friction estimator; measures `p_v`).
+ */
+#define PNEU_CONTROLLER_LINE_PREVIEW 2
+
+/**
  * Length of a controller checkpoint, bytes (`pneu_controller_state_size`).
  */
-#define PNEU_CONTROLLER_STATE_BYTES 264
+#define PNEU_CONTROLLER_STATE_BYTES 928
 
 /**
  * Fault flag: the position measurement was not finite.
@@ -184,13 +190,14 @@ int pneu_config_get(const PneuConfig *c, const char *name, double *value);
 int pneu_config_preset(PneuConfig *c, const char *preset);
 
 /**
- * Selects the controller kind by name: `dsc` or `no-line-compensation` (unknown name:
+ * Selects the controller kind by name: `dsc`, `no-line-compensation` or `line-preview` (unknown name:
  * `PNEU_ERR_FIELD`). The same as `pneu_config_set(c, "controller", code)`.
  *
  * # Safety
  * As `pneu_config_set`.
  */
-int pneu_config_controller(PneuConfig *c, const char *name);
+int pneu_config_controller(PneuConfig *c,
+                           const char *name);
 
 /**
  * Frees a configuration; NULL is ignored. Controllers and plants built from it keep their

@@ -42,7 +42,8 @@ fn every_plant_and_gain_field_is_reachable_by_name() {
     for f in DscGains::FIELDS {
         assert_eq!(get(c, f), g.get(f).unwrap(), "{f}");
     }
-    assert_eq!(get(c, "controller"), PNEU_CONTROLLER_DSC as f64);
+    // The default controller is the line-preview one.
+    assert_eq!(get(c, "controller"), PNEU_CONTROLLER_LINE_PREVIEW as f64);
     assert_eq!(get(c, "observer_init"), 2.0e5);
     // A change within the domain is kept; derived line geometry follows.
     assert_eq!(set(c, "b", 6.0), PNEU_OK);
@@ -72,7 +73,7 @@ fn bad_names_and_values_are_refused_with_their_codes() {
         ("k1", -1.0),
         ("friction_ref", 2.0),
         ("observer_init", 0.0),
-        ("controller", 2.0),
+        ("controller", 3.0),
         ("controller", 0.5),
     ] {
         let before = get(c, field);
@@ -108,10 +109,13 @@ fn presets_and_controller_kinds_are_selectable() {
             let g = DscGains::preset(preset).unwrap();
             assert_eq!(get(c, "k2"), g.k2, "{preset}");
         }
+        // Back to the default gains: a DSC preset is refused by the line-preview controller.
+        assert_eq!(pneu_config_preset(c, name("default").as_ptr()), PNEU_OK);
         for (code, kind) in ControllerKind::NAMES.iter().enumerate() {
             assert_eq!(pneu_config_controller(c, name(kind).as_ptr()), PNEU_OK);
             assert_eq!(get(c, "controller"), code as f64);
             let k = pneu_controller_new(c, 1e-3);
+            assert!(!k.is_null(), "{kind}");
             let measures = CStr::from_ptr(pneu_controller_measures(k))
                 .to_str()
                 .unwrap();
@@ -367,4 +371,23 @@ fn the_last_error_is_per_thread() {
     assert!(last_error().contains("nope"));
     // SAFETY: live config.
     unsafe { pneu_config_free(c) };
+}
+
+/// A gain the configured controller does not use, set away from its default, makes the
+/// controller's construction fail with a message naming it (never silently ignored).
+#[test]
+fn a_gain_the_controller_does_not_use_is_refused_at_construction() {
+    let c = pneu_config_new();
+    // SAFETY: live handles, freed once.
+    unsafe {
+        assert_eq!(set(c, "k1", 40.0), PNEU_OK);
+        assert!(pneu_controller_new(c, 1e-3).is_null());
+        let msg = last_error();
+        assert!(msg.contains("k1") && msg.contains("line-preview"), "{msg}");
+        assert_eq!(set(c, "controller", PNEU_CONTROLLER_DSC as f64), PNEU_OK);
+        let k = pneu_controller_new(c, 1e-3);
+        assert!(!k.is_null());
+        pneu_controller_free(k);
+        pneu_config_free(c);
+    }
 }
