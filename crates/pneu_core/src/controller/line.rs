@@ -310,9 +310,9 @@ impl LineLaw {
             crate::params::coulomb_shape(v_old),
         ];
         let k = self.lp_factor;
-        for i in 0..3 {
-            l.lp1[i] += k * (sig[i] - l.lp1[i]);
-            l.lp2[i] += k * (l.lp1[i] - l.lp2[i]);
+        for ((a, b), s) in l.lp1.iter_mut().zip(l.lp2.iter_mut()).zip(sig) {
+            *a += k * (s - *a);
+            *b += k * (*a - *b);
         }
         let [force, v_f, s_f] = l.lp2;
         // Inertia of the filtered velocity: its derivative is w (stage 1 - stage 2).
