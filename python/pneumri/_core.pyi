@@ -7,6 +7,7 @@ import numpy.typing as npt
 
 __all__ = [
     "CONTROLLER_NAMES",
+    "DEFAULT_CONTROLLER",
     "DEFAULT_INTEGRATORS",
     "FAULT_FLAGS",
     "HIFI_DEFAULTS",
