@@ -447,3 +447,11 @@ def test_cli_prints_one_line_and_exits_2(tmp_path, argv):
     assert r.returncode == 2, (r.stdout, r.stderr)
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "error" in lines[0] and "Traceback" not in r.stderr, r.stderr
+
+
+def test_a_sampled_reference_whose_differences_overflow_is_refused():
+    """Found by the fuzz test: positions near the float range give infinite finite
+    differences; the reference is refused naming the derivative, not sampled as inf."""
+    with pytest.raises(ParameterError) as e:
+        pneumri.Reference.from_arrays(np.array([0.0, 1e-3]), [0.0, 1.797693134862316e305])
+    assert e.value.field.startswith("dx_d")

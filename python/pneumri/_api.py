@@ -155,13 +155,24 @@ class Reference:
                 f"t[{worst + 1}]", float(t[worst + 1]), f"evenly spaced samples (step {dt} s)"
             )
         edge = 2 if x.size >= 3 else 1
-        dx = np.gradient(x, dt, edge_order=edge) if dx_d is None else _float_array("dx_d", dx_d)
-        ddx = (
-            np.gradient(dx, dt, edge_order=edge) if ddx_d is None else _float_array("ddx_d", ddx_d)
-        )
+        with np.errstate(over="ignore", invalid="ignore"):  # refused below if not finite
+            dx = np.gradient(x, dt, edge_order=edge) if dx_d is None else _float_array("dx_d", dx_d)
+            ddx = (
+                np.gradient(dx, dt, edge_order=edge)
+                if ddx_d is None
+                else _float_array("ddx_d", ddx_d)
+            )
         for name, arr in (("dx_d", dx), ("ddx_d", ddx)):
             if arr.shape != x.shape:
                 raise _error(name, f"length {arr.size}", f"the length of x_d, {x.size}")
+            if not np.all(np.isfinite(arr)):
+                # Finite differences of huge positions overflow (x_d of 1e305 m).
+                bad = int(np.argmax(~np.isfinite(arr)))
+                raise _error(
+                    f"{name}[{bad}]",
+                    float(arr[bad]),
+                    "finite: the finite differences of x_d overflow; a reference in metres",
+                )
         ref = cls.__new__(cls)
         ref.name = "arrays"
         ref._arrays = (x, np.ascontiguousarray(dx), np.ascontiguousarray(ddx))
