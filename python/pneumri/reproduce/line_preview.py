@@ -275,35 +275,42 @@ def markdown(comp: list[dict[str, Any]], mism: list[dict[str, Any]]) -> list[str
 def figure(plt, sine: dict[Any, Any], path: Path) -> None:
     """Tracking error and valve command of every compared controller on the sine, both
     plants."""
-    fig, axes = plt.subplots(2, 2, figsize=(15, 8), sharex=True, constrained_layout=True)
-    colors = ["tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange"]
+    fig, axes = plt.subplots(2, 2, figsize=(15, 8), constrained_layout=True)
+    colors = dict(zip(COMPARED, ["tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange"]))
+    # The line-preview controller last, on top; the others thinner and translucent.
+    order = [label for label in COMPARED if label != "line-preview"] + ["line-preview"]
+    window = (6.0, 8.0)  # the command panels: one period, where chatter is visible as such
     for col, plant in enumerate(PLANTS):
         ae, au = axes[0][col], axes[1][col]
-        for color, label in zip(colors, COMPARED):
+        for label in order:
             res = sine.get((plant, label))
             if res is None:
                 continue
             m = res.metrics
+            mine = label == "line-preview"
+            style = {
+                "color": colors[label],
+                "lw": 1.3 if mine else 0.6,
+                "alpha": 1 if mine else 0.6,
+            }
             ae.plot(
                 res.t,
                 np.asarray(res.x - res.x_d) * 1e3,
-                color=color,
-                lw=0.7,
                 label=f"{label}: max {m['max_abs_error'] * 1e3:.1f} mm",
+                **style,
             )
             cv = m["command_variation"]
-            au.plot(
-                res.t,
-                res.u,
-                color=color,
-                lw=0.5,
-                label=label + ("" if cv is None else f": {cv:.0f} V/s"),
-            )
+            au.plot(res.t, res.u, label=label + ("" if cv is None else f": {cv:.0f} V/s"), **style)
         ae.set_ylim(-8, 8)
         ae.set_ylabel("error x - x_d (mm; clipped at 8)")
         ae.set_title(f"{plant} plant, 0.5 Hz sine: tracking error", fontsize=9)
+        au.set_xlim(*window)
         au.set_ylabel("valve command u (V)")
-        au.set_title(f"{plant} plant: valve command", fontsize=9)
+        au.set_title(
+            f"{plant} plant: valve command, {window[0]:g}-{window[1]:g} s "
+            "(command_variation over t >= 5 s in the legend)",
+            fontsize=9,
+        )
         au.set_xlabel("time (s)")
         ae.legend(fontsize=7, loc="upper right")
         au.legend(fontsize=7, loc="upper right")
