@@ -34,7 +34,7 @@ import json
 import math
 import os
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -120,6 +120,15 @@ class Excitation:
             if v is not None:
                 out[k] = v
         return out
+
+
+def _real_where(name: str, value: Any, ok: Callable[[float], bool], allowed: str) -> float:
+    """``value`` as a float for which ``ok`` holds, else a ParameterError naming ``name``
+    with ``allowed``."""
+    v = _real(name, value, allowed)
+    if not ok(v):
+        raise _error(name, v, allowed)
+    return v
 
 
 def _smooth_path(points: list[tuple[float, float]], dt: float, accel: float):
@@ -235,12 +244,10 @@ def excitation(
     naming the argument, its value and what is allowed."""
     if not isinstance(kind, str) or kind not in EXCITATION_KINDS:
         raise _error("kind", kind, "one of " + ", ".join(EXCITATION_KINDS))
-    duration = _real("duration", duration, "a duration in (0, 3600] s")
-    if not 0 < duration <= 3600:
-        raise _error("duration", duration, "a duration in (0, 3600] s")
-    dt = _real("dt", dt, "a sample period in (0, 0.01] s")
-    if not 0 < dt <= 0.01:
-        raise _error("dt", dt, "a sample period in (0, 0.01] s")
+    duration = _real_where(
+        "duration", duration, lambda v: 0 < v <= 3600, "a duration in (0, 3600] s"
+    )
+    dt = _real_where("dt", dt, lambda v: 0 < v <= 0.01, "a sample period in (0, 0.01] s")
     seed = _int("seed", seed, 0)
     rng = np.random.default_rng(seed)
     n = round(duration / dt)
@@ -254,9 +261,7 @@ def excitation(
     if not f_min < f_max <= min(500.0, 0.5 / dt):
         raise _error("f_max", f_max, f"a frequency in (f_min, {min(500.0, 0.5 / dt):g}] Hz")
     tones = _int("tones", tones, 1, 1000)
-    dither = _real("dither", dither, "a dither peak in [0, 2] V")
-    if not 0 <= dither <= 2:
-        raise _error("dither", dither, "a dither peak in [0, 2] V")
+    dither = _real_where("dither", dither, lambda v: 0 <= v <= 2, "a dither peak in [0, 2] V")
 
     if kind in ("steps", "chirp", "multisine"):
         if dither:
@@ -300,12 +305,12 @@ def excitation(
     sp = [_real("speeds", s, "speeds in (0, 0.5] m/s") for s in speeds]
     if not all(0 < s <= 0.5 for s in sp):
         raise _error("speeds", tuple(speeds), "speeds in (0, 0.5] m/s")
-    stroke_fraction = _real("stroke_fraction", stroke_fraction, "a fraction in (0, 0.9]")
-    if not 0 < stroke_fraction <= 0.9:
-        raise _error("stroke_fraction", stroke_fraction, "a fraction in (0, 0.9]")
-    accel = _real("accel", accel, "an acceleration limit in (0, 50] m/s^2")
-    if not 0 < accel <= 50:
-        raise _error("accel", accel, "an acceleration limit in (0, 50] m/s^2")
+    stroke_fraction = _real_where(
+        "stroke_fraction", stroke_fraction, lambda v: 0 < v <= 0.9, "a fraction in (0, 0.9]"
+    )
+    accel = _real_where(
+        "accel", accel, lambda v: 0 < v <= 50, "an acceleration limit in (0, 50] m/s^2"
+    )
     span = stroke_fraction * _HALF_STROKE
     pts: list[tuple[float, float]] = []
     total, x_at = 0.0, 0.0
@@ -855,9 +860,9 @@ def _weights(weights) -> dict[str, float]:
     for k, v in weights.items():
         if k not in w:
             raise _error(f"weights.{k}", v, "a channel of x, p_v, p_a")
-        v = _real(f"weights.{k}", v, "a weight >= 0 (1/m for x, 1/Pa for pressures)")
-        if not v >= 0:
-            raise _error(f"weights.{k}", v, "a weight >= 0 (1/m for x, 1/Pa for pressures)")
+        v = _real_where(
+            f"weights.{k}", v, lambda w: w >= 0, "a weight >= 0 (1/m for x, 1/Pa for pressures)"
+        )
         w[k] = v
     return w
 
@@ -959,15 +964,11 @@ def identify(
     if not isinstance(plant, str) or plant not in _core.PLANT_NAMES:
         raise _error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
     w = _weights(weights)
-    window = _real("window", window, "a window length in [0.01, 10] s")
-    if not 0.01 <= window <= 10:
-        raise _error("window", window, "a window length in [0.01, 10] s")
-    max_rel_se = _real("max_rel_se", max_rel_se, "a fraction > 0")
-    if not max_rel_se > 0:
-        raise _error("max_rel_se", max_rel_se, "a fraction > 0")
-    max_corr = _real("max_corr", max_corr, "a correlation in (0, 1]")
-    if not 0 < max_corr <= 1:
-        raise _error("max_corr", max_corr, "a correlation in (0, 1]")
+    window = _real_where(
+        "window", window, lambda v: 0.01 <= v <= 10, "a window length in [0.01, 10] s"
+    )
+    max_rel_se = _real_where("max_rel_se", max_rel_se, lambda v: v > 0, "a fraction > 0")
+    max_corr = _real_where("max_corr", max_corr, lambda v: 0 < v <= 1, "a correlation in (0, 1]")
     max_nfev = _int("max_nfev", max_nfev, 1, 100_000)
     workers = _workers(workers)
     hifi_d = None if hifi is None else dict(hifi)
@@ -1344,9 +1345,9 @@ def predict(
     replay (which drifts on closed-loop logs: see the module docstring)."""
     data = load_log(log)
     params = _plant_params("params", params) or PlantParams()
-    window = _real("window", window, "a window length in [0.01, 100] s")
-    if not 0.01 <= window <= 100:
-        raise _error("window", window, "a window length in [0.01, 100] s")
+    window = _real_where(
+        "window", window, lambda v: 0.01 <= v <= 100, "a window length in [0.01, 100] s"
+    )
     sh = _Shooter(
         data, window, plant, None if hifi is None else dict(hifi), DEFAULT_WEIGHTS,
         _workers(workers), None,

@@ -75,15 +75,15 @@ def _ratio(m: dict[str, Any], ref: str, factor: float) -> float:
 
 
 def _row(m: dict[str, Any], ref: str, factor: float) -> dict[str, Any]:
-    cv = m["command_variation"]
+    cv, ratio = m["command_variation"], _ratio(m, ref, factor)
     return {
         "max_abs_error": m["max_abs_error"],
         "steady_error": m["steady_error"],
         "valve_saturation": m["valve_saturation"],
         "command_variation": cv,
-        "ratio": _ratio(m, ref, factor),
+        "ratio": ratio,
         "meets": bool(
-            _ratio(m, ref, factor) <= 1.0
+            ratio <= 1.0
             and m["valve_saturation"] <= SATURATION_LIMIT
             and (cv is None or cv <= COMMAND_VARIATION_LIMIT)
         ),

@@ -203,6 +203,8 @@ pub(super) struct LineLaw {
     lp_factor: f64,
     /// Forgetting factor `exp(-T / lp_est_memory)`.
     forget: f64,
+    /// Its inverse `1 / forget` (the covariance update's divisor).
+    inv_forget: f64,
     /// Bound on the covariance's trace (its start).
     cov_trace: f64,
     /// Factor of the valve loop's low-pass on `p_v`, `1 - exp(-2 pi f T)` (1: off).
@@ -224,6 +226,7 @@ impl LineLaw {
             delay: ((gains.lp_est_delay / dt).round() as usize).clamp(1, LINE_HISTORY),
             lp_factor: -(-dt * gains.lp_est_bandwidth).exp_m1(),
             forget: (-dt / gains.lp_est_memory).exp(),
+            inv_forget: 1.0 / (-dt / gains.lp_est_memory).exp(),
             cov_trace: c0[0] + c0[3] + c0[5],
             pv_factor: if gains.lp_pv_filter > 0.0 {
                 -(-std::f64::consts::TAU * gains.lp_pv_filter * dt).exp_m1()
@@ -252,11 +255,6 @@ impl LineLaw {
             ));
         }
         Ok(())
-    }
-
-    /// Characteristic impedance `Z_c`, Pa s/kg.
-    pub(super) fn impedance(&self) -> f64 {
-        self.z_c
     }
 
     /// Starts the law at the first valid step: the estimates at the model's friction and
@@ -332,7 +330,7 @@ impl LineLaw {
         let denom = self.forget + phi[0] * pphi[0] + phi[1] * pphi[1] + phi[2] * pphi[2];
         let gain = [pphi[0] / denom, pphi[1] / denom, pphi[2] / denom];
         let resid = y - (st.b_hat * phi[0] + st.F_f_hat * phi[1] + st.d_f_hat);
-        let inv = 1.0 / self.forget;
+        let inv = self.inv_forget;
         let mut n = [
             (c[0] - gain[0] * pphi[0]) * inv,
             (c[1] - gain[0] * pphi[1]) * inv,

@@ -494,11 +494,6 @@ impl Controller {
         self.law.valve_command(st, q_d, p_v)
     }
 
-    /// The line's characteristic impedance the line-preview law uses, `c / A_l`, Pa s/kg.
-    pub fn line_impedance(&self) -> f64 {
-        self.line.impedance()
-    }
-
     /// The feedback position: the clamped measurement `x`, m, or (extension `notch_freq`)
     /// its notch-filtered value; the notch restarts on its input with the other filters.
     #[inline(always)]
