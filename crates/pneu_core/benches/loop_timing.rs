@@ -10,7 +10,7 @@ use pneu_core::*;
 use std::hint::black_box;
 
 fn closed_loop_spec(integrator: Integrator) -> RunSpec {
-    let mut s = RunSpec::new(Reference::sine());
+    let mut s = RunSpec::new(Reference::sine()).with_controller(ControllerKind::Dsc);
     s.integrator = Some(integrator);
     s.record = false;
     s
@@ -24,7 +24,7 @@ fn controller_step(c: &mut Criterion) {
         ControllerKind::NoLineCompensation,
         ControllerKind::LinePreview,
     ] {
-        let ctrl = Controller::new(params, DscGains::default(), kind, 1e-3).unwrap();
+        let ctrl = Controller::new(params, Gains::default_for(kind), kind, 1e-3).unwrap();
         let mut st = ctrl.initial_state(2.0e5).unwrap();
         let reference = Reference::sine();
         let mut k = 0usize;
@@ -74,20 +74,27 @@ fn closed_loop_10s(c: &mut Criterion) {
     let mut g = c.benchmark_group("closed_loop_sine_10s");
     g.sample_size(20);
     for (name, integrator) in [
-        ("rk4-adaptive (default)", Integrator::default()),
-        ("rk4-fixed-20 (baseline)", Integrator::Rk4Fixed { n: 20 }),
+        ("dsc, rk4-adaptive", Integrator::default()),
+        (
+            "dsc, rk4-fixed-20 (baseline)",
+            Integrator::Rk4Fixed { n: 20 },
+        ),
     ] {
         let spec = closed_loop_spec(integrator);
         g.bench_function(name, |b| {
             b.iter(|| black_box(simulate(black_box(&spec)).unwrap().metrics))
         });
     }
-    // The line-preview controller in the same loop (default integrator), beside the DSC's.
-    let mut spec = closed_loop_spec(Integrator::default());
-    spec.controller = ControllerKind::LinePreview;
-    g.bench_function("line-preview, rk4-adaptive", |b| {
-        b.iter(|| black_box(simulate(black_box(&spec)).unwrap().metrics))
-    });
+    // The other laws in the same loop (default integrator), beside the DSC's.
+    for kind in [
+        ControllerKind::NoLineCompensation,
+        ControllerKind::LinePreview,
+    ] {
+        let spec = closed_loop_spec(Integrator::default()).with_controller(kind);
+        g.bench_function(format!("{}, rk4-adaptive", kind.name()), |b| {
+            b.iter(|| black_box(simulate(black_box(&spec)).unwrap().metrics))
+        });
+    }
     g.finish();
 }
 

@@ -21,9 +21,8 @@ fn main() -> Result<(), PneuError> {
         ("periodic-4s", Reference::Periodic4s),
     ] {
         for kind in [ControllerKind::Dsc, ControllerKind::NoLineCompensation] {
-            let mut spec = RunSpec::new(r.clone());
-            spec.gains = gains;
-            spec.controller = kind;
+            let mut spec = RunSpec::new(r.clone()).with_controller(kind);
+            spec.gains = gains.into();
             spec.record = false;
             match simulate(&spec) {
                 Ok(res) => {

@@ -138,7 +138,7 @@ fn main() -> Result<(), PneuError> {
         }
         // The reference repeats every 10 s of control steps (sine period 2 s).
         let r = reference.at((k % 10_000) as usize, dt);
-        let m = plant.measure(&ps);
+        let m = plant.measure(&mut ps);
         let t0 = Instant::now();
         let input = ControllerInput {
             x: m.x,

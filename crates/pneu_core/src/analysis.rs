@@ -192,9 +192,9 @@ pub fn plant_frequency_response<P: Plant>(
     freqs
         .iter()
         .map(|&f| {
-            let mut s = plant.rest(0.0)?;
+            let mut s = plant.rest_state(0.0)?;
             sine_response(f, amplitude_u, gain, |u, dt| {
-                plant.advance(&mut s, u, dt, None)?;
+                plant.step(&mut s, u, dt)?;
                 let truth = plant.truth(&s);
                 Ok((truth.p_a, truth.p_v))
             })

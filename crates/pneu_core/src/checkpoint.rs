@@ -2,31 +2,115 @@
 //! (little-endian, with a magic tag and a format version), so that a real-time host that
 //! restarts resumes where it was, bit for bit, with or without Python.
 //!
-//! A plant checkpoint stores the state only. A controller checkpoint also stores the kind
-//! of control law and the control period it was written with, and restoring checks them
-//! (and that every estimate is finite) against the controller it goes into: the rest of
-//! the immutable model (`PlantParams`, `DscGains`) is configuration the host already has.
-//! Restoring into a model built from the same configuration continues exactly as the
-//! uninterrupted run would have.
+//! A plant checkpoint stores the state only. A controller checkpoint stores the kind of
+//! control law and the control period it was written with, then the frame's words around
+//! the active law's: the frame's counters and filters, the law's state, the frame's valve
+//! command and fault bookkeeping. Each law has its own tag and version and so its own
+//! length: the DSC and the comparison law write format `PNEUCS03` (264 bytes, the layout
+//! of every checkpoint before the line-preview law, which still loads), the line-preview
+//! law `PNEULP01`. Restoring checks the tag, the length, the kind and `dt` against the
+//! controller it goes into, and every value (finite, pressures > 0, flags and indices in
+//! range): the rest of the immutable model (`PlantParams`, the gains) is configuration the
+//! host already has. Restoring into a model built from the same configuration continues
+//! exactly as the uninterrupted run would have.
 
-use crate::controller::estimator::{NotchState, VelocityState};
-use crate::controller::{Controller, ControllerKind, ControllerState, LineState, LINE_WORDS};
+use crate::controller::dsc::DscState;
+use crate::controller::line_preview::LinePreviewState;
+use crate::controller::{Controller, ControllerKind, ControllerState, FrameState, LawState};
 use crate::error::ParameterError;
-use crate::observer::ObserverState;
 use crate::plant::PlantState;
 
-/// Tag and version of a controller checkpoint (version 03: kind and `dt` in the header;
-/// 04: the line-preview law's state appended).
-pub const CONTROLLER_MAGIC: [u8; 8] = *b"PNEUCS04";
-/// Tags of older controller checkpoints, refused with a message saying so.
-const OLD_CONTROLLER_MAGICS: [[u8; 8]; 3] = [*b"PNEUCS01", *b"PNEUCS02", *b"PNEUCS03"];
+/// Tag and version of a checkpoint of the DSC or the comparison law (format 03: kind and
+/// `dt` in the header).
+pub const DSC_MAGIC: [u8; 8] = *b"PNEUCS03";
+/// Tag and version of a checkpoint of the line-preview law.
+pub const LINE_PREVIEW_MAGIC: [u8; 8] = *b"PNEULP01";
+/// Tags of older controller checkpoints, refused with a message saying so: 01 and 02
+/// without the kind and `dt`, 04 the one layout every kind shared in 0.1.
+const OLD_CONTROLLER_MAGICS: [[u8; 8]; 3] = [*b"PNEUCS01", *b"PNEUCS02", *b"PNEUCS04"];
 /// Tag and version of a plant checkpoint.
 pub const PLANT_MAGIC: [u8; 8] = *b"PNEUPS01";
 
-/// Length of a controller checkpoint, bytes.
-pub const CONTROLLER_BYTES: usize = 8 + 8 * (32 + LINE_WORDS);
+/// Header of a controller checkpoint: tag, kind, `dt`.
+const HEADER_BYTES: usize = 8 + 8 + 8;
+/// Length of a checkpoint of the DSC or the comparison law, bytes.
+pub const DSC_BYTES: usize = HEADER_BYTES + 8 * (FrameState::WORDS + DscState::WORDS);
+/// Length of a checkpoint of the line-preview law, bytes.
+pub const LINE_PREVIEW_BYTES: usize =
+    HEADER_BYTES + 8 * (FrameState::WORDS + LinePreviewState::WORDS);
+/// The longest controller checkpoint, bytes (a buffer this long holds any kind's).
+pub const CONTROLLER_BYTES_MAX: usize = if DSC_BYTES > LINE_PREVIEW_BYTES {
+    DSC_BYTES
+} else {
+    LINE_PREVIEW_BYTES
+};
 /// Length of a plant checkpoint, bytes.
 pub const PLANT_BYTES: usize = 8 + 8 * 5;
+
+/// One field of a state in a checkpoint, by the kind of value it holds and so how it is
+/// written and checked.
+pub(crate) enum Slot<'a> {
+    /// A finite float (one word).
+    F64(&'a mut f64),
+    /// A finite pressure > 0 Pa (one word).
+    Pressure(&'a mut f64),
+    /// Finite floats (one word each).
+    Array(&'a mut [f64]),
+    /// An index below the bound, written as an exact float (one word).
+    Index(&'a mut usize, usize),
+    /// A counter (one integer word).
+    U64(&'a mut u64),
+    /// Flags (one integer word, at most 32 bits).
+    U32(&'a mut u32),
+    /// A flag (one integer word, 0 or 1).
+    Bool(&'a mut bool),
+}
+
+#[cfg(test)]
+impl Slot<'_> {
+    /// Words the slot takes.
+    pub(crate) fn words(&self) -> usize {
+        match self {
+            Slot::Array(a) => a.len(),
+            _ => 1,
+        }
+    }
+}
+
+/// The tag and length of a controller kind's checkpoint.
+pub fn controller_format(kind: ControllerKind) -> ([u8; 8], usize) {
+    match kind {
+        ControllerKind::Dsc | ControllerKind::NoLineCompensation => (DSC_MAGIC, DSC_BYTES),
+        ControllerKind::LinePreview => (LINE_PREVIEW_MAGIC, LINE_PREVIEW_BYTES),
+    }
+}
+
+/// A controller checkpoint: `len()` bytes of a fixed buffer (no allocation).
+#[derive(Clone, Copy)]
+pub struct Checkpoint {
+    buf: [u8; CONTROLLER_BYTES_MAX],
+    len: usize,
+}
+
+impl Checkpoint {
+    /// The checkpoint's bytes.
+    pub fn as_bytes(&self) -> &[u8] {
+        self.buf.get(..self.len).unwrap_or(&[])
+    }
+}
+
+impl std::ops::Deref for Checkpoint {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        self.as_bytes()
+    }
+}
+
+impl std::fmt::Debug for Checkpoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Checkpoint({} bytes)", self.len)
+    }
+}
 
 struct Writer<'a> {
     buf: &'a mut [u8],
@@ -45,6 +129,16 @@ impl Writer<'_> {
     }
     fn u64(&mut self, v: u64) {
         self.put(v.to_le_bytes());
+    }
+    fn slot(&mut self, slot: Slot<'_>) {
+        match slot {
+            Slot::F64(v) | Slot::Pressure(v) => self.f64(*v),
+            Slot::Array(a) => a.iter().for_each(|v| self.f64(*v)),
+            Slot::Index(i, _) => self.f64(*i as f64),
+            Slot::U64(v) => self.u64(*v),
+            Slot::U32(v) => self.u64(*v as u64),
+            Slot::Bool(v) => self.u64(*v as u64),
+        }
     }
 }
 
@@ -68,6 +162,66 @@ impl Reader<'_> {
     fn u64(&mut self) -> u64 {
         u64::from_le_bytes(self.take())
     }
+
+    /// Reads a slot's words into it, checking its values; an error names the field.
+    fn slot(&mut self, name: &str, slot: Slot<'_>) -> Result<(), ParameterError> {
+        let bad = |v: f64, allowed: &str| {
+            Err(ParameterError::new(
+                format!("checkpoint.{name}"),
+                v,
+                allowed,
+            ))
+        };
+        match slot {
+            Slot::F64(v) => {
+                *v = self.f64();
+                if !v.is_finite() {
+                    return bad(*v, "a finite value");
+                }
+            }
+            Slot::Pressure(v) => {
+                *v = self.f64();
+                if !(v.is_finite() && *v > 0.0) {
+                    return bad(*v, "a finite pressure > 0 Pa");
+                }
+            }
+            Slot::Array(a) => {
+                for v in a.iter_mut() {
+                    *v = self.f64();
+                    if !v.is_finite() {
+                        return bad(*v, "finite values");
+                    }
+                }
+            }
+            Slot::Index(i, bound) => {
+                let v = self.f64();
+                if !(v >= 0.0 && v < bound as f64 && v.fract() == 0.0) {
+                    return bad(v, &format!("an index in [0, {bound})"));
+                }
+                *i = v as usize;
+            }
+            Slot::U64(v) => *v = self.u64(),
+            Slot::U32(v) => {
+                let w = self.u64();
+                match u32::try_from(w) {
+                    Ok(flags) => *v = flags,
+                    Err(_) => return bad(w as f64, "flags of at most 32 bits"),
+                }
+            }
+            Slot::Bool(v) => {
+                let w = self.u64();
+                if w > 1 {
+                    return bad(w as f64, "a flag, 0 or 1");
+                }
+                *v = w == 1;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn tag_text(tag: &[u8]) -> String {
+    format!("{:?}", String::from_utf8_lossy(tag))
 }
 
 fn check_header(
@@ -80,25 +234,20 @@ fn check_header(
     if OLD_CONTROLLER_MAGICS.iter().any(|m| tag == &m[..]) {
         return Err(ParameterError::other(
             "checkpoint",
-            format!("format {:?}", String::from_utf8_lossy(tag)),
+            format!("format {}", tag_text(tag)),
             format!(
-                "a {what} checkpoint of format {:?} (older formats, without the controller \
-                 kind and dt, are no longer read: write it again with this version)",
-                String::from_utf8_lossy(magic)
+                "a {what} checkpoint of format {} (formats PNEUCS01/02, without the \
+                 controller kind and dt, and PNEUCS04, one layout for every kind, are no \
+                 longer read: write it again with this version)",
+                tag_text(magic)
             ),
         ));
     }
     if tag != &magic[..] {
         return Err(ParameterError::other(
             "checkpoint",
-            format!(
-                "tag {:?}",
-                String::from_utf8_lossy(bytes.get(..8).unwrap_or(&[]))
-            ),
-            format!(
-                "a {what} checkpoint tagged {:?}",
-                String::from_utf8_lossy(magic)
-            ),
+            format!("tag {}", tag_text(tag)),
+            format!("a {what} checkpoint tagged {}", tag_text(magic)),
         ));
     }
     if bytes.len() != len {
@@ -128,17 +277,79 @@ fn kind_from_code(code: u64) -> Option<ControllerKind> {
     }
 }
 
+/// Visits the slots of a controller state in checkpoint order: the frame's head, the
+/// law's words, the frame's tail.
+fn visit(
+    state: &mut ControllerState,
+    mut f: impl FnMut(&'static str, Slot<'_>) -> Result<(), ParameterError>,
+) -> Result<(), ParameterError> {
+    let ControllerState { frame, law } = state;
+    let mut frame_slots = frame.slots().into_iter();
+    for (name, slot) in frame_slots.by_ref().take(FrameState::HEAD) {
+        f(name, slot)?;
+    }
+    match law {
+        LawState::Dsc(s) => s.slots().into_iter().try_for_each(|(n, s)| f(n, s))?,
+        LawState::LinePreview(s) => s.slots().into_iter().try_for_each(|(n, s)| f(n, s))?,
+    }
+    frame_slots.try_for_each(|(n, s)| f(n, s))
+}
+
 impl Controller {
-    /// The state as `CONTROLLER_BYTES` bytes, tagged with this controller's kind and `dt`.
-    pub fn checkpoint(&self, state: &ControllerState) -> [u8; CONTROLLER_BYTES] {
-        state.encode(kind_code(self.kind()), self.dt())
+    /// Length of this controller's checkpoints, bytes (by kind).
+    pub fn checkpoint_len(&self) -> usize {
+        controller_format(self.kind()).1
+    }
+
+    /// The state as `checkpoint_len()` bytes, tagged with this controller's law, kind and
+    /// `dt`. Never allocates.
+    pub fn checkpoint(&self, state: &ControllerState) -> Checkpoint {
+        let (magic, len) = controller_format(self.kind());
+        let mut out = Checkpoint {
+            buf: [0u8; CONTROLLER_BYTES_MAX],
+            len,
+        };
+        out.buf[..8].copy_from_slice(&magic);
+        let mut w = Writer {
+            buf: &mut out.buf,
+            at: 8,
+        };
+        w.u64(kind_code(self.kind()));
+        w.f64(self.dt());
+        let mut copy = *state;
+        let _ = visit(&mut copy, |_, slot| {
+            w.slot(slot);
+            Ok(())
+        });
+        out
     }
 
     /// Restores a state written by [`Controller::checkpoint`]. Refused: a wrong length,
     /// tag or format version, a checkpoint of another controller kind or another `dt`
-    /// (bit for bit), and non-finite values or non-positive observer pressures.
+    /// (bit for bit), a state of another law, and any value out of its domain (non-finite,
+    /// a pressure <= 0, a flag or an index out of range), naming the field.
     pub fn restore(&self, bytes: &[u8]) -> Result<ControllerState, ParameterError> {
-        let (code, dt, s) = ControllerState::decode(bytes)?;
+        let (magic, len) = controller_format(self.kind());
+        let other = [DSC_MAGIC, LINE_PREVIEW_MAGIC]
+            .into_iter()
+            .find(|m| *m != magic && bytes.get(..8) == Some(&m[..]));
+        if let Some(m) = other {
+            return Err(ParameterError::other(
+                "checkpoint",
+                format!(
+                    "a checkpoint tagged {} (another control law's)",
+                    tag_text(&m)
+                ),
+                format!(
+                    "a checkpoint of controller {}, tagged {}",
+                    self.kind().name(),
+                    tag_text(&magic)
+                ),
+            ));
+        }
+        check_header(bytes, &magic, len, "controller")?;
+        let mut r = Reader { buf: bytes, at: 8 };
+        let code = r.u64();
         match kind_from_code(code) {
             Some(k) if k == self.kind() => {}
             other => {
@@ -152,6 +363,7 @@ impl Controller {
                 ))
             }
         }
+        let dt = r.f64();
         if dt.to_bits() != self.dt().to_bits() {
             return Err(ParameterError::other(
                 "checkpoint",
@@ -159,180 +371,27 @@ impl Controller {
                 format!("a checkpoint of a controller with dt = {:e} s", self.dt()),
             ));
         }
-        let values = s.float_fields();
-        if let Some((name, v)) = values.iter().find(|(_, v)| !v.is_finite()) {
-            return Err(ParameterError::new(
-                format!("checkpoint.{name}"),
-                *v,
-                "a finite value",
-            ));
-        }
-        if let Some((i, v)) = s
-            .line
-            .to_words()
-            .iter()
-            .enumerate()
-            .find(|(_, v)| !v.is_finite())
-        {
-            return Err(ParameterError::new(
-                format!("checkpoint.line[{i}]"),
-                *v,
-                "a finite value",
-            ));
-        }
-        for (name, v) in [("p_a_hat", s.observer.p_a), ("p_l_hat", s.observer.p_l)] {
-            if v <= 0.0 {
-                return Err(ParameterError::new(
-                    format!("checkpoint.{name}"),
-                    v,
-                    "a pressure > 0 Pa",
-                ));
+        let mut state = self.initial_state(crate::scenario::OBSERVER_INIT)?;
+        visit(&mut state, |name, slot| r.slot(name, slot))?;
+        Ok(state)
+    }
+
+    /// Each field of a state by name with its values (one for a scalar; flags, counters
+    /// and indices as exact floats), in checkpoint order: the one field list the
+    /// checkpoint, the bindings and the hosts share.
+    pub fn state_fields(&self, state: &ControllerState, mut f: impl FnMut(&'static str, &[f64])) {
+        let mut copy = *state;
+        let _ = visit(&mut copy, |name, slot| {
+            match slot {
+                Slot::F64(v) | Slot::Pressure(v) => f(name, &[*v]),
+                Slot::Array(a) => f(name, a),
+                Slot::Index(i, _) => f(name, &[*i as f64]),
+                Slot::U64(v) => f(name, &[*v as f64]),
+                Slot::U32(v) => f(name, &[*v as f64]),
+                Slot::Bool(v) => f(name, &[*v as u8 as f64]),
             }
-        }
-        Ok(s)
-    }
-}
-
-impl ControllerState {
-    /// The floating-point fields by name (as `Controller.state` names them).
-    fn float_fields(&self) -> [(&'static str, f64); 23] {
-        [
-            ("x_prev", self.x_prev),
-            ("p_prev", self.p_prev),
-            ("x_hat", self.velocity.x_hat),
-            ("notch.x1", self.notch.x1),
-            ("notch.x2", self.notch.x2),
-            ("notch.y1", self.notch.y1),
-            ("notch.y2", self.notch.y2),
-            ("v_hat", self.velocity.v_hat),
-            ("p_a_hat", self.observer.p_a),
-            ("p_l_hat", self.observer.p_l),
-            ("x2d", self.x2d),
-            ("sd", self.sd),
-            ("zd", self.zd),
-            ("b_hat", self.b_hat),
-            ("F_f_hat", self.F_f_hat),
-            ("d_f_hat", self.d_f_hat),
-            ("e1", self.e1),
-            ("s1", self.s1),
-            ("s2", self.s2),
-            ("s3", self.s3),
-            ("q_d", self.q_d),
-            ("A_u", self.a_u),
-            ("u", self.u),
-        ]
-    }
-
-    /// The state as `CONTROLLER_BYTES` bytes with the header words `kind` and `dt`.
-    fn encode(&self, kind: u64, dt: f64) -> [u8; CONTROLLER_BYTES] {
-        let mut buf = [0u8; CONTROLLER_BYTES];
-        buf[..8].copy_from_slice(&CONTROLLER_MAGIC);
-        let mut w = Writer {
-            buf: &mut buf,
-            at: 8,
-        };
-        w.u64(kind);
-        w.f64(dt);
-        w.u64(self.steps);
-        w.u64(self.started as u64);
-        for v in [
-            self.x_prev,
-            self.p_prev,
-            self.velocity.x_hat,
-            self.notch.x1,
-            self.notch.x2,
-            self.notch.y1,
-            self.notch.y2,
-            self.velocity.v_hat,
-            self.observer.p_a,
-            self.observer.p_l,
-            self.x2d,
-            self.sd,
-            self.zd,
-            self.b_hat,
-            self.F_f_hat,
-            self.d_f_hat,
-            self.e1,
-            self.s1,
-            self.s2,
-            self.s3,
-            self.q_d,
-            self.a_u,
-            self.u,
-        ] {
-            w.f64(v);
-        }
-        w.u64(self.saturated as u64);
-        w.u64(self.fault as u64);
-        w.u64(self.fault_count);
-        w.u64(self.gap);
-        w.u64(self.stale);
-        for v in self.line.to_words() {
-            w.f64(v);
-        }
-        buf
-    }
-
-    /// `(kind, dt, state)` of a checkpoint; a wrong length or tag is an error.
-    #[allow(non_snake_case)]
-    fn decode(bytes: &[u8]) -> Result<(u64, f64, Self), ParameterError> {
-        check_header(bytes, &CONTROLLER_MAGIC, CONTROLLER_BYTES, "controller")?;
-        let mut r = Reader { buf: bytes, at: 8 };
-        let kind = r.u64();
-        let dt = r.f64();
-        let steps = r.u64();
-        let started = r.u64() != 0;
-        let mut f = [0.0f64; 23];
-        for v in f.iter_mut() {
-            *v = r.f64();
-        }
-        let [x_prev, p_prev, x_hat, x1, x2, y1, y2, v_hat, p_a, p_l, x2d, sd, zd, b_hat, F_f_hat, d_f_hat, e1, s1, s2, s3, q_d, a_u, u] =
-            f;
-        let saturated = r.u64() != 0;
-        let fault = r.u64() as u32;
-        let fault_count = r.u64();
-        let gap = r.u64();
-        let stale = r.u64();
-        let mut words = [0.0f64; LINE_WORDS];
-        for v in words.iter_mut() {
-            *v = r.f64();
-        }
-        let line = LineState::from_words(&words).ok_or_else(|| {
-            ParameterError::other(
-                "checkpoint",
-                "a line-preview state with an invalid delay-line index",
-                "a checkpoint written by Controller::checkpoint",
-            )
-        })?;
-        let state = Self {
-            steps,
-            started,
-            x_prev,
-            p_prev,
-            notch: NotchState { x1, x2, y1, y2 },
-            velocity: VelocityState { x_hat, v_hat },
-            observer: ObserverState { p_a, p_l },
-            x2d,
-            sd,
-            zd,
-            b_hat,
-            F_f_hat,
-            d_f_hat,
-            e1,
-            s1,
-            s2,
-            s3,
-            q_d,
-            a_u,
-            u,
-            saturated,
-            fault,
-            fault_count,
-            gap,
-            stale,
-            line,
-        };
-        Ok((kind, dt, state))
+            Ok(())
+        });
     }
 }
 
@@ -367,6 +426,8 @@ impl PlantState {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::scenario::OBSERVER_INIT;
     use crate::*;
 
     /// A loop checkpointed at step k and resumed from the bytes equals the uninterrupted
@@ -386,10 +447,18 @@ mod tests {
         );
         // The line-preview law: its delay line, covariance and filters are in the bytes
         // (a checkpoint at step 1234 is mid-motion, the estimator learning).
-        resume_is_bit_identical_with(DscGains::default(), ControllerKind::LinePreview);
+        resume_is_bit_identical_with(LinePreviewGains::default(), ControllerKind::LinePreview);
+        resume_is_bit_identical_with(
+            LinePreviewGains {
+                notch_freq: 8.0,
+                ..LinePreviewGains::default()
+            },
+            ControllerKind::LinePreview,
+        );
+        resume_is_bit_identical_with(DscGains::default(), ControllerKind::NoLineCompensation);
     }
 
-    fn resume_is_bit_identical_with(gains: DscGains, kind: ControllerKind) {
+    fn resume_is_bit_identical_with(gains: impl Into<Gains>, kind: ControllerKind) {
         let params = PlantParams::default();
         let plant = LumpedPlant::new(params, Integrator::default()).unwrap();
         let ctrl = Controller::new(params, gains, kind, 1e-3).unwrap();
@@ -407,7 +476,7 @@ mod tests {
                     &ControllerInput {
                         x: m.x,
                         p_v: m.p_v,
-                        p_a: f64::NAN,
+                        p_a: ps.p_a,
                         x_d: s.x,
                         dx_d: s.dx,
                         ddx_d: s.ddx,
@@ -485,21 +554,129 @@ mod tests {
             let e = other.restore(&b).unwrap_err();
             assert_eq!(e.field, "checkpoint", "{e}");
         }
-        let mut old = b;
-        old[..8].copy_from_slice(b"PNEUCS02");
-        assert!(dsc
-            .restore(&old)
-            .unwrap_err()
-            .allowed
-            .contains("no longer read"));
+        for tag in [b"PNEUCS02", b"PNEUCS04"] {
+            let mut old = b.to_vec();
+            old[..8].copy_from_slice(tag);
+            assert!(dsc
+                .restore(&old)
+                .unwrap_err()
+                .allowed
+                .contains("no longer read"));
+        }
         // The b_hat word (header, kind, dt, steps, started, 13 floats before it).
         let at = 8 + 8 * (4 + 13);
-        let mut nan = b;
+        let mut nan = b.to_vec();
         nan[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
         assert_eq!(dsc.restore(&nan).unwrap_err().field, "checkpoint.b_hat");
-        let mut neg = b;
+        let mut neg = b.to_vec();
         let at = 8 + 8 * (4 + 8);
         neg[at..at + 8].copy_from_slice(&(-1.0f64).to_le_bytes());
         assert_eq!(dsc.restore(&neg).unwrap_err().field, "checkpoint.p_a_hat");
+        // A flag word other than 0/1 (saturated: after the 23 floats).
+        let at = 8 + 8 * (4 + 23);
+        let mut flag = b.to_vec();
+        flag[at..at + 8].copy_from_slice(&2u64.to_le_bytes());
+        assert_eq!(
+            dsc.restore(&flag).unwrap_err().field,
+            "checkpoint.saturated"
+        );
+        // Another law's checkpoint is refused as such, both ways.
+        let lp = Controller::new(
+            p,
+            LinePreviewGains::default(),
+            ControllerKind::LinePreview,
+            1e-3,
+        )
+        .unwrap();
+        let lb = lp.checkpoint(&lp.initial_state(OBSERVER_INIT).unwrap());
+        assert_eq!(lb.len(), LINE_PREVIEW_BYTES);
+        assert!(dsc
+            .restore(&lb)
+            .unwrap_err()
+            .value
+            .contains("another control law"));
+        assert!(lp
+            .restore(&b)
+            .unwrap_err()
+            .value
+            .contains("another control law"));
+        let mut head = lb.to_vec();
+        head[8 + 8 * (2 + 10 + 5 + 64)..][..8].copy_from_slice(&64.0f64.to_le_bytes());
+        assert_eq!(lp.restore(&head).unwrap_err().field, "checkpoint.head");
+    }
+
+    /// The DSC's checkpoint is format 03, the layout before the line-preview law: a
+    /// checkpoint written here field by field after that format's documentation (tag,
+    /// kind, dt, steps, started, 23 floats, saturated, fault, fault_count, gap, stale)
+    /// restores into the fields it names.
+    #[test]
+    fn format_03_checkpoints_load() {
+        let dsc = Controller::new(
+            PlantParams::default(),
+            DscGains::default(),
+            ControllerKind::Dsc,
+            1e-3,
+        )
+        .unwrap();
+        let mut b = Vec::new();
+        b.extend_from_slice(b"PNEUCS03");
+        b.extend_from_slice(&0u64.to_le_bytes());
+        b.extend_from_slice(&1e-3f64.to_le_bytes());
+        b.extend_from_slice(&1234u64.to_le_bytes());
+        b.extend_from_slice(&1u64.to_le_bytes());
+        // x_prev, p_prev, x_hat, notch x1 x2 y1 y2, v_hat, p_a_hat, p_l_hat, x2d, sd, zd,
+        // b_hat, F_f_hat, d_f_hat, e1, s1, s2, s3, q_d, A_u, u
+        let floats: Vec<f64> = (0..23).map(|i| 1.0 + i as f64).collect();
+        for v in &floats {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in [1u64, 4, 7, 0, 2] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        assert_eq!(b.len(), DSC_BYTES);
+        let s = dsc.restore(&b).unwrap();
+        let (f, d) = (s.frame, *s.dsc().unwrap());
+        assert_eq!(
+            (f.steps, f.started, f.x_prev, f.p_prev),
+            (1234, true, 1.0, 2.0)
+        );
+        assert_eq!(
+            (f.velocity.x_hat, f.notch.x1, f.notch.y2, f.velocity.v_hat),
+            (3.0, 4.0, 7.0, 8.0)
+        );
+        assert_eq!(
+            (d.observer.p_a, d.observer.p_l, d.x2d, d.zd),
+            (9.0, 10.0, 11.0, 13.0)
+        );
+        assert_eq!(
+            (d.b_hat, d.F_f_hat, d.d_f_hat, d.e1, d.s3),
+            (14.0, 15.0, 16.0, 17.0, 20.0)
+        );
+        let c = f.command;
+        assert_eq!((c.q_d, c.a_u, c.u, c.saturated), (21.0, 22.0, 23.0, true));
+        assert_eq!((f.fault, f.fault_count, f.gap, f.stale), (4, 7, 0, 2));
+        // And it is written back byte for byte.
+        assert_eq!(dsc.checkpoint(&s).as_bytes(), &b[..]);
+    }
+
+    /// The word counts the layouts are sized by are those of the states' field lists.
+    #[test]
+    fn layouts_match_the_field_lists() {
+        let mut f = FrameState::new();
+        assert_eq!(
+            f.slots().iter().map(|(_, s)| s.words()).sum::<usize>(),
+            FrameState::WORDS
+        );
+        let mut d = DscState::new(&DscGains::default(), 2e5);
+        assert_eq!(
+            d.slots().iter().map(|(_, s)| s.words()).sum::<usize>(),
+            DscState::WORDS
+        );
+        let mut l = LinePreviewState::new(&LinePreviewGains::default());
+        assert_eq!(
+            l.slots().iter().map(|(_, s)| s.words()).sum::<usize>(),
+            LinePreviewState::WORDS
+        );
+        assert_eq!(DSC_BYTES, 264);
     }
 }

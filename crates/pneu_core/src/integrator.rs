@@ -63,6 +63,74 @@ impl Default for Integrator {
 }
 
 impl Integrator {
+    /// Names as the Python API and the CLI spell the schemes.
+    pub const NAMES: &'static [&'static str] =
+        &["rk4-adaptive", "etd4-adaptive", "rk4-fixed", "ros2"];
+
+    /// The scheme called `name` from its parts as the front ends give them: `h`, `n_min`,
+    /// `n_max` for the adaptive schemes, `n` (in `n_min`'s place) for the fixed ones; a
+    /// part left out takes `default`'s value (an adaptive scheme's; a fixed scheme needs
+    /// its `n`). Validated. The one parser of integrator settings (Python and the CLI
+    /// pass theirs through it).
+    pub fn from_parts(
+        name: &str,
+        h: Option<f64>,
+        n_min: Option<u32>,
+        n_max: Option<u32>,
+        default: Integrator,
+    ) -> Result<Self, ParameterError> {
+        let (h0, n_min0, n_max0) = match default {
+            Integrator::Rk4Adaptive {
+                h_lambda,
+                n_min,
+                n_max,
+            }
+            | Integrator::Etd4Adaptive {
+                h_lambda,
+                n_min,
+                n_max,
+            } => (h_lambda, n_min, n_max),
+            _ => (2.0, 1, 200),
+        };
+        let count = |n: Option<u32>| {
+            n.ok_or_else(|| {
+                ParameterError::other(
+                    "integrator",
+                    format!("({name}, no substep count)"),
+                    format!("({name}, n) with n >= 1 substeps"),
+                )
+            })
+        };
+        let (h_lambda, lo, hi) = (
+            h.unwrap_or(h0),
+            n_min.unwrap_or(n_min0),
+            n_max.unwrap_or(n_max0),
+        );
+        let integrator = match name {
+            "rk4-adaptive" => Integrator::Rk4Adaptive {
+                h_lambda,
+                n_min: lo,
+                n_max: hi,
+            },
+            "etd4-adaptive" => Integrator::Etd4Adaptive {
+                h_lambda,
+                n_min: lo,
+                n_max: hi,
+            },
+            "rk4-fixed" => Integrator::Rk4Fixed { n: count(n_min)? },
+            "ros2" => Integrator::Ros2 { n: count(n_min)? },
+            _ => {
+                return Err(ParameterError::other(
+                    "integrator",
+                    name,
+                    format!("one of {}", Self::NAMES.join(", ")),
+                ))
+            }
+        };
+        integrator.validate()?;
+        Ok(integrator)
+    }
+
     /// Checks the settings.
     pub fn validate(&self) -> Result<(), ParameterError> {
         match *self {

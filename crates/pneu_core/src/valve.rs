@@ -191,6 +191,61 @@ impl Valve {
     pub fn voltage_from_area(&self, a_u: f64) -> f64 {
         (U_NEUTRAL + (U_MAX - U_NEUTRAL) * a_u / self.a_max).clamp(U_MIN, U_MAX)
     }
+
+    /// The command that makes the wanted mass flow `q_d`, kg/s, against the pressure
+    /// `p_port`, Pa, at the valve's port (step 5 of the DSC, Eq. 26, and the last step of
+    /// every law that commands a flow): the orifice area `A_u = q_d / K_q(p_s, p_port)` for
+    /// `q_d > 0`, else `q_d / K_q(p_port, p_0)`, saturated to `[-A_max, A_max]`, and its
+    /// voltage. Where the wanted direction has no pressure difference (`K_q = 0`) the
+    /// valve opens fully that way; a NaN flow closes it and counts as saturated.
+    #[inline(always)]
+    pub fn command(&self, q_d: f64, p_port: f64) -> ValveCommand {
+        let k = if q_d > 0.0 {
+            self.k_q(self.p_s, p_port.min(self.p_s))
+        } else {
+            self.k_q(p_port.max(self.p_0), self.p_0)
+        };
+        let wanted = if k > 0.0 {
+            q_d / k
+        } else {
+            q_d.signum() * f64::INFINITY
+        };
+        let a_u = if wanted.is_nan() {
+            0.0
+        } else {
+            wanted.clamp(-self.a_max, self.a_max)
+        };
+        ValveCommand {
+            q_d,
+            a_u,
+            u: self.voltage_from_area(a_u),
+            saturated: wanted.is_nan() || wanted.abs() >= self.a_max,
+        }
+    }
+}
+
+/// A valve command: the wanted mass flow, the orifice area and the voltage that make it,
+/// and whether the valve's limit cut it (`Valve::command`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValveCommand {
+    /// Wanted valve mass flow, kg/s (Eq. 25 for the DSC).
+    pub q_d: f64,
+    /// Commanded orifice area after saturation, m^2.
+    pub a_u: f64,
+    /// Valve voltage, V.
+    pub u: f64,
+    /// Whether the command hit the valve's limit.
+    pub saturated: bool,
+}
+
+impl ValveCommand {
+    /// The neutral valve: no flow, closed, 5 V.
+    pub const NEUTRAL: Self = Self {
+        q_d: 0.0,
+        a_u: 0.0,
+        u: U_NEUTRAL,
+        saturated: false,
+    };
 }
 
 /// `K_q(p_u, p_d)` of the valve of `p` (see `Valve::k_q`).

@@ -7,8 +7,7 @@ use pneu_core::*;
 /// A run of the paper's DSC (this file's subject; the default controller is the
 /// line-preview one, tests/line_preview.rs).
 fn run(reference: Reference, f: impl FnOnce(&mut RunSpec)) -> RunResult {
-    let mut spec = RunSpec::new(reference);
-    spec.controller = ControllerKind::Dsc;
+    let mut spec = RunSpec::new(reference).with_controller(ControllerKind::Dsc);
     f(&mut spec);
     simulate(&spec).unwrap()
 }
@@ -80,7 +79,7 @@ fn observer_started_right_stays_right() {
 #[test]
 fn paper_table1_gains_fail_to_track() {
     let m = run(Reference::sine(), |s| {
-        s.gains = DscGains::preset("paper-table1").unwrap()
+        s.gains = DscGains::preset("paper-table1").unwrap().into()
     })
     .metrics;
     assert!(m.max_abs_error > 0.05, "{m:?}");
@@ -98,14 +97,14 @@ fn batches_are_deterministic() {
     .iter()
     .enumerate()
     {
-        let mut s = RunSpec::new(r.clone());
+        let kind = match i {
+            0 => ControllerKind::Dsc,
+            1 => ControllerKind::NoLineCompensation,
+            _ => ControllerKind::LinePreview,
+        };
+        let mut s = RunSpec::new(r.clone()).with_controller(kind);
         s.duration = 3.0;
         s.params.b = 5.0 + i as f64;
-        s.controller = if i == 1 {
-            ControllerKind::NoLineCompensation
-        } else {
-            ControllerKind::Dsc
-        };
         specs.push(s);
     }
     let serial: Vec<RunResult> = specs.iter().map(|s| simulate(s).unwrap()).collect();
@@ -173,8 +172,12 @@ fn sensor_step_disturbance() {
 fn desired_friction_compensation_reduces_the_reversal_error() {
     let ext = run(Reference::sine(), |_| {}).metrics;
     let paper = run(Reference::sine(), |s| {
-        s.gains.friction_ref = 0.0;
-        s.gains.friction_lead = 0.0;
+        s.gains = DscGains {
+            friction_ref: 0.0,
+            friction_lead: 0.0,
+            ..DscGains::default()
+        }
+        .into()
     })
     .metrics;
     assert!(DscGains::default().friction_ref > 0.0);

@@ -11,10 +11,14 @@ static GLOBAL: common::Counting = common::Counting;
 
 #[test]
 fn controller_and_plant_steps_do_not_allocate() {
-    for kind in [ControllerKind::Dsc, ControllerKind::NoLineCompensation] {
+    for kind in [
+        ControllerKind::Dsc,
+        ControllerKind::NoLineCompensation,
+        ControllerKind::LinePreview,
+    ] {
         let params = PlantParams::default();
         let plant = LumpedPlant::new(params, Integrator::default()).unwrap();
-        let ctrl = Controller::new(params, DscGains::default(), kind, 1e-3).unwrap();
+        let ctrl = Controller::new(params, Gains::default_for(kind), kind, 1e-3).unwrap();
         let mut cs = ctrl.initial_state(2.0e5).unwrap();
         let reference = Reference::sine();
         let mut ps = plant.rest_state(reference.at(0, 1e-3).x).unwrap();
@@ -22,7 +26,7 @@ fn controller_and_plant_steps_do_not_allocate() {
         let mut faults = 0;
         for k in 0..5000 {
             let r = reference.at(k, 1e-3);
-            let m = plant.measure(&ps);
+            let m = plant.measure(&mut ps);
             // Every 1000th sample is garbage: the fault path must not allocate either.
             let x = if k % 1000 == 999 { f64::NAN } else { m.x };
             let input = ControllerInput {
@@ -34,7 +38,7 @@ fn controller_and_plant_steps_do_not_allocate() {
                 ddx_d: r.ddx,
             };
             let u = ctrl.step(&mut cs, &input);
-            faults += (cs.fault != 0) as usize;
+            faults += (cs.fault() != 0) as usize;
             plant.step(&mut ps, u, 1e-3).unwrap();
         }
         let after = count();

@@ -62,23 +62,33 @@ proptest! {
         inputs in prop::collection::vec(
             (any::<f64>(), any::<f64>(), any::<f64>(), any::<f64>(), any::<f64>(), any::<f64>()),
             1..300),
-        kind in prop::sample::select(vec![ControllerKind::Dsc, ControllerKind::NoLineCompensation]),
+        kind in prop::sample::select(vec![
+            ControllerKind::Dsc,
+            ControllerKind::NoLineCompensation,
+            ControllerKind::LinePreview,
+        ]),
     ) {
-        let ctrl = Controller::new(PlantParams::default(), DscGains::default(), kind, 1e-3).unwrap();
-        let g = *ctrl.gains();
+        let ctrl = Controller::new(PlantParams::default(), Gains::default_for(kind), kind, 1e-3)
+            .unwrap();
+        let g = ctrl.gains();
+        let bound = |name: &str| g.get(name).unwrap();
         let mut st = ctrl.initial_state(2e5).unwrap();
         for (x, p_v, p_a, x_d, dx_d, ddx_d) in inputs {
             let u = ctrl.step(&mut st, &ControllerInput { x, p_v, p_a, x_d, dx_d, ddx_d });
             prop_assert!((0.0..=10.0).contains(&u), "u = {u}");
-            prop_assert!(g.b_min <= st.b_hat && st.b_hat <= g.b_max);
-            prop_assert!(g.F_f_min <= st.F_f_hat && st.F_f_hat <= g.F_f_max);
-            prop_assert!(g.d_f_min <= st.d_f_hat && st.d_f_hat <= g.d_f_max);
+            let (b, f_f, d_f) = st.estimates();
+            prop_assert!(bound("b_min") <= b && b <= bound("b_max"));
+            prop_assert!(bound("F_f_min") <= f_f && f_f <= bound("F_f_max"));
+            prop_assert!(bound("d_f_min") <= d_f && d_f <= bound("d_f_max"));
         }
     }
 
     #[test]
-    fn closed_loop_with_random_plants_stays_finite(params in plant_params()) {
-        let mut spec = RunSpec::new(Reference::sine());
+    fn closed_loop_with_random_plants_stays_finite(
+        params in plant_params(),
+        kind in prop::sample::select(vec![ControllerKind::Dsc, ControllerKind::LinePreview]),
+    ) {
+        let mut spec = RunSpec::new(Reference::sine()).with_controller(kind);
         spec.params = params;
         spec.duration = 2.0;
         spec.record = false;

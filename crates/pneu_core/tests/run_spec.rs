@@ -25,8 +25,9 @@ fn model_equal_to_the_truth_changes_nothing() {
 /// integrates a larger line volume), while the plant is the same.
 #[test]
 fn a_longer_line_in_the_model_changes_the_run() {
-    let base = simulate(&sine(4.0)).unwrap();
-    let mut s = sine(4.0);
+    let dsc = || sine(4.0).with_controller(ControllerKind::Dsc);
+    let base = simulate(&dsc()).unwrap();
+    let mut s = dsc();
     let truth = s.params;
     s.model = Some(truth.replaced([("L_l", 1.1 * truth.L_l)]).unwrap());
     let other = simulate(&s).unwrap();

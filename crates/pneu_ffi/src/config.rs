@@ -4,7 +4,7 @@
 use std::ffi::{c_char, c_int, CStr};
 
 use pneu_core::scenario::OBSERVER_INIT;
-use pneu_core::{ControllerKind, DscGains, PlantParams};
+use pneu_core::{ControllerKind, DscGains, Gains, LinePreviewGains, PlantParams};
 
 use crate::error::{
     fail, null, parameter, status, value, Failure, PNEU_ERR_ARGUMENT, PNEU_ERR_FIELD,
@@ -26,12 +26,14 @@ const CONTROLLER: &str = "controller";
 const OBSERVER_INIT_NAME: &str = "observer_init";
 
 /// A configuration: the plant model (every `PlantParams` field by its symbol), the gains
-/// (every `DscGains` field), the controller kind and the observer's initial pressure.
+/// of each law (every `DscGains` and `LinePreviewGains` field; a name both have, such as
+/// `notch_freq`, sets both), the controller kind and the observer's initial pressure.
 /// Opaque to C.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PneuConfig {
     pub(crate) params: PlantParams,
-    pub(crate) gains: DscGains,
+    pub(crate) dsc: DscGains,
+    pub(crate) line_preview: LinePreviewGains,
     pub(crate) kind: ControllerKind,
     pub(crate) observer_init: f64,
 }
@@ -40,7 +42,8 @@ impl Default for PneuConfig {
     fn default() -> Self {
         Self {
             params: PlantParams::default(),
-            gains: DscGains::default(),
+            dsc: DscGains::default(),
+            line_preview: LinePreviewGains::default(),
             kind: ControllerKind::DEFAULT,
             observer_init: OBSERVER_INIT,
         }
@@ -95,13 +98,52 @@ impl PneuConfig {
                 .params
                 .replaced([(name, v)])
                 .map_err(|e| parameter(PNEU_ERR_RANGE, &e))?;
-        } else if DscGains::FIELDS.contains(&name) {
-            self.gains = DscGains::with_overrides(self.gains, [(name, v)])
-                .map_err(|e| parameter(PNEU_ERR_RANGE, &e))?;
+        } else if DscGains::FIELDS.contains(&name) || LinePreviewGains::FIELDS.contains(&name) {
+            // Both sets are checked before either changes: a name both laws have sets both.
+            let dsc = match DscGains::FIELDS.contains(&name) {
+                true => DscGains::with_overrides(self.dsc, [(name, v)]),
+                false => Ok(self.dsc),
+            };
+            let lp = match LinePreviewGains::FIELDS.contains(&name) {
+                true => LinePreviewGains::with_overrides(self.line_preview, [(name, v)]),
+                false => Ok(self.line_preview),
+            };
+            let (dsc, lp) = (dsc, lp);
+            self.dsc = dsc.map_err(|e| parameter(PNEU_ERR_RANGE, &e))?;
+            self.line_preview = lp.map_err(|e| parameter(PNEU_ERR_RANGE, &e))?;
         } else {
             return Err(unknown(name));
         }
         Ok(())
+    }
+
+    /// The gains of the configured kind's law. A gain of the other law (one the active law
+    /// does not have) set away from its default is refused, naming it, so that no setting
+    /// is accepted and silently ignored.
+    pub(crate) fn gains(&self) -> Result<Gains, Failure> {
+        let (active, other): (Gains, Gains) = match self.kind {
+            ControllerKind::LinePreview => (self.line_preview.into(), self.dsc.into()),
+            _ => (self.dsc.into(), self.line_preview.into()),
+        };
+        let defaults = match other {
+            Gains::Dsc(_) => Gains::Dsc(DscGains::default()),
+            Gains::LinePreview(_) => Gains::LinePreview(LinePreviewGains::default()),
+        };
+        for name in other.fields() {
+            let set = other.get(name).map(f64::to_bits) != defaults.get(name).map(f64::to_bits);
+            if set && active.get(name).is_none() {
+                return Err(fail(
+                    PNEU_ERR_RANGE,
+                    format_args!(
+                        "{name} = {:e} is not allowed: its default {:e} with controller = {}, which does not use it",
+                        other.get(name).unwrap_or(f64::NAN),
+                        defaults.get(name).unwrap_or(f64::NAN),
+                        self.kind.name()
+                    ),
+                ));
+            }
+        }
+        Ok(active)
     }
 
     /// The value of a field by name.
@@ -110,7 +152,10 @@ impl PneuConfig {
             Ok(kind_code(self.kind) as f64)
         } else if name == OBSERVER_INIT_NAME {
             Ok(self.observer_init)
-        } else if let Some(v) = self.params.get(name).or_else(|| self.gains.get(name)) {
+        } else if let Some(v) = self.params.get(name).or_else(|| match self.kind {
+            ControllerKind::LinePreview => self.line_preview.get(name).or(self.dsc.get(name)),
+            _ => self.dsc.get(name).or(self.line_preview.get(name)),
+        }) {
             Ok(v)
         } else {
             Err(unknown(name))
@@ -122,9 +167,10 @@ fn unknown(name: &str) -> Failure {
     fail(
         PNEU_ERR_FIELD,
         format_args!(
-            "unknown config field \"{name}\": a plant field ({}), a gain field ({}), {CONTROLLER} or {OBSERVER_INIT_NAME}",
+            "unknown config field \"{name}\": a plant field ({}), a DSC gain ({}), a line-preview gain ({}), {CONTROLLER} or {OBSERVER_INIT_NAME}",
             PlantParams::FIELDS.join(" "),
-            DscGains::FIELDS.join(" ")
+            DscGains::FIELDS.join(" "),
+            LinePreviewGains::FIELDS.join(" ")
         ),
     )
 }
@@ -159,8 +205,9 @@ unsafe fn config_mut<'a>(c: *mut PneuConfig) -> Result<&'a mut PneuConfig, Failu
     unsafe { c.as_mut() }.ok_or_else(|| null("config"))
 }
 
-/// A new configuration with the defaults: `PlantParams` and `DscGains` defaults, the `dsc`
-/// controller, the observer starting at 2e5 Pa. Free it with `pneu_config_free`. Returns
+/// A new configuration with the defaults: `PlantParams`, `DscGains` and
+/// `LinePreviewGains` defaults, the default controller (`line-preview`,
+/// `PNEU_CONTROLLER_LINE_PREVIEW`), the observer's start at 2e5 Pa (the DSC's only). Free it with `pneu_config_free`. Returns
 /// NULL only on an internal error.
 #[no_mangle]
 pub extern "C" fn pneu_config_new() -> *mut PneuConfig {
@@ -184,7 +231,10 @@ pub unsafe extern "C" fn pneu_config_copy(c: *const PneuConfig) -> *mut PneuConf
 }
 
 /// Sets the field `name` to `value`: a plant field by its symbol (`m`, `A_a`, ..., `L_l`,
-/// `b`, `F_f`, `d_f`), a gain field (`k1`, ..., `stale_time`), `controller` (a
+/// `b`, `F_f`, `d_f`), a DSC gain (`k1`, ..., `stale_time`) or a line-preview gain
+/// (`preview`, ..., `kp`, ...; a name both laws have, such as `notch_freq`, sets both; a
+/// gain of the law the controller does not run, set away from its default, is refused by
+/// `pneu_controller_new`), `controller` (a
 /// `PNEU_CONTROLLER_*` code) or `observer_init` (Pa). The configuration stays valid: a value
 /// that would make it invalid is refused (`PNEU_ERR_RANGE`) and the old one kept. A new
 /// `D_l` also sets `A_l = pi D_l^2/4`, a new `L_l`, `A_l` or `D_l` sets `V_l = A_l L_l`;
@@ -230,9 +280,9 @@ pub unsafe extern "C" fn pneu_config_get(
     })
 }
 
-/// Replaces all the gains by the preset `preset`: `default`, `two-plant`, `paper-table1`
-/// or `tuned-paper-law` (unknown name: `PNEU_ERR_FIELD`). Gains set before are lost; set
-/// single gains after the preset.
+/// Replaces all the DSC's gains by the preset `preset`: `default`, `two-plant`,
+/// `paper-table1` or `tuned-paper-law` (unknown name: `PNEU_ERR_FIELD`). DSC gains set
+/// before are lost; set single gains after the preset.
 ///
 /// # Safety
 /// As `pneu_config_set`.
@@ -241,7 +291,7 @@ pub unsafe extern "C" fn pneu_config_preset(c: *mut PneuConfig, preset: *const c
     status(|| {
         // SAFETY: forwarded from the caller's contract.
         let (c, preset) = unsafe { (config_mut(c)?, text(preset, "preset")?) };
-        c.gains = DscGains::preset(preset).map_err(|e| parameter(PNEU_ERR_FIELD, &e))?;
+        c.dsc = DscGains::preset(preset).map_err(|e| parameter(PNEU_ERR_FIELD, &e))?;
         Ok(())
     })
 }

@@ -3,7 +3,7 @@
 
 use std::ffi::{c_char, c_int};
 
-use pneu_core::checkpoint::{CONTROLLER_BYTES, CONTROLLER_MAGIC};
+use pneu_core::checkpoint::controller_format;
 use pneu_core::{Controller, ControllerInput, ControllerState, MeasuredPressure};
 
 use crate::config::{config_ref, PneuConfig};
@@ -11,8 +11,10 @@ use crate::error::{
     fail, null, parameter, status, value, Failure, PNEU_ERR_ARGUMENT, PNEU_ERR_RANGE,
 };
 
-/// Length of a controller checkpoint, bytes (`pneu_controller_state_size`).
-pub const PNEU_CONTROLLER_STATE_BYTES: usize = 928;
+/// Length of the longest controller checkpoint, bytes: a buffer this long holds any
+/// kind's (`pneu_controller_state_size` gives a controller's own: 264 bytes for the DSC and
+/// the comparison law, 872 for line-preview).
+pub const PNEU_CONTROLLER_STATE_BYTES: usize = 872;
 
 /// Fault flag: the position measurement was not finite.
 pub const PNEU_FAULT_X_NON_FINITE: u32 = 1;
@@ -30,6 +32,9 @@ pub const PNEU_FAULT_NUMERIC: u32 = 32;
 /// Fault flag: the position reading has not changed for `stale_time` while the reference
 /// moves (frozen sensor).
 pub const PNEU_FAULT_X_STALE: u32 = 64;
+/// Fault flag: the state was not made by a controller of this kind (not reachable through
+/// this API, whose controllers own their state; listed for the core's flag set).
+pub const PNEU_FAULT_STATE_KIND: u32 = 128;
 /// What `pneu_controller_fault` returns for a NULL controller (every bit set).
 pub const PNEU_FAULT_INVALID_HANDLE: u32 = 0xFFFF_FFFF;
 
@@ -70,7 +75,7 @@ pub unsafe extern "C" fn pneu_controller_new(c: *const PneuConfig, dt: f64) -> *
     value(std::ptr::null_mut(), || {
         // SAFETY: forwarded from the caller's contract.
         let c = unsafe { config_ref(c) }?;
-        let ctrl = Controller::new(c.params, c.gains, c.kind, dt)
+        let ctrl = Controller::new(c.params, c.gains()?, c.kind, dt)
             .map_err(|e| parameter(PNEU_ERR_RANGE, &e))?;
         let state = ctrl
             .initial_state(c.observer_init)
@@ -143,7 +148,7 @@ pub unsafe extern "C" fn pneu_controller_step(
 pub unsafe extern "C" fn pneu_controller_fault(k: *const PneuController) -> u32 {
     value(PNEU_FAULT_INVALID_HANDLE, || {
         // SAFETY: forwarded from the caller's contract.
-        Ok(unsafe { controller_ref(k) }?.state.fault)
+        Ok(unsafe { controller_ref(k) }?.state.fault())
     })
 }
 
@@ -174,8 +179,7 @@ pub unsafe extern "C" fn pneu_controller_measures(k: *const PneuController) -> *
 pub unsafe extern "C" fn pneu_controller_state_size(k: *const PneuController) -> usize {
     value(0, || {
         // SAFETY: forwarded from the caller's contract.
-        unsafe { controller_ref(k) }?;
-        Ok(CONTROLLER_BYTES)
+        Ok(unsafe { controller_ref(k) }?.ctrl.checkpoint_len())
     })
 }
 
@@ -199,18 +203,20 @@ pub unsafe extern "C" fn pneu_controller_save(
         if buf.is_null() {
             return Err(null("buf"));
         }
-        if len < CONTROLLER_BYTES {
+        let need = k.ctrl.checkpoint_len();
+        if len < need {
             return Err(fail(
                 PNEU_ERR_ARGUMENT,
                 format_args!(
-                    "buffer of {len} bytes is too short: a controller checkpoint takes {CONTROLLER_BYTES} bytes"
+                    "buffer of {len} bytes is too short: a checkpoint of controller {} takes {need} bytes",
+                    k.ctrl.kind().name()
                 ),
             ));
         }
         let bytes = k.ctrl.checkpoint(&k.state);
-        // SAFETY: buf is non-null with at least len >= CONTROLLER_BYTES writable bytes, and
-        // cannot overlap the local array.
-        unsafe { std::ptr::copy_nonoverlapping(bytes.as_ptr(), buf, CONTROLLER_BYTES) };
+        // SAFETY: buf is non-null with at least len >= need writable bytes, and cannot
+        // overlap the local buffer; `bytes` holds exactly `need` bytes.
+        unsafe { std::ptr::copy_nonoverlapping(bytes.as_ptr(), buf, need) };
         Ok(())
     })
 }
@@ -239,20 +245,23 @@ pub unsafe extern "C" fn pneu_controller_restore(
         let bytes = unsafe { std::slice::from_raw_parts(buf, len) };
         // Length and tag are checked here so that a refusal formats into the fixed message
         // buffer (the core's error would allocate its strings).
-        if len != CONTROLLER_BYTES {
+        let (magic, need) = controller_format(k.ctrl.kind());
+        if len != need {
             return Err(fail(
                 PNEU_ERR_ARGUMENT,
                 format_args!(
-                    "checkpoint of {len} bytes is not allowed: a controller checkpoint of {CONTROLLER_BYTES} bytes"
+                    "checkpoint of {len} bytes is not allowed: a checkpoint of controller {} of {need} bytes",
+                    k.ctrl.kind().name()
                 ),
             ));
         }
-        if bytes.get(..CONTROLLER_MAGIC.len()) != Some(&CONTROLLER_MAGIC[..]) {
+        if bytes.get(..magic.len()) != Some(&magic[..]) {
             return Err(fail(
                 PNEU_ERR_ARGUMENT,
                 format_args!(
-                    "checkpoint tag is not allowed: a controller checkpoint tagged {:?}",
-                    std::str::from_utf8(&CONTROLLER_MAGIC).unwrap_or("")
+                    "checkpoint tag is not allowed: a checkpoint of controller {} tagged {:?}",
+                    k.ctrl.kind().name(),
+                    std::str::from_utf8(&magic).unwrap_or("")
                 ),
             ));
         }

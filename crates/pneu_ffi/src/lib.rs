@@ -34,8 +34,8 @@ pub use controller::{
     pneu_controller_reset, pneu_controller_restore, pneu_controller_save,
     pneu_controller_state_size, pneu_controller_step, PneuController, PNEU_CONTROLLER_STATE_BYTES,
     PNEU_FAULT_INVALID_HANDLE, PNEU_FAULT_NUMERIC, PNEU_FAULT_P_INVALID, PNEU_FAULT_REF_NON_FINITE,
-    PNEU_FAULT_REF_OUT_OF_RANGE, PNEU_FAULT_X_NON_FINITE, PNEU_FAULT_X_OUT_OF_RANGE,
-    PNEU_FAULT_X_STALE,
+    PNEU_FAULT_REF_OUT_OF_RANGE, PNEU_FAULT_STATE_KIND, PNEU_FAULT_X_NON_FINITE,
+    PNEU_FAULT_X_OUT_OF_RANGE, PNEU_FAULT_X_STALE,
 };
 pub use error::{
     pneu_last_error, pneu_last_error_code, PNEU_ERR_ARGUMENT, PNEU_ERR_FIELD, PNEU_ERR_NON_FINITE,
@@ -46,12 +46,17 @@ pub use plant::{pneu_plant_free, pneu_plant_new, pneu_plant_state, pneu_plant_st
 #[cfg(test)]
 mod tests {
     use super::*;
-    use pneu_core::{checkpoint::CONTROLLER_BYTES, fault, ControllerKind, DscGains, PlantParams};
+    use pneu_core::checkpoint::{controller_format, CONTROLLER_BYTES_MAX};
+    use pneu_core::{fault, ControllerKind, DscGains, LinePreviewGains, PlantParams};
 
     /// The header's literals (cbindgen copies literals only) equal the core's values.
     #[test]
     fn constants_match_the_core() {
-        assert_eq!(PNEU_CONTROLLER_STATE_BYTES, CONTROLLER_BYTES);
+        assert_eq!(PNEU_CONTROLLER_STATE_BYTES, CONTROLLER_BYTES_MAX);
+        let lens = ControllerKind::NAMES
+            .iter()
+            .map(|n| controller_format(ControllerKind::from_name(n).unwrap()).1);
+        assert!(lens.into_iter().all(|n| n <= PNEU_CONTROLLER_STATE_BYTES));
         assert_eq!(
             [
                 PNEU_FAULT_X_NON_FINITE,
@@ -61,6 +66,7 @@ mod tests {
                 PNEU_FAULT_REF_OUT_OF_RANGE,
                 PNEU_FAULT_NUMERIC,
                 PNEU_FAULT_X_STALE,
+                PNEU_FAULT_STATE_KIND,
             ],
             [
                 fault::X_NON_FINITE,
@@ -70,6 +76,7 @@ mod tests {
                 fault::REF_OUT_OF_RANGE,
                 fault::NUMERIC,
                 fault::X_STALE,
+                fault::STATE_KIND,
             ]
         );
         let all = PNEU_FAULT_X_NON_FINITE
@@ -78,7 +85,8 @@ mod tests {
             | PNEU_FAULT_REF_NON_FINITE
             | PNEU_FAULT_REF_OUT_OF_RANGE
             | PNEU_FAULT_NUMERIC
-            | PNEU_FAULT_X_STALE;
+            | PNEU_FAULT_X_STALE
+            | PNEU_FAULT_STATE_KIND;
         assert_ne!(all, PNEU_FAULT_INVALID_HANDLE);
         // The codes follow the order of ControllerKind::NAMES.
         for (code, name) in ControllerKind::NAMES.iter().enumerate() {
@@ -88,6 +96,7 @@ mod tests {
         // One namespace for config names: no plant field is also a gain field.
         for f in PlantParams::FIELDS {
             assert!(!DscGains::FIELDS.contains(f), "{f}");
+            assert!(!LinePreviewGains::FIELDS.contains(f), "{f}");
             assert!(!["controller", "observer_init"].contains(f));
         }
     }

@@ -4,7 +4,7 @@
 
 use std::ffi::c_int;
 
-use pneu_core::{Integrator, LumpedPlant, PlantState};
+use pneu_core::{Integrator, LumpedPlant, Plant, PlantState};
 
 use crate::config::{config_ref, PneuConfig};
 use crate::error::{
@@ -111,7 +111,7 @@ pub unsafe extern "C" fn pneu_plant_step(
             .step(&mut s, u, p.dt)
             .map_err(|e| fail(PNEU_ERR_NON_FINITE, format_args!("{e}")))?;
         p.state = s;
-        let m = p.plant.measure(&s);
+        let m = p.plant.measure(&mut s);
         // SAFETY: both non-null and writable by the caller's contract.
         unsafe {
             x.write(m.x);

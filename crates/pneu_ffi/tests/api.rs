@@ -2,7 +2,7 @@
 //! fields by name, presets and controller kinds, copy-at-construction, checkpoints.
 #![allow(clippy::unwrap_used, clippy::indexing_slicing, clippy::panic)]
 
-use pneu_core::{ControllerKind, DscGains, PlantParams};
+use pneu_core::{ControllerKind, DscGains, LinePreviewGains, PlantParams};
 use pneu_ffi::*;
 use std::ffi::{c_char, CStr, CString};
 use std::ptr::{null, null_mut};
@@ -39,7 +39,12 @@ fn every_plant_and_gain_field_is_reachable_by_name() {
     for f in PlantParams::FIELDS {
         assert_eq!(get(c, f), p.get(f).unwrap(), "{f}");
     }
-    for f in DscGains::FIELDS {
+    // The default controller is line-preview: a name both laws have reads its value.
+    let lp = LinePreviewGains::default();
+    for f in LinePreviewGains::FIELDS {
+        assert_eq!(get(c, f), lp.get(f).unwrap(), "{f}");
+    }
+    for f in DscGains::FIELDS.iter().filter(|f| lp.get(f).is_none()) {
         assert_eq!(get(c, f), g.get(f).unwrap(), "{f}");
     }
     // The default controller is the line-preview one.
@@ -52,8 +57,26 @@ fn every_plant_and_gain_field_is_reachable_by_name() {
     assert_eq!(get(c, "V_l"), get(c, "A_l") * 5.0);
     assert_eq!(set(c, "k1", 20.0), PNEU_OK);
     assert_eq!(get(c, "k1"), 20.0);
-    // SAFETY: c is live and freed once.
-    unsafe { pneu_config_free(c) };
+    // A DSC gain set away from its default is refused by a line-preview controller,
+    // naming it, and taken by the DSC.
+    // SAFETY: c is live; the controllers are freed once.
+    unsafe {
+        assert!(pneu_controller_new(c, 1e-3).is_null());
+        assert!(last_error().contains("k1"), "{}", last_error());
+        assert_eq!(set(c, "controller", PNEU_CONTROLLER_DSC as f64), PNEU_OK);
+        let k = pneu_controller_new(c, 1e-3);
+        assert!(!k.is_null());
+        pneu_controller_free(k);
+        // A name both laws have sets both.
+        assert_eq!(set(c, "notch_q", 2.0), PNEU_OK);
+        assert_eq!(get(c, "notch_q"), 2.0);
+        assert_eq!(
+            set(c, "controller", PNEU_CONTROLLER_LINE_PREVIEW as f64),
+            PNEU_OK
+        );
+        assert_eq!(get(c, "notch_q"), 2.0);
+        pneu_config_free(c);
+    }
 }
 
 #[test]
@@ -104,12 +127,14 @@ fn presets_and_controller_kinds_are_selectable() {
     let c = pneu_config_new();
     // SAFETY: live config, CStrings.
     unsafe {
-        for preset in pneu_core::gains::PRESETS {
+        for preset in pneu_core::controller::dsc::PRESETS {
             assert_eq!(pneu_config_preset(c, name(preset).as_ptr()), PNEU_OK);
             let g = DscGains::preset(preset).unwrap();
             assert_eq!(get(c, "k2"), g.k2, "{preset}");
         }
-        // Back to the default gains: a DSC preset is refused by the line-preview controller.
+        // A DSC preset away from the default is refused by the line-preview controller;
+        // back to the default gains every kind builds.
+        assert!(pneu_controller_new(c, 1e-3).is_null());
         assert_eq!(pneu_config_preset(c, name("default").as_ptr()), PNEU_OK);
         for (code, kind) in ControllerKind::NAMES.iter().enumerate() {
             assert_eq!(pneu_config_controller(c, name(kind).as_ptr()), PNEU_OK);
@@ -313,6 +338,7 @@ fn checkpoints_round_trip_and_bad_ones_are_refused() {
     unsafe {
         let k = pneu_controller_new(c, 1e-3);
         let size = pneu_controller_state_size(k);
+        // The default controller (line-preview) writes the longest checkpoint.
         assert_eq!(size, PNEU_CONTROLLER_STATE_BYTES);
         let mut u = 0.0;
         for i in 0..300 {

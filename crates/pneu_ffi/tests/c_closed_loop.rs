@@ -90,7 +90,7 @@ fn c_trace(args: &[&str], name: &str) -> Vec<[u64; 4]> {
 /// (-0.0625, 0, 2.807e5, 2.807e5)`, the reference of `Reference::sine()`.
 fn rust_trace(kind: ControllerKind) -> Vec<[u64; 4]> {
     let params = PlantParams::default();
-    let ctrl = Controller::new(params, DscGains::default(), kind, DT).unwrap();
+    let ctrl = Controller::new(params, Gains::default_for(kind), kind, DT).unwrap();
     let plant = LumpedPlant::new(params, Integrator::default()).unwrap();
     let mut cs = ctrl.initial_state(OBSERVER_INIT).unwrap();
     let mut ps = PlantState {
@@ -104,7 +104,7 @@ fn rust_trace(kind: ControllerKind) -> Vec<[u64; 4]> {
     (0..STEPS)
         .map(|k| {
             let r = reference.at(k, DT);
-            let m = plant.measure(&ps);
+            let m = plant.measure(&mut ps);
             let (p_v, p_a) = match ctrl.measured_pressure() {
                 MeasuredPressure::ValvePort => (m.p_v, f64::NAN),
                 MeasuredPressure::Chamber => (f64::NAN, ps.p_a),
@@ -119,7 +119,7 @@ fn rust_trace(kind: ControllerKind) -> Vec<[u64; 4]> {
             };
             let u = ctrl.step(&mut cs, &input);
             plant.step(&mut ps, u, DT).unwrap();
-            let m = plant.measure(&ps);
+            let m = plant.measure(&mut ps);
             [k as u64, u.to_bits(), m.x.to_bits(), m.p_v.to_bits()]
         })
         .collect()

@@ -1,25 +1,32 @@
-//! Adaptive dynamic surface controller with the pressure observer (docs/model.md sections 4-5,
-//! Eq. 7, 11-26 with errata E4, E5) and the comparison controller without line
-//! compensation (section 6, paper Fig. 4).
+//! The controllers: the frame every control law shares (`frame`: kinds, inputs, fault
+//! flags, the frozen-sensor check, rollback; `estimator`: the velocity estimator and the
+//! notch) and one folder per law, each with its law, state and gains:
 //!
-//! `Controller` is the immutable model (the law of `dsc`, the `Observer`, the position
-//! conditioning of `estimator`), `ControllerState` the data one `Controller::step` updates.
-//! This module holds the step's frame: input checks and the fault path, the propagation
-//! of the estimates over the last period, and the sequence of the design's steps.
+//! - [`dsc`]: the paper's adaptive dynamic surface controller with the pressure observer
+//!   (docs/model.md sections 4-5, Eq. 7, 11-26 with errata E4, E5) and the comparison law
+//!   without line compensation (section 6, paper Fig. 4);
+//! - [`line_preview`]: the line-preview controller (extension, docs/controllers.md).
+//!
+//! `Controller` is the immutable model (the frame and the active law), `ControllerState` the
+//! data one `Controller::step` updates: the frame's state and the active law's, an enum, so
+//! that a step copies (for its rollback) only its own. A new law is a folder, a variant of
+//! `Gains`, `LawState` and the private `Law`, and a line in the kind list.
 
-mod dsc;
+pub mod dsc;
 pub mod estimator;
-mod line;
+pub mod frame;
+pub mod line_preview;
 
+use self::dsc::observer::Observer;
 use self::dsc::DscLaw;
-use self::estimator::{Notch, NotchState, VelocityEstimator, VelocityState};
-use self::line::LineLaw;
-pub use self::line::{LineState, LINE_HISTORY, LINE_WORDS};
+pub use self::dsc::{DscGains, DscState};
+pub use self::frame::FrameState;
+use self::frame::{Frame, FrameGains};
+use self::line_preview::LinePreviewLaw;
+pub use self::line_preview::{LinePreviewGains, LinePreviewState};
 use crate::error::ParameterError;
-use crate::gains::DscGains;
-use crate::observer::{Observer, ObserverInput, ObserverState};
 use crate::params::PlantParams;
-use crate::valve::U_NEUTRAL;
+use crate::scenario::OBSERVER_INIT;
 
 /// Which control law runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -29,7 +36,7 @@ pub enum ControllerKind {
     /// The same algorithm with the line counted as dead volume of chamber A and `p_a`
     /// measured (section 7).
     NoLineCompensation,
-    /// The line-preview controller (extension, `line` module): feedforward previewed
+    /// The line-preview controller (extension, `line_preview`): feedforward previewed
     /// through the line, the valve as a source matched to the line's impedance on the
     /// measured `p_v`, position PID and a friction estimator in the line's delayed frame.
     LinePreview,
@@ -64,6 +71,42 @@ impl ControllerKind {
             Self::NoLineCompensation => "no-line-compensation",
             Self::LinePreview => "line-preview",
         }
+    }
+
+    /// Whether this kind's law needs the reference acceleration `ddx_d` (the line-preview
+    /// feedforward previews the reference with it; the DSC uses it only in extensions, 0
+    /// when a front end has none). A front end without it refuses this kind.
+    pub fn requires_acceleration(&self) -> bool {
+        *self == Self::LinePreview
+    }
+
+    /// Whether this kind runs the pressure observer (the DSC through the line only).
+    pub fn has_observer(&self) -> bool {
+        *self == Self::Dsc
+    }
+
+    /// Checks the observer's initial pressure: a finite pressure > 0 Pa, and the
+    /// default `OBSERVER_INIT` for a kind without an observer (a value it would ignore).
+    pub fn check_observer_init(&self, observer_init: f64) -> Result<(), ParameterError> {
+        if !(observer_init.is_finite() && observer_init > 0.0) {
+            return Err(ParameterError::new(
+                "observer_init",
+                observer_init,
+                "a finite pressure > 0 Pa",
+            ));
+        }
+        if !self.has_observer() && observer_init.to_bits() != OBSERVER_INIT.to_bits() {
+            return Err(ParameterError::new(
+                "observer_init",
+                observer_init,
+                format!(
+                    "the default {OBSERVER_INIT:e} Pa with controller = {} (it has no \
+                     observer)",
+                    self.name()
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// The pressure this kind measures: `p_v` for `Dsc` and `LinePreview`, `p_a` for
@@ -111,7 +154,7 @@ pub struct ControllerInput {
     /// Measured piston position, m.
     pub x: f64,
     /// Measured valve-port pressure `p_v`, Pa: read by `Dsc` (the observer and the line
-    /// conductance `a(p_v)`); ignored by `NoLineCompensation`.
+    /// conductance `a(p_v)`) and `LinePreview`; ignored by `NoLineCompensation`.
     pub p_v: f64,
     /// Measured chamber A pressure `p_a`, Pa: read by `NoLineCompensation` (section 7);
     /// ignored by `Dsc`.
@@ -121,7 +164,8 @@ pub struct ControllerInput {
     /// Reference velocity `dx_d/dt`, m/s.
     pub dx_d: f64,
     /// Reference acceleration, m/s^2. The paper's law does not use it (DSC needs no
-    /// derivatives of the reference beyond `dx_d`); only the `friction_lead` extension does.
+    /// derivatives of the reference beyond `dx_d`); the DSC's `friction_lead` and
+    /// `ref_lead` extensions and the line-preview law's feedforward do.
     pub ddx_d: f64,
 }
 
@@ -142,7 +186,10 @@ pub mod fault {
     pub const REF_OUT_OF_RANGE: u32 = 16;
     /// The step produced a non-finite command or estimate (the step is undone).
     pub const NUMERIC: u32 = 32;
-    /// The position reading has not changed for `DscGains::stale_time` while the
+    /// The state was not made by a controller of this kind (`Controller::initial_state`
+    /// or `Controller::restore` of the same controller): nothing is touched.
+    pub const STATE_KIND: u32 = 128;
+    /// The position reading has not changed for the gains' `stale_time` while the
     /// reference moves faster than `STALE_SPEED` and the piston is off the end stops: the
     /// sensor is taken as frozen.
     pub const X_STALE: u32 = 64;
@@ -150,117 +197,356 @@ pub mod fault {
     pub const STALE_SPEED: f64 = 0.005;
 }
 
-#[allow(non_snake_case)]
-/// Mutable state of the controller: velocity estimator, notch, observer, DSC filters,
-/// adaptive estimates and the last command. Plain data, updated in place by
-/// `Controller::step`.
+/// The gains of one control law: the DSC's (also the comparison law's) or the
+/// line-preview controller's.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ControllerState {
-    /// Control steps taken (including faulty ones).
-    pub steps: u64,
-    /// Whether the filters have been initialised (`y(0) = ybar(0)`).
-    pub started: bool,
-    /// Last valid position sample, m.
-    pub x_prev: f64,
-    /// Last valid sample of the measured pressure (`p_v` or `p_a` by kind), Pa.
-    pub p_prev: f64,
-    /// Position notch (extension `notch_freq`): its last two inputs and outputs.
-    pub notch: NotchState,
-    /// Velocity estimator: filtered position `x^` and velocity `v^`.
-    pub velocity: VelocityState,
-    /// Observer estimates `p^_a`, `p^_l` (Eq. 7), Pa.
-    pub observer: ObserverState,
-    /// Filtered virtual velocity `x_2d` (Eq. 13), m/s.
-    pub x2d: f64,
-    /// Filtered virtual chamber pressure `zeta_d` (Eq. 20), Pa.
-    pub sd: f64,
-    /// Filtered virtual line pressure (Eq. 23), Pa.
-    pub zd: f64,
-    /// Estimate `b^` (Eq. 16), N s/m.
-    pub b_hat: f64,
-    /// Estimate `F^_f` (Eq. 17), N.
-    pub F_f_hat: f64,
-    /// Estimate `d^_f` (Eq. 18), N.
-    pub d_f_hat: f64,
-    /// Surface errors of the last step: `e_1`, `s_1`, `s_2`, `s_3`.
-    pub e1: f64,
-    /// See `e1`.
-    pub s1: f64,
-    /// See `e1`.
-    pub s2: f64,
-    /// See `e1`.
-    pub s3: f64,
-    /// Wanted valve mass flow `q_d` of the last step (Eq. 25), kg/s.
-    pub q_d: f64,
-    /// Commanded valve area after saturation, m^2.
-    pub a_u: f64,
-    /// Commanded valve voltage, V.
-    pub u: f64,
-    /// Whether the last command hit the valve's limit.
-    pub saturated: bool,
-    /// Fault flags of the last step (see `fault`), 0 when healthy.
-    pub fault: u32,
-    /// Faulty steps since the start.
-    pub fault_count: u64,
-    /// Control periods since the last valid sample (0 while healthy).
-    pub gap: u64,
-    /// Consecutive samples with an unchanged position reading while the reference moved.
-    pub stale: u64,
-    /// The line-preview law's state (`LinePreview` only; inert for the other kinds).
-    pub line: LineState,
+pub enum Gains {
+    /// Gains of `ControllerKind::Dsc` and `ControllerKind::NoLineCompensation`.
+    Dsc(DscGains),
+    /// Gains of `ControllerKind::LinePreview`.
+    LinePreview(LinePreviewGains),
 }
 
-/// The controller's immutable part: model parameters it believes in, gains, control
-/// period and kind, and the models built from them (the DSC law, the observer, the
-/// velocity estimator and the optional notch). All mutable data lives in
-/// `ControllerState`.
+impl From<DscGains> for Gains {
+    fn from(g: DscGains) -> Self {
+        Self::Dsc(g)
+    }
+}
+
+impl From<LinePreviewGains> for Gains {
+    fn from(g: LinePreviewGains) -> Self {
+        Self::LinePreview(g)
+    }
+}
+
+impl Gains {
+    /// The default gains of the law `kind` runs.
+    pub fn default_for(kind: ControllerKind) -> Self {
+        match kind {
+            ControllerKind::Dsc | ControllerKind::NoLineCompensation => {
+                Self::Dsc(DscGains::default())
+            }
+            ControllerKind::LinePreview => Self::LinePreview(LinePreviewGains::default()),
+        }
+    }
+
+    /// The name of the gains type (`"DscGains"` or `"LinePreviewGains"`).
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Self::Dsc(_) => "DscGains",
+            Self::LinePreview(_) => "LinePreviewGains",
+        }
+    }
+
+    /// The field names of these gains, in declaration order.
+    pub fn fields(&self) -> &'static [&'static str] {
+        match self {
+            Self::Dsc(_) => DscGains::FIELDS,
+            Self::LinePreview(_) => LinePreviewGains::FIELDS,
+        }
+    }
+
+    /// The value of a field, or `None` for a name these gains do not have.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        match self {
+            Self::Dsc(g) => g.get(name),
+            Self::LinePreview(g) => g.get(name),
+        }
+    }
+
+    /// All fields as `(name, value)` pairs, in declaration order.
+    pub fn to_pairs(&self) -> Vec<(&'static str, f64)> {
+        match self {
+            Self::Dsc(g) => g.to_pairs(),
+            Self::LinePreview(g) => g.to_pairs(),
+        }
+    }
+
+    /// Checks every field against its domain.
+    pub fn validate(&self) -> Result<(), ParameterError> {
+        match self {
+            Self::Dsc(g) => g.validate(),
+            Self::LinePreview(g) => g.validate(),
+        }
+    }
+
+    /// Whether these gains are of the law `kind` runs.
+    pub fn is_for(&self, kind: ControllerKind) -> bool {
+        matches!(
+            (self, kind),
+            (
+                Self::Dsc(_),
+                ControllerKind::Dsc | ControllerKind::NoLineCompensation
+            ) | (Self::LinePreview(_), ControllerKind::LinePreview)
+        )
+    }
+
+    /// Refuses gains of another law than the one `kind` runs, naming both.
+    pub fn check_for(&self, kind: ControllerKind) -> Result<(), ParameterError> {
+        if self.is_for(kind) {
+            return Ok(());
+        }
+        Err(ParameterError::other(
+            "gains",
+            self.type_name(),
+            format!(
+                "{} with controller = {}",
+                Self::default_for(kind).type_name(),
+                kind.name()
+            ),
+        ))
+    }
+
+    /// These gains with the fields `overrides` set by name, validated. A name these gains
+    /// do not have is refused: named as another law's gain when it is one (so that no gain
+    /// is accepted and silently ignored), with the list of this law's fields otherwise.
+    pub fn with_overrides<'a>(
+        self,
+        kind: ControllerKind,
+        overrides: impl IntoIterator<Item = (&'a str, f64)>,
+    ) -> Result<Self, ParameterError> {
+        self.check_for(kind)?;
+        let mut g = self;
+        for (name, value) in overrides {
+            let set = match &mut g {
+                Self::Dsc(d) if DscGains::FIELDS.contains(&name) => d.set(name, value),
+                Self::LinePreview(l) if LinePreviewGains::FIELDS.contains(&name) => {
+                    l.set(name, value)
+                }
+                _ => Err(Self::refusal(kind, g.fields(), name, value)),
+            };
+            set?;
+        }
+        g.validate()?;
+        Ok(g)
+    }
+
+    /// The refusal of a gain `name` the law of `kind` (fields `own`) does not have.
+    fn refusal(kind: ControllerKind, own: &[&str], name: &str, value: f64) -> ParameterError {
+        let other = |fields: &[&str]| fields.contains(&name);
+        let lp = name.strip_prefix("lp_");
+        let allowed = if kind == ControllerKind::LinePreview
+            && lp.is_some_and(|n| LinePreviewGains::FIELDS.contains(&n))
+        {
+            format!(
+                "a gain of the line-preview controller: they are named without the lp_ \
+                 prefix, here {}",
+                lp.unwrap_or(name)
+            )
+        } else if kind == ControllerKind::LinePreview && other(DscGains::FIELDS) {
+            format!(
+                "a gain of controller = line-preview (LinePreviewGains); {name} is a gain of \
+                 the DSC (controller = dsc or no-line-compensation), which line-preview does \
+                 not use"
+            )
+        } else if kind != ControllerKind::LinePreview && other(LinePreviewGains::FIELDS) {
+            format!(
+                "a gain of controller = {} (DscGains); {name} is a gain of the line-preview \
+                 controller, which {} does not use",
+                kind.name(),
+                kind.name()
+            )
+        } else {
+            format!(
+                "a gain of controller = {}: one of {}",
+                kind.name(),
+                own.join(", ")
+            )
+        };
+        ParameterError::other(name, format!("{value}"), allowed)
+    }
+}
+
+/// Checks the notch's settings: a frequency in [0, 200] Hz (0: off), a quality factor in
+/// [0.1, 20] (the frequency is checked against the control period by `Notch::new`).
+pub(crate) fn check_notch(freq: f64, q: f64) -> Result<(), ParameterError> {
+    if !(freq.is_finite() && (0.0..=200.0).contains(&freq)) {
+        return Err(ParameterError::new(
+            "notch_freq",
+            freq,
+            "a frequency in [0, 200] Hz (0: no notch), below 0.45/dt",
+        ));
+    }
+    if !(q.is_finite() && (0.1..=20.0).contains(&q)) {
+        return Err(ParameterError::new(
+            "notch_q",
+            q,
+            "a quality factor in [0.1, 20]",
+        ));
+    }
+    Ok(())
+}
+
+/// Checks the projection bounds of the estimates `(lo name, lo, hi name, hi)` of `b`,
+/// `F_f` and `d_f`: finite, ordered, and the friction bounds >= 0.
+pub(crate) fn check_estimate_bounds(
+    bounds: [(&str, f64, &str, f64); 3],
+) -> Result<(), ParameterError> {
+    for (lo, vmin, hi, vmax) in bounds {
+        for (name, value) in [(lo, vmin), (hi, vmax)] {
+            if !value.is_finite() {
+                return Err(ParameterError::new(name, value, "a finite value"));
+            }
+        }
+        if vmin > vmax {
+            return Err(ParameterError::new(
+                lo,
+                vmin,
+                format!("{lo} <= {hi} = {vmax}"),
+            ));
+        }
+    }
+    let [(b_lo, b_min, ..), (f_lo, f_min, ..), _] = bounds;
+    if b_min < 0.0 {
+        return Err(ParameterError::new(
+            b_lo,
+            b_min,
+            "a viscous friction bound >= 0",
+        ));
+    }
+    if f_min < 0.0 {
+        return Err(ParameterError::new(
+            f_lo,
+            f_min,
+            "a Coulomb friction bound >= 0",
+        ));
+    }
+    Ok(())
+}
+
+/// The active law's mutable state. Plain data without a heap allocation (so that a state
+/// is copied, checkpointed and restored in real time): the variants differ in size, and a
+/// step copies only the active one's fields for its rollback.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LawState {
+    /// The DSC's and the comparison law's state.
+    Dsc(DscState),
+    /// The line-preview law's state.
+    LinePreview(LinePreviewState),
+}
+
+/// Mutable state of the controller: the frame's (counters, filters, valve command, faults)
+/// and the active law's. Plain data, updated in place by `Controller::step`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerState {
+    /// The frame's state.
+    pub frame: FrameState,
+    /// The active law's state.
+    pub law: LawState,
+}
+
+impl ControllerState {
+    /// Fault flags of the last step (see `fault`), 0 when healthy.
+    pub fn fault(&self) -> u32 {
+        self.frame.fault
+    }
+
+    /// The DSC's (or the comparison law's) state, when that law runs.
+    pub fn dsc(&self) -> Option<&DscState> {
+        match &self.law {
+            LawState::Dsc(s) => Some(s),
+            LawState::LinePreview(_) => None,
+        }
+    }
+
+    /// The DSC's state, mutable.
+    pub fn dsc_mut(&mut self) -> Option<&mut DscState> {
+        match &mut self.law {
+            LawState::Dsc(s) => Some(s),
+            LawState::LinePreview(_) => None,
+        }
+    }
+
+    /// The line-preview law's state, when that law runs.
+    pub fn line_preview(&self) -> Option<&LinePreviewState> {
+        match &self.law {
+            LawState::LinePreview(s) => Some(s),
+            LawState::Dsc(_) => None,
+        }
+    }
+
+    /// The line-preview law's state, mutable.
+    pub fn line_preview_mut(&mut self) -> Option<&mut LinePreviewState> {
+        match &mut self.law {
+            LawState::LinePreview(s) => Some(s),
+            LawState::Dsc(_) => None,
+        }
+    }
+
+    /// The estimates `(b^, F^_f, d^_f)` of the active law (N s/m, N, N).
+    pub fn estimates(&self) -> (f64, f64, f64) {
+        match &self.law {
+            LawState::Dsc(s) => (s.b_hat, s.F_f_hat, s.d_f_hat),
+            LawState::LinePreview(s) => (s.b_hat, s.F_f_hat, s.d_f_hat),
+        }
+    }
+}
+
+/// The active law's immutable model.
+#[derive(Debug, Clone, PartialEq)]
+enum Law {
+    Dsc(DscLaw),
+    LinePreview(LinePreviewLaw),
+}
+
+/// The controller's immutable part: the model parameters it believes in, its kind and
+/// control period, the frame and the active law (with its gains). All mutable data lives
+/// in `ControllerState`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Controller {
     params: PlantParams,
-    gains: DscGains,
     kind: ControllerKind,
     dt: f64,
-    law: DscLaw,
-    /// The line-preview law (built for every kind, used by `LinePreview`).
-    line: LineLaw,
-    observer: Observer,
-    velocity: VelocityEstimator,
-    /// The position notch, when on.
-    notch: Option<Notch>,
-    /// Samples of an unchanged reading that make it stale (0: detection off).
-    stale_limit: u64,
+    frame: Frame,
+    law: Law,
 }
 
 impl Controller {
-    /// Builds a controller. `params` is the model the controller believes in; its true
-    /// friction and disturbance fields (`b`, `F_f`, `d_f`) are NOT used (the controller
-    /// adapts its own estimates from `gains`). `dt` is the control period, s.
+    /// Builds a controller. `params` is the model the controller believes in; `gains` the
+    /// gains of the law `kind` runs (`DscGains` for the DSC and the comparison law,
+    /// `LinePreviewGains` for line-preview; another law's gains are refused). The DSC
+    /// adapts its own estimates of `b`, `F_f`, `d_f` from the gains' a-priori values; the
+    /// line-preview law starts them at the model's. `dt` is the control period, s.
     pub fn new(
         params: PlantParams,
-        gains: DscGains,
+        gains: impl Into<Gains>,
         kind: ControllerKind,
         dt: f64,
     ) -> Result<Self, ParameterError> {
+        let gains = gains.into();
         params.validate()?;
+        gains.check_for(kind)?;
         gains.validate()?;
-        gains.check_used_by(kind)?;
         crate::scenario::check_dt("dt", dt)?;
-        let omega_v = match kind {
-            ControllerKind::LinePreview => {
-                LineLaw::check(&gains, dt)?;
-                gains.lp_omega_v
+        let measured = kind.measured_pressure();
+        let (frame_gains, law) = match gains {
+            Gains::Dsc(g) => (
+                FrameGains {
+                    omega_v: g.omega_v,
+                    notch_freq: g.notch_freq,
+                    notch_q: g.notch_q,
+                    stale_time: g.stale_time,
+                },
+                Law::Dsc(DscLaw::new(&params, &g, dt, kind.has_observer())?),
+            ),
+            Gains::LinePreview(g) => {
+                LinePreviewLaw::check(&g, dt)?;
+                (
+                    FrameGains {
+                        omega_v: g.omega_v,
+                        notch_freq: g.notch_freq,
+                        notch_q: g.notch_q,
+                        stale_time: g.stale_time,
+                    },
+                    Law::LinePreview(LinePreviewLaw::new(&params, &g, dt)),
+                )
             }
-            _ => gains.omega_v,
         };
         Ok(Self {
-            notch: Notch::new(gains.notch_freq, gains.notch_q, dt)?,
-            velocity: VelocityEstimator::new(omega_v, dt)?,
-            line: LineLaw::new(&params, &gains, dt),
-            observer: Observer::new(&params, gains.obs_injection)?,
-            law: DscLaw::new(&params, &gains, dt),
-            stale_limit: (gains.stale_time / dt).round() as u64,
+            frame: Frame::new(&params, frame_gains, measured, dt)?,
+            law,
             params,
-            gains,
             kind,
             dt,
         })
@@ -271,9 +557,12 @@ impl Controller {
         &self.params
     }
 
-    /// The gains.
-    pub fn gains(&self) -> &DscGains {
-        &self.gains
+    /// The gains of the active law.
+    pub fn gains(&self) -> Gains {
+        match &self.law {
+            Law::Dsc(l) => Gains::Dsc(*l.gains()),
+            Law::LinePreview(l) => Gains::LinePreview(*l.gains()),
+        }
     }
 
     /// The control law.
@@ -292,252 +581,55 @@ impl Controller {
     }
 
     /// The pressure observer (Eq. 7) this controller runs (`Dsc` only).
-    pub fn observer(&self) -> &Observer {
-        &self.observer
+    pub fn observer(&self) -> Option<&Observer> {
+        match &self.law {
+            Law::Dsc(l) => l.observer(),
+            Law::LinePreview(_) => None,
+        }
     }
 
-    /// A fresh state: a-priori estimates, observer at `observer_init` Pa (both pressures),
-    /// valve neutral. The filters start on the first valid step.
-    pub fn initial_state(&self, observer_init: f64) -> Result<ControllerState, ParameterError> {
-        if !(observer_init.is_finite() && observer_init > 0.0) {
-            return Err(ParameterError::new(
-                "observer_init",
-                observer_init,
-                "a finite pressure > 0 Pa",
-            ));
+    /// The delay of the line-preview law's frame, control periods: its reconstruction
+    /// `p_a_rec` estimates the chamber pressure this many samples ago (`None` for the
+    /// other laws).
+    pub fn reconstruction_delay(&self) -> Option<usize> {
+        match &self.law {
+            Law::LinePreview(l) => Some(l.delay),
+            Law::Dsc(_) => None,
         }
+    }
+
+    /// A fresh state: the frame before its first step (valve neutral) and the law's start
+    /// (the DSC's a-priori estimates and its observer at `observer_init` Pa, both
+    /// pressures). `observer_init` must be the default for a kind without an observer.
+    /// The filters start on the first valid step.
+    pub fn initial_state(&self, observer_init: f64) -> Result<ControllerState, ParameterError> {
+        self.kind.check_observer_init(observer_init)?;
+        let law = match &self.law {
+            Law::Dsc(l) => LawState::Dsc(DscState::new(l.gains(), observer_init)),
+            Law::LinePreview(l) => LawState::LinePreview(LinePreviewState::new(l.gains())),
+        };
         Ok(ControllerState {
-            steps: 0,
-            started: false,
-            x_prev: 0.0,
-            p_prev: 0.0,
-            notch: NotchState::at_rest(0.0),
-            velocity: VelocityState {
-                x_hat: 0.0,
-                v_hat: 0.0,
-            },
-            observer: ObserverState {
-                p_a: observer_init,
-                p_l: observer_init,
-            },
-            x2d: 0.0,
-            sd: 0.0,
-            zd: 0.0,
-            b_hat: self.gains.b_hat0,
-            F_f_hat: self.gains.F_f_hat0,
-            d_f_hat: self.gains.d_f_hat0,
-            e1: 0.0,
-            s1: 0.0,
-            s2: 0.0,
-            s3: 0.0,
-            q_d: 0.0,
-            a_u: 0.0,
-            u: U_NEUTRAL,
-            saturated: false,
-            fault: 0,
-            fault_count: 0,
-            gap: 0,
-            stale: 0,
-            line: LineState::new(&self.gains),
+            frame: FrameState::new(),
+            law,
         })
     }
 
-    /// Classifies an input sample; 0 when it can be used. The pressure checked is the one
-    /// this kind reads.
-    fn input_faults(&self, inp: &ControllerInput) -> u32 {
-        let half = 0.5 * self.params.L_c;
-        let p = self.measured_pressure().read(inp);
-        let mut f = 0;
-        if !inp.x.is_finite() {
-            f |= fault::X_NON_FINITE;
-        } else if inp.x.abs() > half + 0.005 {
-            f |= fault::X_OUT_OF_RANGE;
-        }
-        if !(p.is_finite() && p >= 0.1 * self.params.p_0 && p <= 2.0 * self.params.p_s) {
-            f |= fault::P_INVALID;
-        }
-        if !(inp.x_d.is_finite() && inp.dx_d.is_finite() && inp.ddx_d.is_finite()) {
-            f |= fault::REF_NON_FINITE;
-        } else if inp.x_d.abs() > half + 0.005 || inp.dx_d.abs() > 10.0 || inp.ddx_d.abs() > 1e4 {
-            f |= fault::REF_OUT_OF_RANGE;
-        }
-        f
-    }
-
-    /// One control step at the sampling instant of `inp`: propagates the velocity
-    /// estimator and the observer over the last period (with the command that was held
-    /// over it), then runs the control law and the adaptation. Returns the valve voltage,
-    /// V. Never allocates or panics; an unusable input returns the neutral voltage and sets
-    /// `state.fault` without touching any other state.
+    /// One control step at the sampling instant of `inp`: the frame checks the input and
+    /// conditions the position, then the active law runs (the DSC propagates its observer
+    /// over the last period with the command held over it). Returns the valve voltage, V.
+    /// Never allocates or panics; an unusable input returns the neutral voltage and sets
+    /// `state.frame.fault` without touching any other state.
     pub fn step(&self, st: &mut ControllerState, inp: &ControllerInput) -> f64 {
-        let mut faults = self.input_faults(inp);
-        if faults == 0 && self.stale_limit > 0 {
-            // A piston resting on an end stop legitimately reads the same value.
-            let on_stop = inp.x.abs() >= 0.5 * self.params.L_c - 5e-4;
-            if st.started && !on_stop && inp.x == st.x_prev && inp.dx_d.abs() > fault::STALE_SPEED {
-                st.stale += 1;
-            } else {
-                st.stale = 0;
-            }
-            if st.stale >= self.stale_limit {
-                faults = fault::X_STALE;
-            }
-        }
+        let faults = self.frame.check(&mut st.frame, inp);
         if faults != 0 {
-            return Self::fault_step(st, faults);
+            return st.frame.fault_step(faults);
         }
-        // The step runs on a local copy, committed only when every output is finite (an
-        // unusable result leaves the state as it was). On a local the compiler keeps the
-        // state in registers; a saved copy for a rollback cost a fifth of the step
-        // (measured: 144 vs 112 ns).
-        let mut next = *st;
-        let u = self.healthy_step(&mut next, inp);
-        let o = &next.observer;
-        if u.is_finite()
-            && next.q_d.is_finite()
-            && o.p_a.is_finite()
-            && o.p_l.is_finite()
-            && next.x2d.is_finite()
-            && next.sd.is_finite()
-            && next.zd.is_finite()
-            && next.velocity.v_hat.is_finite()
-            && next.b_hat.is_finite()
-            && next.F_f_hat.is_finite()
-            && next.d_f_hat.is_finite()
-            && (self.kind != ControllerKind::LinePreview || next.line.carried_finite())
-        {
-            *st = next;
-            u
-        } else {
-            Self::fault_step(st, fault::NUMERIC)
-        }
-    }
-
-    /// A step that cannot use its input: neutral valve, flags set, nothing else touched.
-    fn fault_step(st: &mut ControllerState, faults: u32) -> f64 {
-        st.steps += 1;
-        st.gap += 1;
-        st.fault = faults;
-        st.fault_count += 1;
-        st.a_u = 0.0;
-        st.u = U_NEUTRAL;
-        st.saturated = false;
-        U_NEUTRAL
-    }
-
-    /// A step on a usable input: the estimates over the last period, then the design's
-    /// steps 1-5 (`dsc`). Returns the voltage, V.
-    #[inline(always)]
-    fn healthy_step(&self, st: &mut ControllerState, inp: &ControllerInput) -> f64 {
-        st.steps += 1;
-        st.fault = 0;
-        let half = 0.5 * self.params.L_c;
-        let x = inp.x.clamp(-half, half);
-        let p_meas = self.measured_pressure().read(inp);
-        // After a gap the DSC filters restart on their inputs (as at t = 0): their held
-        // outputs would otherwise turn the jump of the inputs into a derivative spike.
-        let restart = !st.started || st.gap > 0;
-        let first = !st.started;
-        let x_fb = self.feedback_position(st, x, restart);
-        self.propagate_estimates(st, x, x_fb, p_meas);
-        st.x_prev = x;
-        st.p_prev = p_meas;
-        st.gap = 0;
-        st.started = true;
-        if self.kind == ControllerKind::LinePreview {
-            return self.line_step(st, inp, x_fb, p_meas, restart, first);
-        }
-
-        let law = &self.law;
-        let v = st.velocity.v_hat;
-        // Steps 1-2 (Eq. 11-20): virtual velocity, adaptation, virtual chamber pressure.
-        let x2d = law.virtual_velocity(st, x_fb, inp.x_d, inp.dx_d, inp.ddx_d, restart);
-        let sd = law.virtual_chamber_pressure(st, v, x2d, inp.ddx_d, restart);
-        // Steps 3-4 (Eq. 21-25): the wanted valve flow through the line, or into the one
-        // volume of section 7, and the pressure the valve works against.
-        let v_a = self.params.chamber_volume(x);
-        let (q_d, p_port) = match self.kind {
-            ControllerKind::Dsc => {
-                let ObserverState { p_a, p_l } = st.observer;
-                let zd = law.virtual_line_pressure(st, p_a, p_meas, v, v_a, sd, restart);
-                (law.line_flow(st, p_a, p_l, p_meas, zd), p_l)
+        match (&self.law, &mut st.law) {
+            (Law::Dsc(law), LawState::Dsc(s)) => self.frame.run(law, &mut st.frame, s, inp),
+            (Law::LinePreview(law), LawState::LinePreview(s)) => {
+                self.frame.run(law, &mut st.frame, s, inp)
             }
-            ControllerKind::NoLineCompensation | ControllerKind::LinePreview => {
-                (law.lumped_flow(st, p_meas, v, v_a, sd), p_meas)
-            }
-        };
-        // Step 5 (Eq. 26): orifice area and voltage.
-        law.valve_command(st, q_d, p_port)
-    }
-
-    /// The line-preview step (`line` module): start or restart, the estimator on the
-    /// measured `p_v`, then the wanted valve flow and its command (Eq. 26 at `p_v`).
-    #[inline(always)]
-    fn line_step(
-        &self,
-        st: &mut ControllerState,
-        inp: &ControllerInput,
-        x_fb: f64,
-        p_v: f64,
-        restart: bool,
-        first: bool,
-    ) -> f64 {
-        if first {
-            self.line.start(st, p_v);
-        } else if restart {
-            self.line.restart(st, p_v);
-        }
-        self.line.estimate(st, p_v);
-        let q_d = self
-            .line
-            .valve_flow(st, x_fb, p_v, inp.x_d, inp.dx_d, inp.ddx_d, restart);
-        self.law.valve_command(st, q_d, p_v)
-    }
-
-    /// The feedback position: the clamped measurement `x`, m, or (extension `notch_freq`)
-    /// its notch-filtered value; the notch restarts on its input with the other filters.
-    #[inline(always)]
-    fn feedback_position(&self, st: &mut ControllerState, x: f64, restart: bool) -> f64 {
-        match &self.notch {
-            None => x,
-            Some(notch) => {
-                if restart {
-                    st.notch = NotchState::at_rest(x);
-                }
-                notch.step(&mut st.notch, x)
-            }
-        }
-    }
-
-    /// Propagates the velocity estimate and (for `Dsc`) the observer from the last valid
-    /// sample to this one: one period, or more after faulty steps. `x` is the clamped
-    /// position, `x_fb` the feedback position, m; `p_meas` the measured pressure, Pa.
-    #[inline(always)]
-    fn propagate_estimates(&self, st: &mut ControllerState, x: f64, x_fb: f64, p_meas: f64) {
-        let elapsed = self.dt * (st.gap + 1) as f64;
-        if !st.started {
-            self.velocity.start(&mut st.velocity, x_fb, 0.0);
-            return;
-        }
-        if st.gap > 0 {
-            // Back from a fault: restart the velocity estimate on the chord over the gap.
-            self.velocity
-                .start(&mut st.velocity, x_fb, (x - st.x_prev) / elapsed);
-        } else {
-            self.velocity.step(&mut st.velocity, x_fb);
-        }
-        if self.kind == ControllerKind::Dsc {
-            // Observer over the last period (or the gap since the last valid sample,
-            // during which the valve was held neutral): the chord of the sampled position
-            // is its exact mean velocity, and the midpoint its mean volume; the work term
-            // then telescopes, so position noise cannot drift it.
-            let obs_in = ObserverInput {
-                v_a: self.params.chamber_volume(0.5 * (x + st.x_prev)),
-                v: (x - st.x_prev) / elapsed,
-                p_v: 0.5 * (p_meas + st.p_prev),
-                a_u: st.a_u,
-            };
-            self.observer.step(&mut st.observer, &obs_in, elapsed);
+            _ => st.frame.fault_step(fault::STATE_KIND),
         }
     }
 }
@@ -545,9 +637,14 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::valve::U_NEUTRAL;
+
+    fn dsc(st: &ControllerState) -> &DscState {
+        st.dsc().unwrap()
+    }
 
     fn controller(kind: ControllerKind) -> Controller {
-        Controller::new(PlantParams::default(), DscGains::default(), kind, 1e-3).unwrap()
+        Controller::new(PlantParams::default(), Gains::default_for(kind), kind, 1e-3).unwrap()
     }
 
     /// A notch the sampling cannot represent is refused, naming the field.
@@ -591,9 +688,9 @@ mod tests {
                     ddx_d: 0.0,
                 };
                 c.step(&mut st, &inp);
-                assert_eq!(st.x_prev, x, "the observer's position is the raw one");
+                assert_eq!(st.frame.x_prev, x, "the observer's position is the raw one");
                 if k > 2000 {
-                    worst = worst.max(st.e1.abs());
+                    worst = worst.max(dsc(&st).e1.abs());
                 }
             }
             worst
@@ -621,22 +718,29 @@ mod tests {
         for k in 0..20 {
             c.step(&mut st, &inp(k));
         }
-        assert_eq!(st.fault, 0);
+        assert_eq!(st.fault(), 0);
         // An estimate at the edge of the f64 range overflows in the observer's update.
-        st.observer.p_a = f64::MAX;
+        st.dsc_mut().unwrap().observer.p_a = f64::MAX;
         let before = st;
         let u = c.step(&mut st, &inp(20));
         assert_eq!(u, U_NEUTRAL);
-        assert_eq!(st.fault, fault::NUMERIC);
+        assert_eq!(st.fault(), fault::NUMERIC);
+        let f = before.frame;
         let expected = ControllerState {
-            steps: before.steps + 1,
-            gap: before.gap + 1,
-            fault: fault::NUMERIC,
-            fault_count: before.fault_count + 1,
-            a_u: 0.0,
-            u: U_NEUTRAL,
-            saturated: false,
-            ..before
+            frame: FrameState {
+                steps: f.steps + 1,
+                gap: f.gap + 1,
+                fault: fault::NUMERIC,
+                fault_count: f.fault_count + 1,
+                command: crate::valve::ValveCommand {
+                    a_u: 0.0,
+                    u: U_NEUTRAL,
+                    saturated: false,
+                    ..f.command
+                },
+                ..f
+            },
+            law: before.law,
         };
         assert_eq!(st, expected);
         // The same state after an input fault instead: the continuations are identical.
@@ -646,7 +750,7 @@ mod tests {
             ..inp(20)
         };
         c.step(&mut other, &bad);
-        other.fault = fault::NUMERIC;
+        other.frame.fault = fault::NUMERIC;
         assert_eq!(other, st);
     }
 
@@ -729,12 +833,13 @@ mod tests {
             };
             let u = c.step(&mut st, &inp);
             assert!((0.0..=10.0).contains(&u));
-            let g = c.gains();
-            assert!(g.b_min <= st.b_hat && st.b_hat <= g.b_max);
-            assert!(g.F_f_min <= st.F_f_hat && st.F_f_hat <= g.F_f_max);
-            assert!(g.d_f_min <= st.d_f_hat && st.d_f_hat <= g.d_f_max);
-            lo_b |= st.b_hat == g.b_min;
-            hi_b |= st.b_hat == g.b_max;
+            let (b, f_f, d_f) = st.estimates();
+            let g = gains;
+            assert!(g.b_min <= b && b <= g.b_max);
+            assert!(g.F_f_min <= f_f && f_f <= g.F_f_max);
+            assert!(g.d_f_min <= d_f && d_f <= g.d_f_max);
+            lo_b |= b == g.b_min;
+            hi_b |= b == g.b_max;
         }
         assert!(
             lo_b && hi_b,
@@ -776,16 +881,13 @@ mod tests {
         ] {
             let u = c.step(&mut st, &bad);
             assert_eq!(u, U_NEUTRAL);
-            assert_eq!(st.fault, flag);
-            assert_eq!(st.observer, before.observer);
-            assert_eq!(
-                (st.b_hat, st.x2d, st.sd, st.zd),
-                (before.b_hat, before.x2d, before.sd, before.zd)
-            );
+            assert_eq!(st.fault(), flag);
+            assert_eq!(st.law, before.law);
+            assert_eq!(st.frame.velocity, before.frame.velocity);
         }
         c.step(&mut st, &good);
-        assert_eq!(st.fault, 0);
-        assert_eq!(st.fault_count, 4);
+        assert_eq!(st.fault(), 0);
+        assert_eq!(st.frame.fault_count, 4);
     }
 
     /// Each kind reads exactly one pressure: the other may be NaN, and the range check
@@ -830,9 +932,9 @@ mod tests {
                 assert_eq!(ua.to_bits(), ub.to_bits());
             }
             assert_eq!(a, b);
-            assert_eq!(a.fault, 0);
+            assert_eq!(a.fault(), 0);
             c.step(&mut a, &checked);
-            assert_eq!(a.fault, fault::P_INVALID, "{name}");
+            assert_eq!(a.fault(), fault::P_INVALID, "{name}");
         }
     }
 

@@ -135,19 +135,6 @@ impl LumpedPlant {
         self.integrator
     }
 
-    /// At rest at `x0` with `p_a = p_l` at the static force balance pressure.
-    pub fn rest_state(&self, x0: f64) -> Result<PlantState, ParameterError> {
-        check_position(&self.params, "x0", x0)?;
-        let p = self.params.rest_pressure();
-        Ok(PlantState {
-            t: 0.0,
-            x: x0,
-            v: 0.0,
-            p_a: p,
-            p_l: p,
-        })
-    }
-
     /// Checks a user-given state: finite, inside the stroke, positive pressures.
     pub fn validate_state(&self, s: &PlantState) -> Result<(), ParameterError> {
         check_position(&self.params, "x", s.x)?;
@@ -163,12 +150,6 @@ impl LumpedPlant {
             return Err(ParameterError::new("t", s.t, "a finite time"));
         }
         Ok(())
-    }
-
-    /// The sensor readings of a state (exact on this plant): `x` and `p_v = p_l`.
-    #[inline]
-    pub fn measure(&self, s: &PlantState) -> Measurement {
-        Measurement { x: s.x, p_v: s.p_l }
     }
 
     /// Time derivative of `(x, v, p_a, p_l)` with the valve area `a_u` held (Eq. 6).
@@ -309,25 +290,6 @@ impl LumpedPlant {
         }
     }
 
-    /// Advances the state by one control period `dt` with valve voltage `u` held.
-    /// Never panics and never allocates; a non-finite or non-physical result is an error
-    /// (the state is then left as computed, for inspection).
-    pub fn step(&self, s: &mut PlantState, u: f64, dt: f64) -> Result<StepInfo, SimulationError> {
-        self.step_inner(&self.valve, s, u, dt)
-    }
-
-    /// `step` with the supply at `p_s` instead of the nominal `params.p_s` (a sagging
-    /// supply: the rig's compressor, not the model, changes).
-    pub fn step_with_supply(
-        &self,
-        s: &mut PlantState,
-        u: f64,
-        dt: f64,
-        p_s: f64,
-    ) -> Result<StepInfo, SimulationError> {
-        self.step_inner(&self.valve.with_supply(p_s), s, u, dt)
-    }
-
     #[inline]
     fn step_inner(
         &self,
@@ -385,12 +347,21 @@ impl Plant for LumpedPlant {
     fn valve(&self) -> &Valve {
         &self.valve
     }
-    fn rest(&self, x0: f64) -> Result<PlantState, ParameterError> {
-        self.rest_state(x0)
+    fn rest_state(&self, x0: f64) -> Result<PlantState, ParameterError> {
+        check_position(&self.params, "x0", x0)?;
+        let p = self.params.rest_pressure();
+        Ok(PlantState {
+            t: 0.0,
+            x: x0,
+            v: 0.0,
+            p_a: p,
+            p_l: p,
+        })
     }
+    /// The sensor readings of a state (exact on this plant): `x` and `p_v = p_l`.
     #[inline(always)]
-    fn sense(&self, s: &mut PlantState) -> Measurement {
-        self.measure(s)
+    fn measure(&self, s: &mut PlantState) -> Measurement {
+        Measurement { x: s.x, p_v: s.p_l }
     }
     fn time(&self, s: &PlantState) -> f64 {
         s.t
@@ -406,17 +377,17 @@ impl Plant for LumpedPlant {
         }
     }
     #[inline(always)]
-    fn advance(
+    fn step(&self, s: &mut PlantState, u: f64, dt: f64) -> Result<StepInfo, SimulationError> {
+        self.step_inner(&self.valve, s, u, dt)
+    }
+    fn step_with_supply(
         &self,
         s: &mut PlantState,
         u: f64,
         dt: f64,
-        p_s: Option<f64>,
+        p_s: f64,
     ) -> Result<StepInfo, SimulationError> {
-        match p_s {
-            Some(p_s) => self.step_with_supply(s, u, dt, p_s),
-            None => self.step(s, u, dt),
-        }
+        self.step_inner(&self.valve.with_supply(p_s), s, u, dt)
     }
 }
 

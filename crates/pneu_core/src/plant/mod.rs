@@ -7,11 +7,13 @@
 //!   polytropic chamber, a valve spool with lag, and noisy sensors; what a rig resembles.
 //!
 //! A plant is an immutable model; its state is plain data that one call advances by a
-//! control period (`Plant::advance`), returning what the integrator did ([`StepInfo`]).
+//! control period (`Plant::step`), returning what the integrator did ([`StepInfo`]).
 
+pub mod any;
 pub mod hifi;
 pub mod lumped;
 
+pub use any::{AnyPlant, AnyState, PlantVisitor};
 pub use lumped::{LumpedPlant, Measurement, PlantState};
 
 use crate::error::{ParameterError, SimulationError};
@@ -54,20 +56,25 @@ pub trait Plant {
     /// The plant's valve (to record the commanded area).
     fn valve(&self) -> &Valve;
     /// At rest at `x0` in force balance.
-    fn rest(&self, x0: f64) -> Result<Self::State, ParameterError>;
+    fn rest_state(&self, x0: f64) -> Result<Self::State, ParameterError>;
     /// Sensor readings `(x, p_v)` (may advance a noise generator held in the state).
-    fn sense(&self, s: &mut Self::State) -> Measurement;
+    fn measure(&self, s: &mut Self::State) -> Measurement;
     /// The true signals of a state.
     fn truth(&self, s: &Self::State) -> Truth;
     /// Simulated time of a state, s.
     fn time(&self, s: &Self::State) -> f64;
-    /// One control period `dt` with voltage `u` held, the supply at `p_s` when given.
-    fn advance(
+    /// Advances the state by one control period `dt` with valve voltage `u` held. Never
+    /// panics and never allocates; a non-finite or non-physical result is an error (the
+    /// state is then left as computed, for inspection).
+    fn step(&self, s: &mut Self::State, u: f64, dt: f64) -> Result<StepInfo, SimulationError>;
+    /// `step` with the supply at `p_s` instead of the nominal `params.p_s` (a sagging
+    /// supply: the rig's compressor, not the model, changes).
+    fn step_with_supply(
         &self,
         s: &mut Self::State,
         u: f64,
         dt: f64,
-        p_s: Option<f64>,
+        p_s: f64,
     ) -> Result<StepInfo, SimulationError>;
 }
 

@@ -17,10 +17,15 @@ pub struct Metrics {
     pub rms_error: f64,
     /// Fraction of control steps whose command hit the valve's limit.
     pub valve_saturation: f64,
-    /// max |p_a - p^_a| over t >= 1 s, Pa.
+    /// max |p_a - p^_a| over t >= 1 s, Pa: the observer's error (the comparison law's
+    /// estimate is its measured `p_a`); `None` for a law without an observer.
     pub observer_error: Option<f64>,
-    /// max |p_l - p^_l| over t >= 1 s, Pa.
+    /// max |p_l - p^_l| over t >= 1 s, Pa; `None` for a law without an observer.
     pub observer_error_p_l: Option<f64>,
+    /// max |p_a(t - est_delay) - p_a_rec(t)| over t >= 1 s, Pa: the error of the
+    /// line-preview law's reconstruction of the chamber pressure in its delayed frame
+    /// (`None` for the other laws).
+    pub reconstruction_error: Option<f64>,
     /// With a sensor step: max |x - x_d| over t >= 5 s outside 0.5 s after each edge, m.
     pub steady_error_excl_edges: Option<f64>,
     /// How busy the valve command is: mean `|u_k - u_{k-1}| / T` over t >= 5 s, V/s (a
@@ -56,6 +61,17 @@ impl Warnings {
     }
 }
 
+/// The error of a controller's pressure estimates at one sample, Pa.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum PressureError {
+    /// `p_a - p^_a` and `p_l - p^_l` (an observer, or the comparison law's measured `p_a`).
+    Observer(f64, f64),
+    /// `p_a(t - est_delay) - p_a_rec(t)` (the line-preview law's reconstruction).
+    Reconstruction(f64),
+    /// No estimate at this sample (the reconstruction before `est_delay` has passed).
+    None,
+}
+
 /// Streaming accumulator of `Metrics`.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct MetricsAcc {
@@ -65,6 +81,7 @@ pub(crate) struct MetricsAcc {
     saturated: usize,
     obs_a: Option<f64>,
     obs_l: Option<f64>,
+    rec: Option<f64>,
     excl: Option<f64>,
     n: usize,
     u_prev: f64,
@@ -85,6 +102,7 @@ impl MetricsAcc {
             saturated: 0,
             obs_a: None,
             obs_l: None,
+            rec: None,
             excl: None,
             n: 0,
             u_prev: f64::NAN,
@@ -104,14 +122,14 @@ impl MetricsAcc {
         self.u_prev = u;
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// Adds a sample at `t`: the tracking error `e`, m, the saturation flag, and the
+    /// errors of the controller's pressure estimates, Pa.
     pub(crate) fn add(
         &mut self,
         t: f64,
         e: f64,
         saturated: bool,
-        obs_a: f64,
-        obs_l: f64,
+        pressure: PressureError,
         step: Option<SensorStep>,
         eps: f64,
     ) {
@@ -130,8 +148,14 @@ impl MetricsAcc {
             }
         }
         if t >= OBSERVER_START - eps {
-            self.obs_a = fold_max(self.obs_a, obs_a.abs());
-            self.obs_l = fold_max(self.obs_l, obs_l.abs());
+            match pressure {
+                PressureError::Observer(a, l) => {
+                    self.obs_a = fold_max(self.obs_a, a.abs());
+                    self.obs_l = fold_max(self.obs_l, l.abs());
+                }
+                PressureError::Reconstruction(r) => self.rec = fold_max(self.rec, r.abs()),
+                PressureError::None => {}
+            }
         }
     }
 
@@ -144,6 +168,7 @@ impl MetricsAcc {
             valve_saturation: self.saturated as f64 / n,
             observer_error: self.obs_a,
             observer_error_p_l: self.obs_l,
+            reconstruction_error: self.rec,
             steady_error_excl_edges: step.and(self.excl),
             command_variation: (self.var_n > 0).then(|| self.var_sum / self.var_n as f64),
             steps: self.n,
@@ -170,7 +195,7 @@ pub fn metrics_of(
     let eps = 1e-9 * dt;
     let samples = t.iter().zip(e).zip(saturated).zip(obs_a).zip(obs_l).zip(u);
     for (((((&t, &e), &s), &a), &l), &u) in samples {
-        acc.add(t, e, s, a, l, sensor_step, eps);
+        acc.add(t, e, s, PressureError::Observer(a, l), sensor_step, eps);
         acc.add_command(t, u, dt, eps);
     }
     acc.finish(sensor_step)

@@ -13,9 +13,9 @@ pub use crate::scenario::{EDGE_EXCLUSION, OBSERVER_START, STEADY_START};
 pub use faults::{Faults, SensorStep, Window};
 pub use metrics::{metrics_of, Metrics, Warnings};
 pub use run::{
-    open_loop, open_loop_cancellable, open_loop_plant, open_loop_plant_cancellable, run_loop,
-    run_loop_cancellable, simulate, simulate_cancellable, simulate_many, simulate_many_cancellable,
-    OpenLoopTrace, RunResult,
+    open_loop, open_loop_cancellable, open_loop_plant, open_loop_plant_cancellable,
+    open_loop_windows, run_loop, run_loop_cancellable, simulate, simulate_cancellable,
+    simulate_many, simulate_many_cancellable, OpenLoopTrace, RunResult, WindowColumns,
 };
 pub use spec::{PlantKind, RunSpec, MAX_STEPS};
-pub use trace::{Trace, SIGNALS};
+pub use trace::{signals, Trace, LINE_PREVIEW_SIGNALS, SIGNALS};

@@ -1,13 +1,13 @@
 //! The closed loop on any plant, batches of runs in parallel, and open-loop replays.
 
-use super::metrics::MetricsAcc;
-use super::{Metrics, PlantKind, RunSpec, Trace, Warnings};
-use crate::controller::{Controller, ControllerInput, ControllerKind};
+use super::metrics::{MetricsAcc, PressureError};
+use super::{Metrics, RunSpec, Trace, Warnings};
+use crate::controller::line_preview::LINE_HISTORY;
+use crate::controller::{Controller, ControllerInput, ControllerKind, LawState};
 use crate::error::{ParameterError, PneuError, SimulationError};
 use crate::integrator::Integrator;
 use crate::params::PlantParams;
-use crate::plant::hifi::HiFiPlant;
-use crate::plant::{LumpedPlant, Plant, PlantState};
+use crate::plant::{AnyPlant, LumpedPlant, Plant, PlantState, PlantVisitor};
 use crate::scenario::check_dt;
 use crate::valve::{U_MAX, U_MIN};
 use rayon::prelude::*;
@@ -49,17 +49,18 @@ pub fn simulate(spec: &RunSpec) -> Result<RunResult, PneuError> {
 /// (it is read every few hundred control steps).
 pub fn simulate_cancellable(spec: &RunSpec, cancel: &AtomicBool) -> Result<RunResult, PneuError> {
     spec.validate()?;
-    let integrator = spec.plant_integrator();
-    match spec.plant {
-        PlantKind::Lumped => {
-            run_loop_cancellable(spec, &LumpedPlant::new(spec.params, integrator)?, cancel)
+    let plant = AnyPlant::new(spec.plant, spec.params, spec.hifi, spec.integrator)?;
+    struct Run<'a>(&'a RunSpec, &'a AtomicBool);
+    impl PlantVisitor for Run<'_> {
+        type Output = Result<RunResult, PneuError>;
+        fn visit<P: Plant + Sync>(self, plant: &P) -> Self::Output
+        where
+            P::State: Send + Sync,
+        {
+            run_loop_cancellable(self.0, plant, self.1)
         }
-        PlantKind::HighFidelity => run_loop_cancellable(
-            spec,
-            &HiFiPlant::with_integrator(spec.params, spec.hifi_params(), integrator)?,
-            cancel,
-        ),
     }
+    plant.visit(Run(spec, cancel))
 }
 
 /// The closed loop of `simulate` on any plant (the spec's `plant`, `hifi` and
@@ -79,11 +80,19 @@ pub fn run_loop_cancellable<P: Plant>(
     let n = spec.steps();
     let ctrl = Controller::new(spec.controller_model(), spec.gains, spec.controller, dt)?;
     let mut cs = ctrl.initial_state(spec.observer_init)?;
-    let mut ps = plant.rest(spec.reference.at(0, dt).x)?;
+    let mut ps = plant.rest_state(spec.reference.at(0, dt).x)?;
     let mut trace = match spec.record {
-        true => Some(Trace::try_with_len(n, spec.duration)?),
+        true => Some(Trace::try_with_len(
+            super::trace::signals(spec.controller),
+            n,
+            spec.duration,
+        )?),
         false => None,
     };
+    // The true p_a of the last samples, for the error of the line-preview law's
+    // reconstruction (which estimates p_a `est_delay` ago).
+    let rec_delay = ctrl.reconstruction_delay();
+    let mut p_a_past = [f64::NAN; LINE_HISTORY + 1];
     let mut acc = MetricsAcc::new();
     let eps = 1e-9 * dt;
     let faults = spec.faults;
@@ -102,7 +111,7 @@ pub fn run_loop_cancellable<P: Plant>(
             return Err(PneuError::Interrupted { time: t });
         }
         let r = r_next;
-        let sensed = plant.sense(&mut ps);
+        let sensed = plant.measure(&mut ps);
         let (x_sensor, p_v_sensor) = (sensed.x, sensed.p_v);
         let truth = plant.truth(&ps);
         let (x, v, p_a, p_l) = (truth.x, truth.v, truth.p_a, truth.p_l);
@@ -124,51 +133,77 @@ pub fn run_loop_cancellable<P: Plant>(
             ddx_d: r.ddx,
         };
         let mut u = ctrl.step(&mut cs, &input);
-        let (p_a_hat, p_l_hat) = match spec.controller {
-            // The line-preview law reconstructs p_a `lp_est_delay` late (both signals).
-            ControllerKind::Dsc | ControllerKind::LinePreview => (cs.observer.p_a, cs.observer.p_l),
-            // A single volume at the measured p_a: that is its estimate of both.
-            ControllerKind::NoLineCompensation => (p_a, p_a),
-        };
-        for (signal, value) in [("p_a_hat", p_a_hat), ("p_l_hat", p_l_hat), ("q_d", cs.q_d)] {
-            if !value.is_finite() {
-                return Err(non_finite(t, signal, value));
-            }
+        let cmd = cs.frame.command;
+        if !cmd.q_d.is_finite() {
+            return Err(non_finite(t, "q_d", cmd.q_d));
         }
-        if cs.fault & crate::controller::fault::NUMERIC != 0 {
-            return Err(non_finite(t, "controller", cs.q_d));
+        if cs.fault() & crate::controller::fault::NUMERIC != 0 {
+            return Err(non_finite(t, "controller", cmd.q_d));
         }
-        fault_steps += (cs.fault != 0) as usize;
+        fault_steps += (cs.fault() != 0) as usize;
         match faults.valve_stuck {
             Some(w) if w.contains(t, eps) => u = u_held,
             _ => u_held = u,
         }
         acc.add_command(t, u, dt, eps);
         let a_u = plant.valve().area_from_voltage(u);
-        acc.add(
-            t,
-            x - r.x,
-            cs.saturated,
-            p_a - p_a_hat,
-            p_l - p_l_hat,
-            step,
-            eps,
-        );
-        if let Some(tr) = trace.as_mut() {
-            tr.put(
-                k,
-                [
-                    t, x, v, r.x, p_a, p_l, p_a_hat, p_l_hat, u, a_u, cs.b_hat, cs.F_f_hat,
-                    cs.d_f_hat,
-                ],
-            );
+        let (b_hat, f_f_hat, d_f_hat) = cs.estimates();
+        match &cs.law {
+            LawState::Dsc(s) => {
+                let (p_a_hat, p_l_hat) = match spec.controller {
+                    // A single volume at the measured p_a: that is its estimate of both.
+                    ControllerKind::NoLineCompensation => (p_a, p_a),
+                    _ => (s.observer.p_a, s.observer.p_l),
+                };
+                for (signal, value) in [("p_a_hat", p_a_hat), ("p_l_hat", p_l_hat)] {
+                    if !value.is_finite() {
+                        return Err(non_finite(t, signal, value));
+                    }
+                }
+                let pressure = PressureError::Observer(p_a - p_a_hat, p_l - p_l_hat);
+                acc.add(t, x - r.x, cmd.saturated, pressure, step, eps);
+                if let Some(tr) = trace.as_mut() {
+                    let row = [
+                        t, x, v, r.x, p_a, p_l, p_a_hat, p_l_hat, u, a_u, b_hat, f_f_hat, d_f_hat,
+                    ];
+                    tr.put(k, &row);
+                }
+            }
+            LawState::LinePreview(s) => {
+                let p_a_rec = s.p_a_rec;
+                if !p_a_rec.is_finite() {
+                    return Err(non_finite(t, "p_a_rec", p_a_rec));
+                }
+                let len = p_a_past.len();
+                if let Some(slot) = p_a_past.get_mut(k % len) {
+                    *slot = p_a;
+                }
+                let pressure = match rec_delay {
+                    Some(d) if k >= d && cs.fault() == 0 => p_a_past
+                        .get((k - d) % len)
+                        .map_or(PressureError::None, |p| {
+                            PressureError::Reconstruction(p - p_a_rec)
+                        }),
+                    _ => PressureError::None,
+                };
+                acc.add(t, x - r.x, cmd.saturated, pressure, step, eps);
+                if let Some(tr) = trace.as_mut() {
+                    let row = [
+                        t, x, v, r.x, p_a, p_l, p_a_rec, u, a_u, b_hat, f_f_hat, d_f_hat,
+                    ];
+                    tr.put(k, &row);
+                }
+            }
         }
         let sag = match faults.supply_sag {
             Some((w, p_s)) if w.contains(t, eps) => Some(p_s),
             _ => None,
         };
         r_next = spec.reference.at(k + 1, dt);
-        warnings.add(plant.advance(&mut ps, u, dt, sag)?);
+        warnings.add(match sag {
+            Some(p_s) => plant.step_with_supply(&mut ps, u, dt, p_s)?,
+            None => plant.step(&mut ps, u, dt)?,
+        });
     }
     let mut metrics = acc.finish(step);
     metrics.fault_steps = fault_steps;
@@ -336,7 +371,7 @@ pub fn open_loop_plant_cancellable<P: Plant>(
         })?;
     }
     let record = |out: &mut OpenLoopTrace, s: &mut P::State, k: usize, t0: f64| {
-        let m = plant.sense(s);
+        let m = plant.measure(s);
         let tr = plant.truth(s);
         out.t.push(t0 + k as f64 * dt);
         out.x.push(tr.x);
@@ -355,11 +390,132 @@ pub fn open_loop_plant_cancellable<P: Plant>(
                 time: t0 + k as f64 * dt,
             });
         }
-        let info = plant.advance(&mut s, uk, dt, None)?;
+        let info = plant.step(&mut s, uk, dt)?;
         out.warnings.add(info);
         record(&mut out, &mut s, k + 1, t0);
     }
     Ok(out)
+}
+
+/// The three columns of [`open_loop_windows`]: true `x`, `p_v`, `p_a`.
+pub type WindowColumns = (Vec<f64>, Vec<f64>, Vec<f64>);
+
+/// Replays `window` steps of the voltage log `u` from each start index of `starts`, each
+/// from its state of `states` (`(x, v, p_a, p_l)`, as [`AnyPlant::start_state`]), on
+/// `plant`: the open-loop windows of multiple shooting (`pneumri.identify`). Returns the
+/// true `(x, p_v, p_a)` at the `window` samples after each start, window after window
+/// (`starts.len() * window` values each). The windows are independent: they run on
+/// `workers` threads (`None`: the cores; never more than windows) in contiguous chunks,
+/// and the result is the same for any number of threads. Stops with
+/// [`PneuError::Interrupted`] soon after `cancel` is set.
+#[allow(clippy::too_many_arguments)]
+pub fn open_loop_windows(
+    plant: &AnyPlant,
+    states: &[(f64, f64, f64, f64)],
+    u: &[f64],
+    starts: &[usize],
+    window: usize,
+    dt: f64,
+    workers: Option<usize>,
+    cancel: &AtomicBool,
+) -> Result<WindowColumns, PneuError> {
+    if states.len() != starts.len() {
+        return Err(ParameterError::other(
+            "states",
+            format!("{} states", states.len()),
+            format!("one state per start ({})", starts.len()),
+        )
+        .into());
+    }
+    if window == 0 {
+        return Err(ParameterError::other("window", "0", "at least 1 step").into());
+    }
+    if let Some(i) = starts
+        .iter()
+        .position(|&k| k.saturating_add(window) > u.len())
+    {
+        return Err(ParameterError::other(
+            format!("starts[{i}]"),
+            format!("{}", starts.get(i).copied().unwrap_or(0)),
+            format!(
+                "a start with {window} samples of u after it ({} in u)",
+                u.len()
+            ),
+        )
+        .into());
+    }
+    let workers = match workers {
+        Some(0) => return Err(ParameterError::other("workers", "0", "None or an int >= 1").into()),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    }
+    .min(starts.len().max(1));
+    let s0 = states
+        .iter()
+        .map(|&s| plant.start_state(Some(s), 0.0))
+        .collect::<Result<Vec<_>, _>>()?;
+    // The replay runs on the `AnyPlant`: its match per period is negligible beside a
+    // period's substeps.
+    replay_windows(plant, &s0, u, starts, window, dt, workers, cancel)
+}
+
+/// The windows of [`open_loop_windows`] on `plant`, split into `workers` contiguous chunks.
+#[allow(clippy::too_many_arguments)]
+fn replay_windows<P>(
+    pl: &P,
+    states: &[P::State],
+    u: &[f64],
+    starts: &[usize],
+    window: usize,
+    dt: f64,
+    workers: usize,
+    cancel: &AtomicBool,
+) -> Result<WindowColumns, PneuError>
+where
+    P: Plant + Sync,
+    P::State: Send + Sync,
+{
+    let one = |i: usize| -> Result<WindowColumns, PneuError> {
+        let (Some(&k), Some(s0)) = (starts.get(i), states.get(i)) else {
+            return Ok((Vec::new(), Vec::new(), Vec::new()));
+        };
+        let seg = u.get(k..k + window).unwrap_or(&[]);
+        let tr = open_loop_plant_cancellable(pl, s0.clone(), seg, dt, cancel)?;
+        let tail = |v: Vec<f64>| v.get(1..).map(<[f64]>::to_vec).unwrap_or_default();
+        Ok((tail(tr.x), tail(tr.p_v), tail(tr.p_a)))
+    };
+    let n = starts.len();
+    let chunk = n.div_ceil(workers.max(1)).max(1);
+    let parts: Vec<Result<Vec<WindowColumns>, PneuError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..n)
+            .step_by(chunk)
+            .map(|lo| {
+                let one = &one;
+                scope.spawn(move || (lo..(lo + chunk).min(n)).map(one).collect())
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(ParameterError::other("windows", "a replay", "no panic").into())
+                })
+            })
+            .collect()
+    });
+    let (mut x, mut p_v, mut p_a) = (
+        Vec::with_capacity(n * window),
+        Vec::with_capacity(n * window),
+        Vec::with_capacity(n * window),
+    );
+    for part in parts {
+        for (a, b, c) in part? {
+            x.extend(a);
+            p_v.extend(b);
+            p_a.extend(c);
+        }
+    }
+    Ok((x, p_v, p_a))
 }
 
 #[cfg(test)]

@@ -1,9 +1,8 @@
 //! What defines one closed-loop run: the reference, the true plant and the controller's
 //! model of it, the controller, its gains, faults and run options.
 
-use crate::controller::ControllerKind;
+use crate::controller::{ControllerKind, Gains};
 use crate::error::ParameterError;
-use crate::gains::DscGains;
 use crate::integrator::Integrator;
 use crate::params::PlantParams;
 use crate::plant::hifi::HiFiParams;
@@ -45,6 +44,18 @@ impl PlantKind {
         }
     }
 
+    /// Refuses high-fidelity options given with the lumped plant, which has none.
+    pub fn check_options(&self, hifi: Option<&HiFiParams>) -> Result<(), ParameterError> {
+        match (self, hifi) {
+            (Self::Lumped, Some(_)) => Err(ParameterError::other(
+                "hifi",
+                "options",
+                "None with plant = lumped (high-fidelity options need plant = high-fidelity)",
+            )),
+            _ => Ok(()),
+        }
+    }
+
     /// Parses a name of `NAMES`.
     pub fn from_name(name: &str) -> Result<Self, ParameterError> {
         match name {
@@ -79,8 +90,10 @@ pub struct RunSpec {
     /// `params`). Its `b`, `F_f`, `d_f` are not used: the controller adapts its own
     /// estimates of them, starting from the gains' a-priori values.
     pub model: Option<PlantParams>,
-    /// Controller gains.
-    pub gains: DscGains,
+    /// Gains of the controller's law (`DscGains` for the DSC and the comparison law,
+    /// `LinePreviewGains` for line-preview; `RunSpec::with_controller` sets the kind with
+    /// its default gains).
+    pub gains: Gains,
     /// Plant integrator (`None`: the plant's default, [`PlantKind::default_integrator`]).
     pub integrator: Option<Integrator>,
     /// Run length, s; `round(duration/dt)` control steps are taken.
@@ -104,13 +117,20 @@ impl RunSpec {
             hifi: None,
             params: PlantParams::default(),
             model: None,
-            gains: DscGains::default(),
+            gains: Gains::default_for(ControllerKind::DEFAULT),
             integrator: None,
             duration: 10.0,
             observer_init: OBSERVER_INIT,
             dt: DT,
             record: true,
         }
+    }
+
+    /// This spec with the controller `kind` and its law's default gains.
+    pub fn with_controller(mut self, kind: ControllerKind) -> Self {
+        self.controller = kind;
+        self.gains = Gains::default_for(kind);
+        self
     }
 
     /// Number of control steps (saturating; `validate` bounds it by [`MAX_STEPS`]).
@@ -140,24 +160,14 @@ impl RunSpec {
         if let Some(model) = &self.model {
             model.validate().map_err(|e| e.prefixed("model"))?;
         }
+        self.gains.check_for(self.controller)?;
         self.gains.validate()?;
-        self.gains.check_used_by(self.controller)?;
         let integrator = self.plant_integrator();
         integrator.validate()?;
-        match self.plant {
-            PlantKind::Lumped => {
-                if let Some(h) = &self.hifi {
-                    return Err(ParameterError::other(
-                        "hifi",
-                        format!("{} options", h.to_pairs().len()),
-                        "None with the lumped plant (high-fidelity options need plant = high-fidelity)",
-                    ));
-                }
-            }
-            PlantKind::HighFidelity => {
-                self.hifi_params().validate()?;
-                crate::plant::hifi::check_integrator(&integrator)?;
-            }
+        self.plant.check_options(self.hifi.as_ref())?;
+        if self.plant == PlantKind::HighFidelity {
+            self.hifi_params().validate()?;
+            crate::plant::hifi::check_integrator(&integrator)?;
         }
         check_dt("dt", self.dt)?;
         if !(self.duration.is_finite() && self.duration >= self.dt && self.duration <= 1e6) {
@@ -178,26 +188,7 @@ impl RunSpec {
                 format!("at most {MAX_STEPS:e} control steps (duration / dt)"),
             ));
         }
-        if !(self.observer_init.is_finite() && self.observer_init > 0.0) {
-            return Err(ParameterError::new(
-                "observer_init",
-                self.observer_init,
-                "a finite pressure > 0 Pa",
-            ));
-        }
-        if self.controller != ControllerKind::Dsc
-            && self.observer_init.to_bits() != OBSERVER_INIT.to_bits()
-        {
-            return Err(ParameterError::new(
-                "observer_init",
-                self.observer_init,
-                format!(
-                    "the default {OBSERVER_INIT:e} Pa with controller = {} (it has no \
-                     observer)",
-                    self.controller.name()
-                ),
-            ));
-        }
+        self.controller.check_observer_init(self.observer_init)?;
         let n = self.steps();
         if let Some(len) = self.reference.len() {
             if len < n {
@@ -255,8 +246,8 @@ mod tests {
         s.duration = 1e3;
         assert!(matches!(s.validate(), Err(e) if e.field == "duration"));
         // The comparison controller has no observer: a start value for it is refused.
-        let mut s = RunSpec::new(Reference::sine());
-        s.controller = ControllerKind::NoLineCompensation;
+        let mut s =
+            RunSpec::new(Reference::sine()).with_controller(ControllerKind::NoLineCompensation);
         s.observer_init = 3e5;
         assert!(matches!(s.validate(), Err(e) if e.field == "observer_init"));
     }

@@ -2,25 +2,52 @@
 
 use crate::error::ParameterError;
 
-/// Names of the recorded signals, in the row order of `Trace::data`.
+use crate::controller::ControllerKind;
+
+/// Names of the signals a run of the DSC or the comparison law records, in the row order
+/// of `Trace::data`: time, true position, velocity, reference, true pressures, the
+/// controller's pressure estimates (the observer's; the comparison law's is its measured
+/// `p_a`), command, commanded area, the adaptive estimates.
 pub const SIGNALS: &[&str] = &[
-    "t", "x", "v", "x_d", "p_a", "p_l", "p_a_hat", "p_l_hat", "u", "A_u", "b_hat", "F_hat", "d_hat",
+    "t", "x", "v", "x_d", "p_a", "p_l", "p_a_hat", "p_l_hat", "u", "A_u", "b_hat", "F_f_hat",
+    "d_f_hat",
 ];
 
-/// Recorded signals of a run: `SIGNALS.len()` rows of `len` samples, row-major, one
+/// Names of the signals a run of the line-preview law records: as [`SIGNALS`], but for
+/// the pressure estimates its reconstruction `p_a_rec`, the chamber pressure `est_delay`
+/// ago (it has no observer of the present pressures).
+pub const LINE_PREVIEW_SIGNALS: &[&str] = &[
+    "t", "x", "v", "x_d", "p_a", "p_l", "p_a_rec", "u", "A_u", "b_hat", "F_f_hat", "d_f_hat",
+];
+
+/// The signals a run of `kind` records.
+pub fn signals(kind: ControllerKind) -> &'static [&'static str] {
+    match kind {
+        ControllerKind::Dsc | ControllerKind::NoLineCompensation => SIGNALS,
+        ControllerKind::LinePreview => LINE_PREVIEW_SIGNALS,
+    }
+}
+
+/// Recorded signals of a run: `signals.len()` rows of `len` samples, row-major, one
 /// contiguous buffer (handed to numpy without a copy).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trace {
+    /// Names of the rows (`SIGNALS` or `LINE_PREVIEW_SIGNALS`, by controller kind).
+    pub signals: &'static [&'static str],
     /// Samples per signal.
     pub len: usize,
-    /// `SIGNALS.len() * len` values.
+    /// `signals.len() * len` values.
     pub data: Vec<f64>,
 }
 
 impl Trace {
     /// A zeroed trace of `len` samples; the allocation is fallible: a trace too large for
     /// the memory is an error naming `duration` (the run length), not an abort.
-    pub(crate) fn try_with_len(len: usize, duration: f64) -> Result<Self, ParameterError> {
+    pub(crate) fn try_with_len(
+        signals: &'static [&'static str],
+        len: usize,
+        duration: f64,
+    ) -> Result<Self, ParameterError> {
         let too_big = || {
             ParameterError::other(
                 "duration",
@@ -28,20 +55,20 @@ impl Trace {
                 format!(
                     "a recorded run whose trace fits in memory ({} signals x {len} samples \
                      x 8 bytes could not be allocated); use record=False or a shorter run",
-                    SIGNALS.len()
+                    signals.len()
                 ),
             )
         };
-        let total = SIGNALS.len().checked_mul(len).ok_or_else(too_big)?;
+        let total = signals.len().checked_mul(len).ok_or_else(too_big)?;
         let mut data = Vec::new();
         data.try_reserve_exact(total).map_err(|_| too_big())?;
         data.resize(total, 0.0);
-        Ok(Self { len, data })
+        Ok(Self { signals, len, data })
     }
 
     #[inline]
-    pub(crate) fn put(&mut self, k: usize, row: [f64; 13]) {
-        for (i, value) in row.into_iter().enumerate() {
+    pub(crate) fn put(&mut self, k: usize, row: &[f64]) {
+        for (i, &value) in row.iter().enumerate() {
             if let Some(slot) = self.data.get_mut(i * self.len + k) {
                 *slot = value;
             }
@@ -50,7 +77,7 @@ impl Trace {
 
     /// The samples of signal `name`, or `None` for an unknown name.
     pub fn signal(&self, name: &str) -> Option<&[f64]> {
-        let i = SIGNALS.iter().position(|s| *s == name)?;
+        let i = self.signals.iter().position(|s| *s == name)?;
         self.data.get(i * self.len..(i + 1) * self.len)
     }
 }

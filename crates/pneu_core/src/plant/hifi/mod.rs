@@ -257,33 +257,6 @@ impl HiFiPlant {
         self.spool.area(s)
     }
 
-    /// At rest at `x0`: every node and the chamber at the force balance pressure
-    /// `(p_b A_b + p_0 A_r + d_f + F_needle(x0, 0))/A_a`, no flow, spool closed, sensor
-    /// noise seeded from `seed`.
-    pub fn rest_state(&self, x0: f64) -> Result<HiFiState, ParameterError> {
-        check_position(&self.params, "x0", x0)?;
-        let p_eq = (self.load + self.needle_force(x0, 0.0)) / self.params.A_a;
-        if !(p_eq > self.params.p_0 && p_eq < self.params.p_s) {
-            return Err(ParameterError::new(
-                "x0",
-                x0,
-                format!(
-                    "a position whose force balance pressure (with the needle) {p_eq:e} Pa lies in (p_0, p_s)"
-                ),
-            ));
-        }
-        let mut s = self.blank_state();
-        s.y.iter_mut()
-            .skip(2)
-            .take(self.line.n + 1)
-            .for_each(|p| *p = p_eq);
-        if let Some(x) = s.y.first_mut() {
-            *x = x0;
-        }
-        self.rest_line(&mut s);
-        Ok(s)
-    }
-
     /// A state with piston `(x, v)`, chamber pressure `p_a` and node pressures `p_nodes`
     /// (`N` values from the valve to the cylinder), no line flow, spool closed.
     pub fn initial_state(
@@ -393,14 +366,6 @@ impl HiFiPlant {
         check_position(&self.params, "x", s.x())?;
         s.check().map_err(|e| bad(e.to_string()))?;
         Ok(s)
-    }
-
-    /// The sensor readings of a state ([`SensorModel::read`] of the true `x` and `p_1`).
-    #[inline]
-    pub fn measure(&self, s: &mut HiFiState) -> Measurement {
-        let (x, p_v) = (s.x(), s.p_v());
-        let (x, p_v) = self.sensors.read(&mut s.rng, x, p_v);
-        Measurement { x, p_v }
     }
 
     /// Link mass flows `mdot_1..mdot_N` of a state into `out` (states with inertance,
@@ -530,25 +495,6 @@ impl HiFiPlant {
         self.integrator.substeps(dt, lambda).substeps
     }
 
-    /// Advances the state by one control period `dt` with valve voltage `u` held. Never
-    /// panics and never allocates; a non-finite or non-physical result is an error (the
-    /// state is then left as computed, for inspection). A state built by a plant with
-    /// another layout is refused as `NonFinite { signal: "state_size" }`.
-    pub fn step(&self, s: &mut HiFiState, u: f64, dt: f64) -> Result<StepInfo, SimulationError> {
-        self.step_inner(&self.valve, s, u, dt)
-    }
-
-    /// `step` with the supply at `p_s` instead of the nominal `params.p_s`.
-    pub fn step_with_supply(
-        &self,
-        s: &mut HiFiState,
-        u: f64,
-        dt: f64,
-        p_s: f64,
-    ) -> Result<StepInfo, SimulationError> {
-        self.step_inner(&self.valve.with_supply(p_s), s, u, dt)
-    }
-
     fn step_inner(
         &self,
         valve: &Valve,
@@ -658,11 +604,38 @@ impl Plant for HiFiPlant {
     fn valve(&self) -> &Valve {
         &self.valve
     }
-    fn rest(&self, x0: f64) -> Result<HiFiState, ParameterError> {
-        self.rest_state(x0)
+    /// At rest at `x0`: every node and the chamber at the force balance pressure
+    /// `(p_b A_b + p_0 A_r + d_f + F_needle(x0, 0))/A_a`, no flow, spool closed, sensor
+    /// noise seeded from `seed`.
+    fn rest_state(&self, x0: f64) -> Result<HiFiState, ParameterError> {
+        check_position(&self.params, "x0", x0)?;
+        let p_eq = (self.load + self.needle_force(x0, 0.0)) / self.params.A_a;
+        if !(p_eq > self.params.p_0 && p_eq < self.params.p_s) {
+            return Err(ParameterError::new(
+                "x0",
+                x0,
+                format!(
+                    "a position whose force balance pressure (with the needle) {p_eq:e} Pa lies in (p_0, p_s)"
+                ),
+            ));
+        }
+        let mut s = self.blank_state();
+        s.y.iter_mut()
+            .skip(2)
+            .take(self.line.n + 1)
+            .for_each(|p| *p = p_eq);
+        if let Some(x) = s.y.first_mut() {
+            *x = x0;
+        }
+        self.rest_line(&mut s);
+        Ok(s)
     }
-    fn sense(&self, s: &mut HiFiState) -> Measurement {
-        self.measure(s)
+    /// The sensor readings of a state ([`SensorModel::read`] of the true `x` and `p_1`).
+    #[inline]
+    fn measure(&self, s: &mut HiFiState) -> Measurement {
+        let (x, p_v) = (s.x(), s.p_v());
+        let (x, p_v) = self.sensors.read(&mut s.rng, x, p_v);
+        Measurement { x, p_v }
     }
     fn time(&self, s: &HiFiState) -> f64 {
         s.t
@@ -676,16 +649,21 @@ impl Plant for HiFiPlant {
             p_v: s.p_v(),
         }
     }
-    fn advance(
+    /// Advances the state by one control period `dt` with valve voltage `u` held. Never
+    /// panics and never allocates; a non-finite or non-physical result is an error (the
+    /// state is then left as computed, for inspection). A state built by a plant with
+    /// another layout is refused as `NonFinite { signal: "state_size" }`.
+    fn step(&self, s: &mut HiFiState, u: f64, dt: f64) -> Result<StepInfo, SimulationError> {
+        self.step_inner(&self.valve, s, u, dt)
+    }
+    /// `step` with the supply at `p_s` instead of the nominal `params.p_s`.
+    fn step_with_supply(
         &self,
         s: &mut HiFiState,
         u: f64,
         dt: f64,
-        p_s: Option<f64>,
+        p_s: f64,
     ) -> Result<StepInfo, SimulationError> {
-        match p_s {
-            Some(p_s) => self.step_with_supply(s, u, dt, p_s),
-            None => self.step(s, u, dt),
-        }
+        self.step_inner(&self.valve.with_supply(p_s), s, u, dt)
     }
 }

@@ -1,25 +1,30 @@
 //! The adaptive dynamic surface control law (paper section 3.2, docs/model.md section 5, Eq.
 //! 11-26 with errata E4, E5) and the comparison law without line compensation (docs/model.md
 //! section 6), one function per step of the design. Each step reads the surface errors and
-//! filter states of `ControllerState` and writes its own; `Controller::step` calls them in
-//! order.
+//! filter states of `DscState` and writes its own; `DscLaw::step` calls them in order.
 //!
 //! Discretisation at the control period `T` (docs/model.md section 7): each first-order filter
 //! is exact for a held input, its derivative is taken before the update, and the
 //! projection (Eq. 19) is a clamp of the explicit Euler update.
 
-use super::ControllerState;
-use crate::gains::DscGains;
+use super::observer::{Observer, ObserverInput};
+use super::{DscGains, DscState};
+use crate::controller::frame::{LawStep, Sample};
+use crate::controller::ControllerInput;
 use crate::params::{coulomb_shape, PlantParams};
-use crate::valve::Valve;
+use crate::valve::{Valve, ValveCommand};
 
-/// The law's immutable part: the model it believes in, the gains, and the constants
-/// derived from them for the control period.
+/// The law's immutable part: the model it believes in, the gains, the observer (the DSC
+/// through the line) or none (the comparison law), and the constants derived from them for
+/// the control period.
 #[derive(Debug, Clone, PartialEq)]
-pub(super) struct DscLaw {
+pub(crate) struct DscLaw {
     params: PlantParams,
     valve: Valve,
     gains: DscGains,
+    /// The pressure observer of Eq. 7: `Some` for the DSC through the line, `None` for the
+    /// comparison law of section 6, which measures `p_a`.
+    observer: Option<Observer>,
     dt: f64,
     /// `R T_s`, J/kg.
     rt: f64,
@@ -50,9 +55,19 @@ type Filtered = (f64, f64);
 
 impl DscLaw {
     /// The law for the model `params` and the gains `gains` (both validated by the
-    /// caller) at the control period `dt`, s.
-    pub(super) fn new(params: &PlantParams, gains: &DscGains, dt: f64) -> Self {
-        Self {
+    /// caller) at the control period `dt`, s, with the line and its observer
+    /// (`through_line`) or as the comparison law.
+    pub(crate) fn new(
+        params: &PlantParams,
+        gains: &DscGains,
+        dt: f64,
+        through_line: bool,
+    ) -> Result<Self, crate::error::ParameterError> {
+        Ok(Self {
+            observer: match through_line {
+                true => Some(Observer::new(params, gains.obs_injection)?),
+                false => None,
+            },
             valve: Valve::new(params),
             rt: params.R * params.T_s,
             k_a: params.line_conductance_coeff(),
@@ -70,7 +85,60 @@ impl DscLaw {
             params: *params,
             gains: *gains,
             dt,
+        })
+    }
+
+    /// The gains.
+    pub(crate) fn gains(&self) -> &DscGains {
+        &self.gains
+    }
+
+    /// The observer (the DSC through the line only).
+    pub(crate) fn observer(&self) -> Option<&Observer> {
+        self.observer.as_ref()
+    }
+
+    /// One healthy step: the observer over the last period (DSC), then the design's steps
+    /// 1-5. Writes the law's state and the valve command; returns the voltage, V.
+    #[inline(always)]
+    fn healthy_step(
+        &self,
+        st: &mut DscState,
+        cmd: &mut ValveCommand,
+        s: &Sample,
+        inp: &ControllerInput,
+    ) -> f64 {
+        if let (Some(observer), false) = (&self.observer, s.first) {
+            // Observer over the last period (or the gap since the last valid sample,
+            // during which the valve was held neutral): the chord of the sampled position
+            // is its exact mean velocity, and the midpoint its mean volume; the work term
+            // then telescopes, so position noise cannot drift it.
+            let obs_in = ObserverInput {
+                v_a: self.params.chamber_volume(0.5 * (s.x + s.x_prev)),
+                v: (s.x - s.x_prev) / s.elapsed,
+                p_v: 0.5 * (s.p + s.p_prev),
+                a_u: s.a_u_prev,
+            };
+            observer.step(&mut st.observer, &obs_in, s.elapsed);
         }
+        let (v, restart) = (s.v, s.restart);
+        // Steps 1-2 (Eq. 11-20): virtual velocity, adaptation, virtual chamber pressure.
+        let x2d = self.virtual_velocity(st, s.x_fb, inp.x_d, inp.dx_d, inp.ddx_d, restart);
+        let sd = self.virtual_chamber_pressure(st, v, x2d, inp.ddx_d, restart);
+        // Steps 3-4 (Eq. 21-25): the wanted valve flow through the line, or into the one
+        // volume of section 7, and the pressure the valve works against.
+        let v_a = self.params.chamber_volume(s.x);
+        let (q_d, p_port) = match self.observer {
+            Some(_) => {
+                let (p_a, p_l) = (st.observer.p_a, st.observer.p_l);
+                let zd = self.virtual_line_pressure(st, p_a, s.p, v, v_a, sd, restart);
+                (self.line_flow(st, p_a, p_l, s.p, zd), p_l)
+            }
+            None => (self.lumped_flow(st, s.p, v, v_a, sd), s.p),
+        };
+        // Step 5 (Eq. 26): orifice area and voltage.
+        *cmd = self.valve.command(q_d, p_port);
+        cmd.u
     }
 
     /// Step 1, virtual velocity (Eq. 11-13): `e_1 = x - x_d` and `x2bar = dx_d - k_1 e_1`
@@ -78,9 +146,9 @@ impl DscLaw {
     /// position, m; `dx_d` the reference velocity, m/s, previewed by `ref_lead ddx_d`
     /// (extension; 0 is the paper's law). Sets `e1`; returns `(x2d, x2d')`, m/s and m/s^2.
     #[inline(always)]
-    pub(super) fn virtual_velocity(
+    fn virtual_velocity(
         &self,
-        st: &mut ControllerState,
+        st: &mut DscState,
         x: f64,
         x_d: f64,
         dx_d: f64,
@@ -103,9 +171,9 @@ impl DscLaw {
     /// 20). `v` is the velocity estimate, m/s; `ddx_d` the reference acceleration (only for
     /// `friction_ref`). Sets `s1` and the estimates; returns `(sd, sd')`, Pa and Pa/s.
     #[inline(always)]
-    pub(super) fn virtual_chamber_pressure(
+    fn virtual_chamber_pressure(
         &self,
-        st: &mut ControllerState,
+        st: &mut DscState,
         v: f64,
         (x2d, dx2d): Filtered,
         ddx_d: f64,
@@ -138,7 +206,7 @@ impl DscLaw {
     /// each, clamped to the estimate's bounds (the discrete projection of Eq. 19). `s_f_v`
     /// is the regressor `S_f(v^)`.
     #[inline(always)]
-    fn adapt(&self, st: &mut ControllerState, v: f64, s_f_v: f64) {
+    fn adapt(&self, st: &mut DscState, v: f64, s_f_v: f64) {
         let (g, dt) = (&self.gains, self.dt);
         let rate = -st.s1 * self.inv_m;
         st.b_hat = (st.b_hat + dt * g.gamma1 * v * rate).clamp(g.b_min, g.b_max);
@@ -153,9 +221,9 @@ impl DscLaw {
     /// `v_a` the chamber volume, m^3. Sets `s2`; returns `(zd, zd')`, Pa and Pa/s.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn virtual_line_pressure(
+    fn virtual_line_pressure(
         &self,
-        st: &mut ControllerState,
+        st: &mut DscState,
         p_a: f64,
         p_v: f64,
         v: f64,
@@ -174,9 +242,9 @@ impl DscLaw {
     /// `q_d = a(p_v) (p^_l - p^_a) + (V_l/(R T_s)) (zd' - k_4 s_3)` (Eq. 25 with the factor
     /// of E5). Pressures in Pa; sets `s3`; returns `q_d`, kg/s.
     #[inline(always)]
-    pub(super) fn line_flow(
+    fn line_flow(
         &self,
-        st: &mut ControllerState,
+        st: &mut DscState,
         p_a: f64,
         p_l: f64,
         p_v: f64,
@@ -192,9 +260,9 @@ impl DscLaw {
     /// Pa: `s_2 = p_a - sd`, `q_d = (V/(R T_s)) [sd' - k_3 s_2 + (A_a v^/V) p_a]`. Sets `s2`
     /// and `s3 = 0`; returns `q_d`, kg/s.
     #[inline(always)]
-    pub(super) fn lumped_flow(
+    fn lumped_flow(
         &self,
-        st: &mut ControllerState,
+        st: &mut DscState,
         p_a: f64,
         v: f64,
         v_a: f64,
@@ -206,35 +274,25 @@ impl DscLaw {
         st.s3 = 0.0;
         vol / self.rt * (dsd - self.gains.k3 * st.s2 + p.A_a * v / vol * p_a)
     }
+}
 
-    /// Step 5, valve command (Eq. 26): the orifice area `A_u = q_d / K_q(p_s, p_port)` for
-    /// `q_d > 0`, else `q_d / K_q(p_port, p_0)`, saturated to `[-A_max, A_max]`, and the
-    /// voltage of the believed valve map. `p_port` is the pressure the valve works against
-    /// (`p^_l`, or the measured `p_a` without line compensation), Pa. Where the wanted
-    /// direction has no pressure difference (`K_q = 0`) the valve opens fully that way.
-    /// Sets `q_d`, `a_u`, `u` and `saturated`; returns `u`, V.
+impl LawStep for DscLaw {
+    type State = DscState;
+
     #[inline(always)]
-    pub(super) fn valve_command(&self, st: &mut ControllerState, q_d: f64, p_port: f64) -> f64 {
-        let p = &self.params;
-        st.q_d = q_d;
-        let k = if q_d > 0.0 {
-            self.valve.k_q(p.p_s, p_port.min(p.p_s))
-        } else {
-            self.valve.k_q(p_port.max(p.p_0), p.p_0)
-        };
-        let wanted = if k > 0.0 {
-            q_d / k
-        } else {
-            q_d.signum() * f64::INFINITY
-        };
-        st.saturated = wanted.is_nan() || wanted.abs() >= p.A_max;
-        st.a_u = if wanted.is_nan() {
-            0.0
-        } else {
-            wanted.clamp(-p.A_max, p.A_max)
-        };
-        st.u = self.valve.voltage_from_area(st.a_u);
-        st.u
+    fn step(
+        &self,
+        st: &mut DscState,
+        cmd: &mut ValveCommand,
+        s: &Sample,
+        inp: &ControllerInput,
+    ) -> f64 {
+        self.healthy_step(st, cmd, s, inp)
+    }
+
+    #[inline(always)]
+    fn finite(st: &DscState) -> bool {
+        st.finite()
     }
 }
 

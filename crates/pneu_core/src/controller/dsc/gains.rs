@@ -1,4 +1,5 @@
-//! Gains of the adaptive dynamic surface controller (docs/model.md section 5, Table 1, E7).
+//! Gains of the adaptive dynamic surface controller and of the comparison law (docs/model.md
+//! section 5, Table 1, E7).
 
 use crate::error::{non_negative, positive, ParameterError};
 use crate::params::named_fields;
@@ -94,53 +95,6 @@ named_fields! {
         /// the sensor is taken as frozen (fault `X_STALE`: neutral valve until the reading
         /// changes), s; 0 disables the check.
         stale_time = 0.02;
-        /// Line-preview controller (`controller = "line-preview"`, extension; these `lp_`
-        /// fields are used by it alone): preview of the reference, s, about the delay from
-        /// the valve's command to the chamber pressure through the matched line.
-        lp_preview = 0.04292;
-        /// Line-preview: lag the feedforward inverts, s (`P` gains `lp_preview_lag dp*/dt`;
-        /// the part of the line's response that is a lag rather than a delay).
-        lp_preview_lag = 0.0004585;
-        /// Line-preview: extra preview of the Coulomb feedforward, s (its switch starts
-        /// this much earlier than the rest of the feedforward).
-        lp_friction_preview = 0.02696;
-        /// Line-preview: velocity width of the Coulomb feedforward's switch, m/s
-        /// (`(2/pi) atan(v / width)`; 1/900 is Eq. 1's shape).
-        lp_friction_width = 0.0004087;
-        /// Line-preview: gain of the valve loop on the measured `p_v` relative to the
-        /// line's characteristic admittance `1/Z_c` (1: a source matched to the line).
-        lp_impedance = 0.9898;
-        /// Line-preview: corner frequency of a first-order low-pass on the `p_v` the valve
-        /// loop feeds back, Hz (0 = off): it keeps the loop's gain below one where the
-        /// sampling and the spool's lag turn its phase.
-        lp_pv_filter = 67.16;
-        /// Line-preview: weight of the flow term `(Z_c + 1/a) Q_a*` of the feedforward.
-        lp_flow_ff = 1.484;
-        /// Line-preview: position feedback stiffness, N/m.
-        lp_kp = 178.2;
-        /// Line-preview: velocity feedback, N s/m.
-        lp_kd = 27.04;
-        /// Line-preview: integral feedback, N/(m s).
-        lp_ki = 42.79;
-        /// Line-preview: bandwidth of its velocity estimator, rad/s (as `omega_v`).
-        lp_omega_v = 615.4;
-        /// Line-preview: delay of the estimator's frame, s: the time the wave takes from the
-        /// chamber back to the valve (10 m of line: about 30 ms); at most 64 periods.
-        lp_est_delay = 0.02354;
-        /// Line-preview: bandwidth of the estimator's second-order low-pass, rad/s.
-        lp_est_bandwidth = 35.92;
-        /// Line-preview: memory of the estimator (exponential forgetting), s.
-        lp_est_memory = 24.11;
-        /// Line-preview: the estimator learns only while the filtered velocity exceeds this,
-        /// m/s (no drift at rest).
-        lp_est_v_min = 0.002421;
-        /// Line-preview: initial standard deviation of the `b` estimate, N s/m (start of the
-        /// estimator's covariance; also bounds its growth).
-        lp_b_spread = 10.0;
-        /// Line-preview: initial standard deviation of the `F_f` estimate, N.
-        lp_F_spread = 5.0;
-        /// Line-preview: initial standard deviation of the load estimate, N.
-        lp_d_spread = 5.0;
     }
 }
 
@@ -232,53 +186,6 @@ impl DscGains {
         }
     }
 
-    /// Whether the controller `kind` uses the field `name`: the line-preview controller
-    /// uses its `lp_*` fields, the projection bounds of the estimates, the notch and the
-    /// frozen-sensor check; the DSC and the comparison controller use every other field.
-    pub fn used_by(name: &str, kind: crate::controller::ControllerKind) -> bool {
-        let line = name.starts_with("lp_")
-            || matches!(
-                name,
-                "b_min"
-                    | "b_max"
-                    | "F_f_min"
-                    | "F_f_max"
-                    | "d_f_min"
-                    | "d_f_max"
-                    | "notch_freq"
-                    | "notch_q"
-                    | "stale_time"
-            );
-        match kind {
-            crate::controller::ControllerKind::LinePreview => line,
-            _ => !name.starts_with("lp_"),
-        }
-    }
-
-    /// Refuses a field set away from its default that the controller `kind` does not use
-    /// (so that no gain is accepted and silently ignored), naming it.
-    pub fn check_used_by(
-        &self,
-        kind: crate::controller::ControllerKind,
-    ) -> Result<(), ParameterError> {
-        let d = Self::default();
-        for name in Self::FIELDS {
-            let (v, v0) = (self.get(name), d.get(name));
-            if v.map(f64::to_bits) != v0.map(f64::to_bits) && !Self::used_by(name, kind) {
-                return Err(ParameterError::new(
-                    *name,
-                    v.unwrap_or(f64::NAN),
-                    format!(
-                        "its default {} with controller = {}, which does not use it",
-                        v0.unwrap_or(f64::NAN),
-                        kind.name()
-                    ),
-                ));
-            }
-        }
-        Ok(())
-    }
-
     /// `base` with `overrides` applied, validated.
     pub fn with_overrides<'a>(
         base: Self,
@@ -304,30 +211,8 @@ impl DscGains {
             ("tau3", self.tau3),
             ("k4", self.k4),
             ("omega_v", self.omega_v),
-            ("lp_friction_width", self.lp_friction_width),
-            ("lp_impedance", self.lp_impedance),
-            ("lp_omega_v", self.lp_omega_v),
-            ("lp_est_delay", self.lp_est_delay),
-            ("lp_est_bandwidth", self.lp_est_bandwidth),
-            ("lp_est_memory", self.lp_est_memory),
-            ("lp_b_spread", self.lp_b_spread),
-            ("lp_F_spread", self.lp_F_spread),
-            ("lp_d_spread", self.lp_d_spread),
         ] {
             positive(name, value)?;
-        }
-        for (name, value, hi) in [
-            ("lp_preview", self.lp_preview, 0.2),
-            ("lp_friction_preview", self.lp_friction_preview, 0.2),
-            ("lp_preview_lag", self.lp_preview_lag, 0.2),
-        ] {
-            if !(value.is_finite() && (0.0..=hi).contains(&value)) {
-                return Err(ParameterError::new(
-                    name,
-                    value,
-                    format!("a preview time in [0, {hi}] s"),
-                ));
-            }
         }
         for (name, value, lo, hi, allowed) in [
             (
@@ -377,12 +262,6 @@ impl DscGains {
             ("gamma3", self.gamma3),
             ("obs_injection", self.obs_injection),
             ("stale_time", self.stale_time),
-            ("lp_flow_ff", self.lp_flow_ff),
-            ("lp_kp", self.lp_kp),
-            ("lp_kd", self.lp_kd),
-            ("lp_ki", self.lp_ki),
-            ("lp_est_v_min", self.lp_est_v_min),
-            ("lp_pv_filter", self.lp_pv_filter),
         ] {
             non_negative(name, value)?;
         }
@@ -453,26 +332,6 @@ impl DscGains {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A gain set away from its default that the chosen controller does not use is
-    /// refused, naming it; the defaults and each controller's own fields pass.
-    #[test]
-    fn gains_a_controller_does_not_use_are_refused() {
-        use crate::controller::ControllerKind as K;
-        for kind in [K::Dsc, K::NoLineCompensation, K::LinePreview] {
-            assert!(DscGains::default().check_used_by(kind).is_ok());
-        }
-        let lp = DscGains {
-            lp_kp: 100.0,
-            b_max: 20.0,
-            ..DscGains::default()
-        };
-        assert!(lp.check_used_by(K::LinePreview).is_ok());
-        assert_eq!(lp.check_used_by(K::Dsc).unwrap_err().field, "lp_kp");
-        let dsc = DscGains::preset("two-plant").unwrap();
-        assert!(dsc.check_used_by(K::Dsc).is_ok());
-        assert_eq!(dsc.check_used_by(K::LinePreview).unwrap_err().field, "k1");
-    }
 
     #[test]
     fn presets_and_validation() {

@@ -1,0 +1,131 @@
+//! The line-preview law's estimator (part 3 of the module doc of `line_preview`): the
+//! chamber pressure reconstructed in the line's delayed frame, and a recursive least
+//! squares fit of Eq. 1 for `b`, `F_f` and the load, excitation-aware.
+
+use super::law::LinePreviewLaw;
+use super::state::{LinePreviewState, LINE_HISTORY};
+use crate::params::coulomb_shape;
+
+impl LinePreviewLaw {
+    /// The estimator's step (part 3): reconstructs the chamber pressure `est_delay` ago
+    /// from the measured `p_v` and the valve flow of the command held over the last
+    /// period, and updates the estimates of `b`, `F_f` and the load.
+    #[inline(always)]
+    pub(super) fn estimate(&self, st: &mut LinePreviewState, p_v: f64, v_now: f64, a_u: f64) {
+        let p = &self.params;
+        let g = &self.gains;
+        let q_v = self.valve.flow(a_u, p_v);
+        // The velocity `delay` samples ago, then today's into the ring.
+        let oldest = (st.head + LINE_HISTORY - self.delay) % LINE_HISTORY;
+        let v_old = st.history.get(oldest).copied().unwrap_or(v_now);
+        if let Some(slot) = st.history.get_mut(st.head) {
+            *slot = v_now;
+        }
+        st.head = (st.head + 1) % LINE_HISTORY;
+        let q_a_old = p_v * p.A_a / self.rt * v_old;
+        let p_a_old = p_v - self.z_c * (q_v - q_a_old);
+        st.p_a_rec = p_a_old;
+        let sig = [p.A_a * p_a_old - self.load, v_old, coulomb_shape(v_old)];
+        let k = self.lp_factor;
+        for ((a, b), s) in st.lp1.iter_mut().zip(st.lp2.iter_mut()).zip(sig) {
+            *a += k * (s - *a);
+            *b += k * (*a - *b);
+        }
+        let [force, v_f, s_f] = st.lp2;
+        // Inertia of the filtered velocity: its derivative is w (stage 1 - stage 2).
+        let accel = (st.lp1[1] - v_f) * g.est_bandwidth;
+        if v_f.abs() < g.est_v_min {
+            return;
+        }
+        let y = force - p.m * accel;
+        let phi = [v_f, s_f, 1.0];
+        let c = &st.cov;
+        // P phi with P symmetric (upper triangle).
+        let pphi = [
+            c[0] * phi[0] + c[1] * phi[1] + c[2] * phi[2],
+            c[1] * phi[0] + c[3] * phi[1] + c[4] * phi[2],
+            c[2] * phi[0] + c[4] * phi[1] + c[5] * phi[2],
+        ];
+        let denom = self.forget + phi[0] * pphi[0] + phi[1] * pphi[1] + phi[2] * pphi[2];
+        let gain = [pphi[0] / denom, pphi[1] / denom, pphi[2] / denom];
+        let resid = y - (st.b_hat * phi[0] + st.F_f_hat * phi[1] + st.d_f_hat);
+        let inv = self.inv_forget;
+        let mut n = [
+            (c[0] - gain[0] * pphi[0]) * inv,
+            (c[1] - gain[0] * pphi[1]) * inv,
+            (c[2] - gain[0] * pphi[2]) * inv,
+            (c[3] - gain[1] * pphi[1]) * inv,
+            (c[4] - gain[1] * pphi[2]) * inv,
+            (c[5] - gain[2] * pphi[2]) * inv,
+        ];
+        let trace = n[0] + n[3] + n[5];
+        if trace > self.cov_trace {
+            let s = self.cov_trace / trace;
+            for v in n.iter_mut() {
+                *v *= s;
+            }
+        }
+        st.cov = n;
+        st.b_hat = (st.b_hat + gain[0] * resid).clamp(g.b_min, g.b_max);
+        st.F_f_hat = (st.F_f_hat + gain[1] * resid).clamp(g.F_f_min, g.F_f_max);
+        st.d_f_hat = (st.d_f_hat + gain[2] * resid).clamp(g.d_f_min, g.d_f_max);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::controller::line_preview::LinePreviewGains;
+    use crate::params::PlantParams;
+
+    /// Fed the pressure a valve-end sensor would read on a lossless matched line, with the
+    /// valve closed, for a piston moving by Eq. 1 with known friction and load, the
+    /// estimator recovers all three from estimates far off, in the line's delayed frame.
+    /// The data are made here from Eq. 1 (not by the law), so the test checks the
+    /// regression, its filtering and its timing against the force balance itself.
+    #[test]
+    fn estimator_recovers_friction_and_load_from_the_force_balance() {
+        let params = PlantParams::default();
+        let gains = LinePreviewGains::default();
+        let dt = 1e-3;
+        let (b, f_f, d) = (4.0, 3.5, -1.5);
+        let law = LinePreviewLaw::new(&params, &gains, dt);
+        let delay = law.delay;
+        let rt = params.R * params.T_s;
+        let load = params.p_b * params.A_b + params.p_0 * params.A_r;
+        let (amp, w) = (0.15, std::f64::consts::PI);
+        let vel = |k: i64| amp * (w * k as f64 * dt).sin();
+        let p_a = |k: i64| {
+            let t = k as f64 * dt;
+            let (v, a) = (amp * (w * t).sin(), amp * w * (w * t).cos());
+            (load + params.m * a + b * v + f_f * coulomb_shape(v) + d) / params.A_a
+        };
+        let mut st = LinePreviewState::new(&gains);
+        law.start(&mut st, p_a(0), vel(0));
+        st.b_hat = 12.0;
+        st.F_f_hat = 0.5;
+        st.d_f_hat = 3.0;
+        for k in 1..20_000i64 {
+            // With the valve closed (`a_u = 0`) the reconstruction is
+            // p_v + Z_c Q_a(t - tau): choose p_v so it equals p_a(t - tau).
+            let lag = k - delay as i64;
+            let q = params.A_a * vel(lag) / rt;
+            let p_v = p_a(lag) / (1.0 + law.z_c * q);
+            law.estimate(&mut st, p_v, vel(k), 0.0);
+        }
+        assert!((st.b_hat - b).abs() < 0.05 * b, "b^ = {}", st.b_hat);
+        assert!((st.F_f_hat - f_f).abs() < 0.05 * f_f, "F^ = {}", st.F_f_hat);
+        assert!((st.d_f_hat - d).abs() < 0.1, "d^ = {}", st.d_f_hat);
+        // Once the piston has come to rest (the filtered velocity has decayed) it learns
+        // nothing, even from a pressure the force balance cannot explain: no drift
+        // without excitation.
+        for _ in 0..2000 {
+            law.estimate(&mut st, (load + d) / params.A_a, 0.0, 0.0);
+        }
+        let held = (st.b_hat, st.F_f_hat, st.d_f_hat);
+        for _ in 0..5000 {
+            law.estimate(&mut st, p_a(0) + 3e4, 0.0, 0.0);
+        }
+        assert_eq!(held, (st.b_hat, st.F_f_hat, st.d_f_hat));
+    }
+}

@@ -1,0 +1,132 @@
+//! The line-preview law's mutable state.
+
+use super::LinePreviewGains;
+use crate::checkpoint::Slot;
+
+/// Capacity of the estimator's delay line, samples: `est_delay / dt` may not exceed it.
+pub const LINE_HISTORY: usize = 64;
+
+/// The mutable part of the line-preview law: its estimates, the estimator's delay line,
+/// covariance and filters, and the feedforward's memory. Plain data.
+#[allow(non_snake_case)]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinePreviewState {
+    /// Estimate of the viscous friction `b`, N s/m.
+    pub b_hat: f64,
+    /// Estimate of the Coulomb friction `F_f`, N.
+    pub F_f_hat: f64,
+    /// Estimate of the load `d_f`, N.
+    pub d_f_hat: f64,
+    /// The chamber pressure reconstructed from the measured `p_v` (part 3): an estimate of
+    /// `p_a` `est_delay` ago, not of the present `p_a`, Pa.
+    pub p_a_rec: f64,
+    /// Position error `x - x_d` of the last step, m.
+    pub e: f64,
+    /// Velocity estimates of the last `LINE_HISTORY` steps (ring buffer), m/s.
+    pub history: [f64; LINE_HISTORY],
+    /// Index of the oldest sample in `history`.
+    pub head: usize,
+    /// Estimator covariance, upper triangle `(bb, bF, bd, FF, Fd, dd)`.
+    pub cov: [f64; 6],
+    /// First stage of the estimator's low-pass: force, velocity, friction shape.
+    pub lp1: [f64; 3],
+    /// Second stage (the filtered signals).
+    pub lp2: [f64; 3],
+    /// Integral part of the position feedback, N.
+    pub force_i: f64,
+    /// Reference acceleration of the last step (for the jerk), m/s^2.
+    pub a_prev: f64,
+    /// Wanted chamber pressure `p*` of the last step, Pa.
+    pub p_star: f64,
+    /// Valve-end source pressure `P` of the last step, Pa.
+    pub p_src: f64,
+    /// Feedback force of the last step (proportional, derivative and integral), N.
+    pub f_fb: f64,
+    /// The valve loop's low-passed `p_v` (`pv_filter`), Pa.
+    pub p_v_filtered: f64,
+}
+
+impl LinePreviewState {
+    /// Words of the state in a checkpoint.
+    pub const WORDS: usize = LINE_HISTORY + 24;
+
+    /// The state before the first step (the estimates are set from the model and the
+    /// measured pressure at the first valid step).
+    pub fn new(gains: &LinePreviewGains) -> Self {
+        Self {
+            b_hat: 0.0,
+            F_f_hat: 0.0,
+            d_f_hat: 0.0,
+            p_a_rec: 0.0,
+            e: 0.0,
+            history: [0.0; LINE_HISTORY],
+            head: 0,
+            cov: initial_cov(gains),
+            lp1: [0.0; 3],
+            lp2: [0.0; 3],
+            force_i: 0.0,
+            a_prev: 0.0,
+            p_star: 0.0,
+            p_src: 0.0,
+            f_fb: 0.0,
+            p_v_filtered: 0.0,
+        }
+    }
+
+    /// The one list of the state's fields, by name, in checkpoint order.
+    pub(crate) fn slots(&mut self) -> [(&'static str, Slot<'_>); 16] {
+        [
+            ("b_hat", Slot::F64(&mut self.b_hat)),
+            ("F_f_hat", Slot::F64(&mut self.F_f_hat)),
+            ("d_f_hat", Slot::F64(&mut self.d_f_hat)),
+            ("p_a_rec", Slot::F64(&mut self.p_a_rec)),
+            ("e", Slot::F64(&mut self.e)),
+            ("history", Slot::Array(&mut self.history)),
+            ("head", Slot::Index(&mut self.head, LINE_HISTORY)),
+            ("cov", Slot::Array(&mut self.cov)),
+            ("lp1", Slot::Array(&mut self.lp1)),
+            ("lp2", Slot::Array(&mut self.lp2)),
+            ("force_i", Slot::F64(&mut self.force_i)),
+            ("a_prev", Slot::F64(&mut self.a_prev)),
+            ("p_star", Slot::F64(&mut self.p_star)),
+            ("p_src", Slot::F64(&mut self.p_src)),
+            ("f_fb", Slot::F64(&mut self.f_fb)),
+            ("p_v_filtered", Slot::F64(&mut self.p_v_filtered)),
+        ]
+    }
+
+    /// Whether the values a step carries over (estimates, covariance, filters, integral,
+    /// pressures) are finite; the delay line holds velocity estimates, checked where they
+    /// are made.
+    #[inline(always)]
+    pub(crate) fn finite(&self) -> bool {
+        self.cov
+            .iter()
+            .chain(&self.lp1)
+            .chain(&self.lp2)
+            .all(|v| v.is_finite())
+            && [self.b_hat, self.F_f_hat, self.d_f_hat, self.p_a_rec]
+                .iter()
+                .all(|v| v.is_finite())
+            && (self.force_i
+                + self.a_prev
+                + self.p_star
+                + self.p_src
+                + self.f_fb
+                + self.p_v_filtered)
+                .is_finite()
+    }
+}
+
+/// The estimator's covariance at the start: `diag(b_spread^2, F_f_spread^2,
+/// d_f_spread^2)` (upper triangle).
+pub(super) fn initial_cov(g: &LinePreviewGains) -> [f64; 6] {
+    [
+        g.b_spread * g.b_spread,
+        0.0,
+        0.0,
+        g.F_f_spread * g.F_f_spread,
+        0.0,
+        g.d_f_spread * g.d_f_spread,
+    ]
+}
