@@ -111,7 +111,7 @@ def main() -> int:
         {"reference": "sine", "params": pneumri.PlantParams(b=b), "duration": 10.0, "record": False}
         for b in space(n)["b"]
     ]
-    specs = [_api._spec(**r)[0] for r in runs]
+    specs = [_api.run_spec(**r)[0] for r in runs]
     paths = {
         "pure Rust batch (prebuilt specs)": lambda: _core.simulate_many(specs, None),
         "pneumri.simulate_many (one call)": lambda: pneumri.simulate_many(runs),

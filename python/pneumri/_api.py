@@ -1,11 +1,11 @@
-"""Python API over the Rust core: argument checking, references, results."""
+"""The simulation API over the Rust core: references, faults, ``simulate``,
+``simulate_many``, ``open_loop``, ``frequency_response`` and their results (the
+argument checks are :mod:`pneumri.validation`'s)."""
 
 from __future__ import annotations
 
 import inspect
 import math
-import numbers
-import os
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -20,101 +20,18 @@ from .results import (  # re-exported: they are part of this module's API
 )
 from .scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT
 from .scenarios import DURATIONS as DEFAULT_DURATIONS
-
-
-def _error(field_name: str, value: Any, allowed: str) -> ParameterError:
-    err = ParameterError(f"{field_name} = {value!r} is not allowed: {allowed}")
-    err.field, err.value, err.allowed = field_name, repr(value), allowed
-    return err
-
-
-def _real(name: str, value: Any, allowed: str = "a finite real number") -> float:
-    """``value`` as a finite float: a Python or numpy int or float, not a bool (``1e400``,
-    ``10**400``, strings, ``None`` and NaN are a :class:`ParameterError` naming ``name``)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.number)):
-        raise _error(name, value, allowed)
-    try:
-        v = float(value)
-    except (OverflowError, TypeError, ValueError):
-        raise _error(name, value, allowed) from None
-    if not math.isfinite(v):
-        raise _error(name, value, allowed)
-    return v
-
-
-def _int(name: str, value: Any, low: int, high: int | None = None) -> int:
-    """``value`` as an int in ``[low, high]`` (Python or numpy int, not a bool)."""
-    allowed = f"an int >= {low}" if high is None else f"an int in [{low}, {high}]"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise _error(name, value, allowed)
-    v = int(value)
-    if v < low or (high is not None and v > high):
-        raise _error(name, value, allowed)
-    return v
-
-
-#: Largest ``workers`` accepted (the threads used are also bounded by the runs and cores).
-MAX_WORKERS = 2**32
-
-
-def _workers(workers: Any) -> int | None:
-    """``None`` or a thread count in ``[1, MAX_WORKERS]``."""
-    if workers is None:
-        return None
-    return _int("workers", workers, 1, MAX_WORKERS)
-
-
-def _memory_bytes() -> int | None:
-    """Memory available for a new allocation, bytes: the kernel's ``MemAvailable`` where
-    /proc/meminfo has it (Linux), else the physical memory; None where the OS says
-    neither. (The physical size alone let a run of 80 % of it through, and the run then
-    filled its pages and was killed by the OOM killer.)"""
-    try:
-        with open("/proc/meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (AttributeError, OSError, ValueError):  # pragma: no cover - not POSIX
-        return None
-
-
-#: Bytes per recorded control step of a run (one float64 per signal).
-TRACE_BYTES_PER_STEP = 8 * len(_core.SIGNALS)
-
-
-def _check_memory(field_name: str, value: Any, nbytes: float, what: str) -> None:
-    """Refuses up front an allocation of ``nbytes`` larger than half the memory available
-    now (the core's allocation is fallible too, for what this check cannot know)."""
-    total = _memory_bytes()
-    if total is not None and nbytes > 0.5 * total:
-        raise _error(
-            field_name,
-            value,
-            f"{what} that fits in memory: it needs {nbytes / 1e9:.3g} GB, half of the "
-            f"{total / 1e9:.3g} GB available now is the limit",
-        )
-
-
-def _float_array(name: str, a: Any) -> np.ndarray:
-    try:
-        arr = np.asarray(a)
-    except Exception as exc:  # anything numpy refuses is a bad input
-        raise _error(name, type(a).__name__, "a 1-D array of real numbers") from exc
-    if arr.dtype.kind not in "fiu":
-        raise _error(name, f"dtype {arr.dtype}", "a 1-D array of real numbers")
-    if arr.ndim != 1:
-        raise _error(name, f"shape {arr.shape}", "a 1-D array")
-    if arr.size == 0:
-        raise _error(name, "an empty array", "at least one sample")
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        raise _error(f"{name}[{bad[0]}]", float(arr[bad[0]]), "finite values")
-    return arr
+from .validation import (
+    TRACE_BYTES_PER_STEP,
+    check_memory,
+    controller_model,
+    error,
+    float_array,
+    hifi_options,
+    integrator_spec,
+    plant_params_arg,
+    real,
+    worker_count,
+)
 
 
 class Reference:
@@ -126,7 +43,7 @@ class Reference:
 
     def __init__(self, name: str):
         if not isinstance(name, str) or name not in self.NAMES:
-            raise _error(
+            raise error(
                 "reference", name, f"one of {', '.join(self.NAMES)} (or Reference.from_arrays)"
             )
         self.name = name
@@ -137,38 +54,38 @@ class Reference:
     def from_arrays(cls, t, x_d, dx_d=None, ddx_d=None) -> Reference:
         """A reference sampled at the control period: ``t`` must start at 0 and be evenly
         spaced; missing derivatives are computed by second-order finite differences."""
-        t = _float_array("t", t)
-        x = _float_array("x_d", x_d)
+        t = float_array("t", t)
+        x = float_array("x_d", x_d)
         if t.shape != x.shape:
-            raise _error("x_d", f"length {x.size}", f"the length of t, {t.size}")
+            raise error("x_d", f"length {x.size}", f"the length of t, {t.size}")
         if t.size < 2:
-            raise _error("t", f"length {t.size}", "at least 2 samples")
+            raise error("t", f"length {t.size}", "at least 2 samples")
         dt = float(t[1] - t[0])
         if not dt > 0:
-            raise _error("t", f"step {dt}", "increasing, evenly spaced times")
+            raise error("t", f"step {dt}", "increasing, evenly spaced times")
         if abs(t[0]) > 1e-9 * dt:
-            raise _error("t[0]", float(t[0]), "0 (references start at t = 0)")
+            raise error("t[0]", float(t[0]), "0 (references start at t = 0)")
         steps = np.diff(t)
         worst = int(np.argmax(np.abs(steps - dt)))
         if abs(steps[worst] - dt) > 1e-6 * dt:
-            raise _error(
+            raise error(
                 f"t[{worst + 1}]", float(t[worst + 1]), f"evenly spaced samples (step {dt} s)"
             )
         edge = 2 if x.size >= 3 else 1
         with np.errstate(over="ignore", invalid="ignore"):  # refused below if not finite
-            dx = np.gradient(x, dt, edge_order=edge) if dx_d is None else _float_array("dx_d", dx_d)
+            dx = np.gradient(x, dt, edge_order=edge) if dx_d is None else float_array("dx_d", dx_d)
             ddx = (
                 np.gradient(dx, dt, edge_order=edge)
                 if ddx_d is None
-                else _float_array("ddx_d", ddx_d)
+                else float_array("ddx_d", ddx_d)
             )
         for name, arr in (("dx_d", dx), ("ddx_d", ddx)):
             if arr.shape != x.shape:
-                raise _error(name, f"length {arr.size}", f"the length of x_d, {x.size}")
+                raise error(name, f"length {arr.size}", f"the length of x_d, {x.size}")
             if not np.all(np.isfinite(arr)):
                 # Finite differences of huge positions overflow (x_d of 1e305 m).
                 bad = int(np.argmax(~np.isfinite(arr)))
-                raise _error(
+                raise error(
                     f"{name}[{bad}]",
                     float(arr[bad]),
                     "finite: the finite differences of x_d overflow; a reference in metres",
@@ -194,25 +111,25 @@ class Reference:
     def sample(self, duration: float | None = None, dt: float = DT):
         """``(t, x_d, dx_d, ddx_d)`` at the control instants of a run (``dt`` in (0, 0.01]
         s, at most ``MAX_STEPS`` samples)."""
-        dt = _real("dt", dt, "a control period in (0, 0.01] s")
+        dt = real("dt", dt, "a control period in (0, 0.01] s")
         if not 0 < dt <= 0.01:
-            raise _error("dt", dt, "a control period in (0, 0.01] s")
+            raise error("dt", dt, "a control period in (0, 0.01] s")
         duration = (
             self.default_duration
             if duration is None
-            else _real("duration", duration, "a run length in s")
+            else real("duration", duration, "a run length in s")
         )
         if duration < 0:
-            raise _error("duration", duration, "a run length >= 0 s")
+            raise error("duration", duration, "a run length >= 0 s")
         ratio = duration / dt
         if not ratio <= _core.MAX_STEPS:
-            raise _error(
+            raise error(
                 "duration",
                 duration,
                 f"at most {_core.MAX_STEPS:.0e} samples (duration / dt, dt = {dt} s)",
             )
         steps = round(ratio)
-        _check_memory("duration", duration, 4 * 8 * steps, "a sample")
+        check_memory("duration", duration, 4 * 8 * steps, "a sample")
         n = steps
         if self._arrays is not None:
             x, dx, ddx = (a[:n] for a in self._arrays)
@@ -235,141 +152,31 @@ FAULTS = {
 }
 
 
-def _hifi(hifi) -> dict[str, float] | None:
-    """Options of the high-fidelity plant (``pneumri.HIFI_DEFAULTS`` lists them)."""
-    if hifi is None:
-        return None
-    if not isinstance(hifi, Mapping):
-        raise _error(
-            "hifi", hifi, "a dict of high-fidelity options: " + ", ".join(_core.HIFI_FIELDS)
-        )
-    return dict(hifi)
-
-
 def _faults(faults, reference: Reference) -> dict[str, tuple | None]:
     out: dict[str, tuple | None] = dict.fromkeys(FAULTS)
     out["sensor_step"] = reference.sensor_step
     if faults is None:
         return out
     if not isinstance(faults, Mapping):
-        raise _error("faults", faults, "a dict with keys " + ", ".join(FAULTS))
+        raise error("faults", faults, "a dict with keys " + ", ".join(FAULTS))
     sizes = {"sensor_step": 3, "dropout": 2, "supply_sag": 3, "valve_stuck": 2}
     for name, value in faults.items():
         if name not in FAULTS:
-            raise _error(f"faults.{name}", value, "one of " + ", ".join(FAULTS))
+            raise error(f"faults.{name}", value, "one of " + ", ".join(FAULTS))
         if value is None:
             out[name] = None
             continue
         try:
             tup = tuple(float(v) for v in value)
         except (TypeError, ValueError) as exc:
-            raise _error(f"faults.{name}", value, FAULTS[name]) from exc
+            raise error(f"faults.{name}", value, FAULTS[name]) from exc
         if len(tup) != sizes[name] or not all(math.isfinite(v) for v in tup):
-            raise _error(f"faults.{name}", value, FAULTS[name])
+            raise error(f"faults.{name}", value, FAULTS[name])
         out[name] = tup
     return out
 
 
-_INTEGRATOR_FORMS = (
-    "None (the plant's default: RK4 with the substep rule h lambda <= 2, at most 200 "
-    "substeps per period on the lumped plant and 100000 on the high-fidelity one), "
-    "('rk4-fixed', n), ('ros2', n), ('rk4-adaptive', h_lambda, n_min, n_max) or "
-    "('etd4-adaptive', h_lambda, n_min, n_max); trailing adaptive values may be left out "
-    "(the plant's defaults)"
-)
-
-
-def _count(integrator, value) -> int:
-    """A substep count: an integral number >= 1 (2.7 is refused, not truncated)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise _error("integrator", integrator, _INTEGRATOR_FORMS)
-    try:
-        ok = math.isfinite(value) and float(value).is_integer() and 1 <= value <= 100_000
-    except OverflowError:
-        ok = False
-    if not ok:
-        raise _error("integrator", integrator, "substep counts that are integers in [1, 100000]")
-    return int(value)
-
-
-def _integrator(integrator):
-    """The integrator argument as the core takes it: ``(kind, h_lambda, n_min, n_max)`` with
-    ``None`` for every value left to the plant's default (see ``_INTEGRATOR_FORMS``)."""
-    if integrator is None:
-        return None
-    if isinstance(integrator, str):
-        integrator = (integrator,)
-    try:
-        kind, *rest = integrator
-    except (TypeError, ValueError):
-        raise _error("integrator", integrator, _INTEGRATOR_FORMS) from None
-    if not isinstance(kind, str):
-        raise _error("integrator", integrator, _INTEGRATOR_FORMS)
-    if kind in ("rk4-fixed", "ros2") and len(rest) == 1:
-        return (kind, None, _count(integrator, rest[0]), None)
-    if kind in ("rk4-adaptive", "etd4-adaptive") and len(rest) <= 3:
-        h, n_min, n_max = (list(rest) + [None, None, None])[:3]
-        if h is not None:
-            if isinstance(h, bool) or not isinstance(h, (int, float, np.integer, np.floating)):
-                raise _error("integrator", integrator, _INTEGRATOR_FORMS)
-            try:
-                h = float(h)
-            except OverflowError:
-                raise _error("integrator", integrator, "an h_lambda in (0, 2.5]") from None
-        n_min = None if n_min is None else _count(integrator, n_min)
-        n_max = None if n_max is None else _count(integrator, n_max)
-        return (kind, h, n_min, n_max)
-    raise _error("integrator", integrator, _INTEGRATOR_FORMS)
-
-
-def _integrator_key(integrator, plant: Any = "lumped"):
-    """The integrator as a sweep hashes it: ``None`` when it is the plant's default (spelled
-    out or left out), else the full ``(kind, h_lambda, n_min, n_max)`` with the plant's
-    defaults filled in, so that equal runs hash equal."""
-    core = _integrator(integrator)
-    if core is None:
-        return None
-    default = _core.DEFAULT_INTEGRATORS.get(plant)
-    kind, h, n_min, n_max = core
-    if kind in ("rk4-adaptive", "etd4-adaptive") and default is not None:
-        h = default[1] if h is None else h
-        n_min = default[2] if n_min is None else n_min
-        n_max = default[3] if n_max is None else n_max
-        if (kind, float(h), n_min, n_max) == tuple(default):
-            return None
-    return (kind, None if h is None else float(h), n_min, n_max)
-
-
-def _plant_params(name: str, value) -> PlantParams | None:
-    """``PlantParams``, a dict of overrides of the defaults, or None."""
-    if isinstance(value, Mapping):
-        return PlantParams(**value)
-    if value is not None and not isinstance(value, PlantParams):
-        raise _error(name, type(value).__name__, "a pneumri.PlantParams, a dict of fields, or None")
-    return value
-
-
-def _model(model, params: PlantParams | None) -> PlantParams | None:
-    """The controller's model: ``None`` (the truth), a ``PlantParams``, or a dict of fields
-    that differ from the truth (overrides applied to ``params``)."""
-    if isinstance(model, Mapping):
-        base = params if params is not None else PlantParams()
-        try:
-            return base.replace(**model)
-        except ParameterError as exc:
-            exc.field = f"model.{exc.field}"
-            exc.args = (f"model.{exc.args[0]}" if exc.args else str(exc),)
-            raise
-    if model is not None and not isinstance(model, PlantParams):
-        raise _error(
-            "model",
-            type(model).__name__,
-            "a pneumri.PlantParams, a dict of fields that differ from params, or None",
-        )
-    return model
-
-
-def _spec(
+def run_spec(
     reference: str | Reference,
     *,
     controller: str = _core.DEFAULT_CONTROLLER,
@@ -385,42 +192,44 @@ def _spec(
     faults=None,
     hifi=None,
 ):
+    """The checked arguments of :func:`simulate` as a core ``RunSpec``, with the labels
+    ``(reference, controller, plant)`` of its result (``ParameterError`` naming the field)."""
     if isinstance(reference, str):
         reference = Reference(reference)
     elif not isinstance(reference, Reference):
-        raise _error(
+        raise error(
             "reference", type(reference).__name__, "a reference name or a pneumri.Reference"
         )
-    params = _plant_params("params", params)
-    model = _model(model, params)
+    params = plant_params_arg("params", params)
+    model = controller_model(model, params)
     if isinstance(gains, Mapping):
         gains = DscGains(**gains)
     elif gains is not None and not isinstance(gains, DscGains):
-        raise _error("gains", type(gains).__name__, "a pneumri.DscGains, a dict of fields, or None")
-    dt = _real("dt", dt)
-    observer_init = _real("observer_init", observer_init)
+        raise error("gains", type(gains).__name__, "a pneumri.DscGains, a dict of fields, or None")
+    dt = real("dt", dt)
+    observer_init = real("observer_init", observer_init)
     if duration is None:
         duration = reference.default_duration
     else:
-        duration = _real("duration", duration, "a run length in s")
+        duration = real("duration", duration, "a run length in s")
     if isinstance(record, (bool, np.bool_)):
         record = bool(record)
     else:
-        raise _error("record", record, "True or False")
+        raise error("record", record, "True or False")
     if reference._dt is not None and abs(reference._dt - dt) > 1e-9 * dt:
-        raise _error(
+        raise error(
             "reference",
             f"sampled every {reference._dt} s",
             f"samples at the control period dt = {dt} s",
         )
     if not isinstance(controller, str):
-        raise _error("controller", controller, f"one of {', '.join(_core.CONTROLLER_NAMES)}")
+        raise error("controller", controller, f"one of {', '.join(_core.CONTROLLER_NAMES)}")
     if not isinstance(plant, str):
-        raise _error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
+        raise error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
     spec = _core.RunSpec(
         reference.name,
         arrays=reference._arrays,
-        hifi=_hifi(hifi),
+        hifi=hifi_options(hifi),
         **_faults(faults, reference),
         controller=controller,
         plant=plant,
@@ -431,10 +240,10 @@ def _spec(
         observer_init=float(observer_init),
         dt=float(dt),
         record=record,
-        integrator=_integrator(integrator),
+        integrator=integrator_spec(integrator),
     )
     if record:
-        _check_memory(
+        check_memory(
             "duration", duration, TRACE_BYTES_PER_STEP * spec.steps, "a recorded run (record=True)"
         )
     return spec, (reference.name, controller, plant)
@@ -497,7 +306,7 @@ def simulate(
     than the memory), :class:`SimulationError` if the run goes non-finite (naming the time
     and the signal), and ``KeyboardInterrupt`` on Ctrl-C (checked every few hundred
     steps)."""
-    spec, labels = _spec(
+    spec, labels = run_spec(
         reference,
         controller=controller,
         plant=plant,
@@ -530,16 +339,16 @@ def simulate_many(
     :class:`SimulationError` is raised (naming the run) and no result is returned.
     ``errors="return"``: every run is kept; a run that failed, in validation or while
     running, has its exception (with ``.run`` = its index) in its place in the list."""
-    workers = _workers(workers)
+    workers = worker_count(workers)
     if not isinstance(errors, str) or errors not in ("raise", "return"):
-        raise _error("errors", errors, "'raise' or 'return'")
+        raise error("errors", errors, "'raise' or 'return'")
     if isinstance(runs, (str, bytes, Mapping)) or not isinstance(runs, Iterable):
-        raise _error("runs", type(runs).__name__, "a list of dicts of simulate() arguments")
+        raise error("runs", type(runs).__name__, "a list of dicts of simulate() arguments")
     specs, labels, recorded = [], [], 0
     failed: dict[int, Exception] = {}
     for i, run in enumerate(runs):
         try:
-            spec, lab = _run_spec(i, run)
+            spec, lab = _many_run_spec(i, run)
         except ParameterError as exc:
             if errors == "raise":
                 raise
@@ -550,7 +359,7 @@ def simulate_many(
         labels.append(lab)
         recorded += spec.steps if run.get("record", True) else 0
     if recorded:
-        _check_memory(
+        check_memory(
             "runs", f"{len(specs)} runs", TRACE_BYTES_PER_STEP * recorded, "recorded traces"
         )
     raws = iter(_core.simulate_many(specs, workers, errors == "return"))
@@ -571,22 +380,22 @@ def simulate_many(
     return out
 
 
-def _run_spec(i: int, run: Any):
+def _many_run_spec(i: int, run: Any):
     """The spec of run ``i`` of :func:`simulate_many` (``ParameterError`` naming it)."""
     if not isinstance(run, Mapping):
-        raise _error(f"runs[{i}]", type(run).__name__, "a dict of simulate() keyword arguments")
-    unknown = sorted((k for k in run if k not in _SIM_KEYS), key=repr)
+        raise error(f"runs[{i}]", type(run).__name__, "a dict of simulate() keyword arguments")
+    unknown = sorted((k for k in run if k not in SIM_KEYS), key=repr)
     if unknown:
-        raise _error(
+        raise error(
             f"runs[{i}].{unknown[0]}",
             run[unknown[0]],
-            f"a keyword of simulate(): {', '.join(_SIM_KEYS)}",
+            f"a keyword of simulate(): {', '.join(SIM_KEYS)}",
         )
     if "reference" not in run:
-        raise _error(f"runs[{i}].reference", None, "a reference name or pneumri.Reference")
+        raise error(f"runs[{i}].reference", None, "a reference name or pneumri.Reference")
     kwargs = dict(run)
     try:
-        return _spec(kwargs.pop("reference"), **kwargs)
+        return run_spec(kwargs.pop("reference"), **kwargs)
     except ParameterError as exc:
         exc.args = (f"runs[{i}]: {exc.args[0] if exc.args else exc}",)
         raise
@@ -612,28 +421,28 @@ def open_loop(
     sample, as the closed loop reads them, so replaying a run's ``u`` from its start state
     reproduces its plant trajectory."""
     if not isinstance(plant, str) or plant not in _core.PLANT_NAMES:
-        raise _error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
-    u = _float_array("u", u)
-    params = _plant_params("params", params)
-    dt = _real("dt", dt)
+        raise error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
+    u = float_array("u", u)
+    params = plant_params_arg("params", params)
+    dt = real("dt", dt)
     if state0 is not None:
         try:
             s = np.asarray(state0, dtype=float)
         except (TypeError, ValueError, OverflowError):
-            raise _error("state0", state0, "a tuple (x, v, p_a, p_l) of real numbers") from None
+            raise error("state0", state0, "a tuple (x, v, p_a, p_l) of real numbers") from None
         if s.shape != (4,):
-            raise _error("state0", state0, "a tuple (x, v, p_a, p_l)")
+            raise error("state0", state0, "a tuple (x, v, p_a, p_l)")
         state0 = tuple(float(v) for v in s)
-    x0 = _real("x0", x0)
-    _check_memory("u", f"{u.size} samples", 8 * 8 * (u.size + 1), "a replay")
+    x0 = real("x0", x0)
+    check_memory("u", f"{u.size} samples", 8 * 8 * (u.size + 1), "a replay")
     out = _core.open_loop(
         u,
         params,
         state0,
         dt,
-        _integrator(integrator),
+        integrator_spec(integrator),
         plant=plant,
-        hifi=_hifi(hifi),
+        hifi=hifi_options(hifi),
         x0=x0,
     )
     return OpenLoopResult(**out, u=u.copy(), plant=plant)
@@ -658,16 +467,16 @@ def frequency_response(
     (options ``hifi``) or ``"lumped"`` (where ``p_v = p_l``). To compare with a line model
     that closes the line with a fixed volume, hold the piston still with a very large
     ``m`` in ``params``."""
-    f = _float_array("freqs", freqs)
+    f = float_array("freqs", freqs)
     if not isinstance(plant, str) or plant not in _core.PLANT_NAMES:
-        raise _error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
+        raise error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
     if isinstance(amplitude_u, bool) or not isinstance(amplitude_u, (int, float)):
-        raise _error("amplitude_u", amplitude_u, "a voltage amplitude in (0, 5] V")
+        raise error("amplitude_u", amplitude_u, "a voltage amplitude in (0, 5] V")
     gain, phase = _core.frequency_response(
         f,
         plant=plant,
-        hifi=_hifi(hifi),
-        params=_plant_params("params", params),
+        hifi=hifi_options(hifi),
+        params=plant_params_arg("params", params),
         amplitude_u=float(amplitude_u),
     )
     return FrequencyResponse(freqs=f, gain=gain, phase=phase, plant=plant)
@@ -675,4 +484,4 @@ def frequency_response(
 
 #: The keyword arguments of :func:`simulate` (what a run dict of :func:`simulate_many` and a
 #: sweep's fixed options may hold), read off its signature: the one list.
-_SIM_KEYS = tuple(inspect.signature(simulate).parameters)
+SIM_KEYS = tuple(inspect.signature(simulate).parameters)

@@ -11,10 +11,11 @@ import time
 import warnings
 
 from . import _core
-from ._api import FAULTS, Reference, _error, simulate
+from ._api import FAULTS, Reference, simulate
 from ._core import DscGains, ParameterError, PlantParams, SimulationError
 from .results import METRIC_UNITS
 from .scenarios import DT, DURATIONS, OBSERVER_INIT, TITLES
+from .validation import error
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -44,11 +45,11 @@ def _pairs(flag: str, items: list[str], what: str) -> dict[str, float]:
         name = name.strip()
         allowed = f"NAME=VALUE with {what} and a number"
         if not eq or not name:
-            raise _error(flag, item, allowed)
+            raise error(flag, item, allowed)
         try:
             out[name] = float(value)
         except ValueError:
-            raise _error(flag, item, allowed) from None
+            raise error(flag, item, allowed) from None
     return out
 
 
@@ -60,7 +61,7 @@ def _gains(args: argparse.Namespace) -> tuple[DscGains, str]:
     preset = args.preset
     for name in presets:
         if preset is not None and name != preset:
-            raise _error("--gains", name, f"the preset of --preset ({preset}) or NAME=VALUE")
+            raise error("--gains", name, f"the preset of --preset ({preset}) or NAME=VALUE")
         preset = name
     preset = preset or "default"
     gains = DscGains.preset(preset)
@@ -81,14 +82,14 @@ def _faults(items: list[str]) -> dict[str, tuple[float, ...] | None] | None:
         name, eq, value = item.partition("=")
         name = name.strip()
         if not eq or name not in FAULTS:
-            raise _error("--faults", item, "NAME=a,b[,c] with NAME one of " + ", ".join(FAULTS))
+            raise error("--faults", item, "NAME=a,b[,c] with NAME one of " + ", ".join(FAULTS))
         if value.strip().lower() == "none":
             out[name] = None
             continue
         try:
             out[name] = tuple(float(v) for v in value.split(","))
         except ValueError:
-            raise _error("--faults", item, f"{name}=" + FAULTS[name]) from None
+            raise error("--faults", item, f"{name}=" + FAULTS[name]) from None
     return out
 
 
@@ -100,7 +101,7 @@ def _integrator(text: str | None):
     try:
         values = [float(v) for v in rest]
     except ValueError:
-        raise _error(
+        raise error(
             "--integrator", text, "KIND[,VALUE...], e.g. rk4-fixed,8 or rk4-adaptive,2,1,200"
         ) from None
     return (kind, *values)
@@ -110,17 +111,17 @@ def _check_out(path: str) -> None:
     """Refuses, before the run, an ``--out`` that cannot be written."""
     suffix = os.path.splitext(path)[1].lower()
     if suffix not in TRACE_FORMATS:
-        raise _error("--out", path, "a file name ending in .csv or .parquet")
+        raise error("--out", path, "a file name ending in .csv or .parquet")
     parent = os.path.dirname(os.path.abspath(path))
     if os.path.isdir(path) or not os.path.isdir(parent) or not os.access(parent, os.W_OK):
-        raise _error("--out", path, "a file path in an existing, writable directory")
+        raise error("--out", path, "a file path in an existing, writable directory")
     try:
         import pandas  # noqa: F401
 
         if suffix == ".parquet":
             import pyarrow  # noqa: F401
     except ImportError as exc:
-        raise _error(
+        raise error(
             "--out",
             path,
             f"a format whose writer is installed ({exc}; pip install 'pneumri[sweep]')",
@@ -130,7 +131,7 @@ def _check_out(path: str) -> None:
 def _simulate(args: argparse.Namespace) -> int:
     gains, gains_label = _gains(args)
     if args.hifi and args.plant != "high-fidelity":
-        raise _error("--hifi", args.hifi[0], "an option of --plant high-fidelity only")
+        raise error("--hifi", args.hifi[0], "an option of --plant high-fidelity only")
     if args.out is not None:
         _check_out(args.out)
     t0 = time.perf_counter()
@@ -220,7 +221,7 @@ def _sweep(args: argparse.Namespace) -> int:
     if csv is not None:
         parent = os.path.dirname(os.path.abspath(csv))
         if os.path.isdir(csv) or not os.path.isdir(parent) or not os.access(parent, os.W_OK):
-            raise _error("--csv", csv, "a file path in an existing, writable directory")
+            raise error("--csv", csv, "a file path in an existing, writable directory")
     workers = args.workers if args.workers is not None else options.get("workers")
     t0 = time.perf_counter()
     try:
@@ -426,7 +427,7 @@ def identify_main(argv: list[str]) -> int:
     try:
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if os.path.isdir(args.out) or not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
-            raise _error("--out", args.out, "a file path in an existing, writable directory")
+            raise error("--out", args.out, "a file path in an existing, writable directory")
         start = plant_params(args.params, args.param)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", ident.ModelInadequacyWarning)

@@ -41,8 +41,16 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._api import _error, _hifi, _int, _integrator, _plant_params, _real, _workers
 from ._core import DscGains, ParameterError, PlantParams, SimulationError
+from .validation import (
+    error,
+    hifi_options,
+    integer,
+    integrator_spec,
+    plant_params_arg,
+    real,
+    worker_count,
+)
 
 __all__ = [
     "ADEQUACY_FACTOR",
@@ -107,7 +115,7 @@ class Excitation:
         from ._api import Reference
 
         if self.x_d is None:
-            raise _error("reference", self.kind, "a closed-loop kind (ramps, closed-loop)")
+            raise error("reference", self.kind, "a closed-loop kind (ramps, closed-loop)")
         return Reference.from_arrays(self.t, self.x_d, self.dx_d, self.ddx_d)
 
     def to_dict(self) -> dict[str, np.ndarray]:
@@ -125,9 +133,9 @@ class Excitation:
 def _real_where(name: str, value: Any, ok: Callable[[float], bool], allowed: str) -> float:
     """``value`` as a float for which ``ok`` holds, else a ParameterError naming ``name``
     with ``allowed``."""
-    v = _real(name, value, allowed)
+    v = real(name, value, allowed)
     if not ok(v):
-        raise _error(name, v, allowed)
+        raise error(name, v, allowed)
     return v
 
 
@@ -243,34 +251,34 @@ def excitation(
     Returns an :class:`Excitation`. Bad arguments are a :class:`pneumri.ParameterError`
     naming the argument, its value and what is allowed."""
     if not isinstance(kind, str) or kind not in EXCITATION_KINDS:
-        raise _error("kind", kind, "one of " + ", ".join(EXCITATION_KINDS))
+        raise error("kind", kind, "one of " + ", ".join(EXCITATION_KINDS))
     duration = _real_where(
         "duration", duration, lambda v: 0 < v <= 3600, "a duration in (0, 3600] s"
     )
     dt = _real_where("dt", dt, lambda v: 0 < v <= 0.01, "a sample period in (0, 0.01] s")
-    seed = _int("seed", seed, 0)
+    seed = integer("seed", seed, 0)
     rng = np.random.default_rng(seed)
     n = round(duration / dt)
     if n < 2:
-        raise _error("duration", duration, f"at least 2 samples of dt = {dt} s")
+        raise error("duration", duration, f"at least 2 samples of dt = {dt} s")
     t = np.arange(n) * dt
-    f_min = _real("f_min", f_min, "a frequency in (0, 500] Hz")
-    f_max = _real("f_max", f_max, "a frequency in (f_min, 500] Hz")
+    f_min = real("f_min", f_min, "a frequency in (0, 500] Hz")
+    f_max = real("f_max", f_max, "a frequency in (f_min, 500] Hz")
     if not 0 < f_min <= 500:
-        raise _error("f_min", f_min, "a frequency in (0, 500] Hz")
+        raise error("f_min", f_min, "a frequency in (0, 500] Hz")
     if not f_min < f_max <= min(500.0, 0.5 / dt):
-        raise _error("f_max", f_max, f"a frequency in (f_min, {min(500.0, 0.5 / dt):g}] Hz")
-    tones = _int("tones", tones, 1, 1000)
+        raise error("f_max", f_max, f"a frequency in (f_min, {min(500.0, 0.5 / dt):g}] Hz")
+    tones = integer("tones", tones, 1, 1000)
     dither = _real_where("dither", dither, lambda v: 0 <= v <= 2, "a dither peak in [0, 2] V")
 
     if kind in ("steps", "chirp", "multisine"):
         if dither:
-            raise _error("dither", dither, "0 for an open-loop kind (dither is added to u)")
+            raise error("dither", dither, "0 for an open-loop kind (dither is added to u)")
         if kind == "steps":
             lv = _levels(levels)
-            hold = _real("hold", hold, "a hold time in [dt, duration] s")
+            hold = real("hold", hold, "a hold time in [dt, duration] s")
             if not dt <= hold <= duration:
-                raise _error("hold", hold, f"a hold time in [{dt}, {duration}] s")
+                raise error("hold", hold, f"a hold time in [{dt}, {duration}] s")
             k = max(1, round(hold / dt))
             seq = []
             for i in range(math.ceil(n / k)):
@@ -301,10 +309,10 @@ def excitation(
 
     # Closed-loop kinds: a reference.
     if isinstance(speeds, (str, bytes)) or not isinstance(speeds, Sequence) or not speeds:
-        raise _error("speeds", speeds, "a non-empty list of speeds in (0, 0.5] m/s")
-    sp = [_real("speeds", s, "speeds in (0, 0.5] m/s") for s in speeds]
+        raise error("speeds", speeds, "a non-empty list of speeds in (0, 0.5] m/s")
+    sp = [real("speeds", s, "speeds in (0, 0.5] m/s") for s in speeds]
     if not all(0 < s <= 0.5 for s in sp):
-        raise _error("speeds", tuple(speeds), "speeds in (0, 0.5] m/s")
+        raise error("speeds", tuple(speeds), "speeds in (0, 0.5] m/s")
     stroke_fraction = _real_where(
         "stroke_fraction", stroke_fraction, lambda v: 0 < v <= 0.9, "a fraction in (0, 0.9]"
     )
@@ -378,19 +386,19 @@ def excitation(
 
 def _levels(levels) -> list[float]:
     if isinstance(levels, (str, bytes)) or not isinstance(levels, Sequence) or not levels:
-        raise _error("levels", levels, "a non-empty list of step sizes in (0, 4.5] V")
-    lv = [_real("levels", v, "step sizes in (0, 4.5] V") for v in levels]
+        raise error("levels", levels, "a non-empty list of step sizes in (0, 4.5] V")
+    lv = [real("levels", v, "step sizes in (0, 4.5] V") for v in levels]
     if not all(0 < v <= 4.5 for v in lv):
-        raise _error("levels", tuple(levels), "step sizes in (0, 4.5] V")
+        raise error("levels", tuple(levels), "step sizes in (0, 4.5] V")
     return lv
 
 
 def _amplitude(amplitude, default: float, high: float, unit: str) -> float:
     if amplitude is None:
         return default
-    a = _real("amplitude", amplitude, f"an amplitude in (0, {high:g}] {unit}")
+    a = real("amplitude", amplitude, f"an amplitude in (0, {high:g}] {unit}")
     if not 0 < a <= high:
-        raise _error("amplitude", amplitude, f"an amplitude in (0, {high:g}] {unit}")
+        raise error("amplitude", amplitude, f"an amplitude in (0, {high:g}] {unit}")
     return a
 
 
@@ -423,9 +431,9 @@ def simulate_log(
     pressure: Gaussian with ``p_noise`` = 200 Pa; ``p_a`` gets the pressure noise too),
     seeded by ``seed``."""
     if not isinstance(ex, Excitation):
-        raise _error("ex", type(ex).__name__, "a pneumri.Excitation (pneumri.excitation(...))")
-    params = _plant_params("params", params) or PlantParams()
-    seed = _int("seed", seed, 0)
+        raise error("ex", type(ex).__name__, "a pneumri.Excitation (pneumri.excitation(...))")
+    params = plant_params_arg("params", params) or PlantParams()
+    seed = integer("seed", seed, 0)
     rng = np.random.default_rng(seed)
     n = ex.t.size
     kw: dict[str, Any] = {"plant": plant, "dt": ex.dt}
@@ -498,7 +506,7 @@ def load_log(log: Any) -> dict[str, np.ndarray]:
     if isinstance(log, (str, os.PathLike)):
         path = os.fspath(log)
         if not os.path.isfile(path):
-            raise _error("log", path, "an existing CSV or Parquet file")
+            raise error("log", path, "an existing CSV or Parquet file")
         if path.lower().endswith(".parquet"):
             import pandas as pd
 
@@ -506,17 +514,17 @@ def load_log(log: Any) -> dict[str, np.ndarray]:
         elif path.lower().endswith(".csv"):
             data = np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8")
             if data.dtype.names is None:
-                raise _error("log", path, "a CSV file with a header row t,u,x,p_v[,p_a]")
+                raise error("log", path, "a CSV file with a header row t,u,x,p_v[,p_a]")
             log = {name: np.atleast_1d(data[name]) for name in data.dtype.names}
         else:
-            raise _error("log", path, "a file name ending in .csv or .parquet")
+            raise error("log", path, "a file name ending in .csv or .parquet")
     if hasattr(log, "columns") and hasattr(log, "reset_index"):
         df = log
         if "t" not in df.columns and getattr(df.index, "name", None) == "t":
             df = df.reset_index()
         log = {str(c): df[c].to_numpy() for c in df.columns}
     if not isinstance(log, Mapping):
-        raise _error(
+        raise error(
             "log", type(log).__name__, "a DataFrame, a dict of arrays or a CSV/Parquet path"
         )
     out: dict[str, np.ndarray] = {}
@@ -524,41 +532,41 @@ def load_log(log: Any) -> dict[str, np.ndarray]:
         if c not in log:
             if c == "p_a":
                 continue
-            raise _error(f"log.{c}", None, f"a column {c} (the log needs {', '.join(LOG_COLUMNS)})")
+            raise error(f"log.{c}", None, f"a column {c} (the log needs {', '.join(LOG_COLUMNS)})")
         try:
             arr = np.asarray(log[c], dtype=float)
         except (TypeError, ValueError):
-            raise _error(f"log.{c}", type(log[c]).__name__, "a column of numbers") from None
+            raise error(f"log.{c}", type(log[c]).__name__, "a column of numbers") from None
         if arr.ndim != 1:
-            raise _error(f"log.{c}", f"shape {arr.shape}", "a 1-D column")
+            raise error(f"log.{c}", f"shape {arr.shape}", "a 1-D column")
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
-            raise _error(f"log.{c}[{bad[0]}]", float(arr[bad[0]]), "finite values")
+            raise error(f"log.{c}[{bad[0]}]", float(arr[bad[0]]), "finite values")
         out[c] = arr
     n = out["t"].size
     for c, arr in out.items():
         if arr.size != n:
-            raise _error(f"log.{c}", f"length {arr.size}", f"the length of t, {n}")
+            raise error(f"log.{c}", f"length {arr.size}", f"the length of t, {n}")
     if n < 50:
-        raise _error("log.t", f"length {n}", "at least 50 samples")
+        raise error("log.t", f"length {n}", "at least 50 samples")
     dt = float(out["t"][1] - out["t"][0])
     if not dt > 0:
-        raise _error("log.t", f"step {dt}", "increasing, evenly spaced times")
+        raise error("log.t", f"step {dt}", "increasing, evenly spaced times")
     steps = np.diff(out["t"])
     worst = int(np.argmax(np.abs(steps - dt)))
     if abs(steps[worst] - dt) > 1e-6 * dt + 1e-12:
-        raise _error(
+        raise error(
             f"log.t[{worst + 1}]", float(out["t"][worst + 1]), f"evenly spaced samples ({dt} s)"
         )
     if not 0 < dt <= 0.01:
-        raise _error("log.t", f"step {dt}", "a sample period in (0, 0.01] s")
+        raise error("log.t", f"step {dt}", "a sample period in (0, 0.01] s")
     bad = np.flatnonzero((out["u"] < 0) | (out["u"] > 10))
     if bad.size:
-        raise _error(f"log.u[{bad[0]}]", float(out["u"][bad[0]]), "valve voltages in [0, 10] V")
+        raise error(f"log.u[{bad[0]}]", float(out["u"][bad[0]]), "valve voltages in [0, 10] V")
     for c in ("p_v", "p_a"):
         if c in out and np.any(out[c] <= 0):
             i = int(np.flatnonzero(out[c] <= 0)[0])
-            raise _error(f"log.{c}[{i}]", float(out[c][i]), "absolute pressures > 0 Pa")
+            raise error(f"log.{c}[{i}]", float(out[c][i]), "absolute pressures > 0 Pa")
     return out
 
 
@@ -575,17 +583,17 @@ def load_params(path: str | os.PathLike, base: PlantParams | None = None) -> Pla
         with open(p, encoding="utf-8") as f:
             data = json.load(f)
     except json.JSONDecodeError as exc:
-        raise _error("--params", p, f"a JSON file ({exc})") from None
+        raise error("--params", p, f"a JSON file ({exc})") from None
     if isinstance(data, Mapping) and isinstance(data.get("params"), Mapping):
         data = data["params"]
     if not isinstance(data, Mapping):
-        raise _error("--params", p, "a JSON object of PlantParams fields")
+        raise error("--params", p, "a JSON object of PlantParams fields")
     known = PlantParams().to_dict()
     for k, v in data.items():
         if k not in known:
-            raise _error(f"params.{k}", v, f"a PlantParams field: {', '.join(known)}")
+            raise error(f"params.{k}", v, f"a PlantParams field: {', '.join(known)}")
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise _error(f"params.{k}", v, "a number")
+            raise error(f"params.{k}", v, "a number")
     base = base or PlantParams()
     return base.replace(**{k: float(v) for k, v in data.items()})
 
@@ -729,7 +737,7 @@ class IdentificationResult:
 
         pr = self.prediction
         if pr is None:
-            raise _error("prediction", None, "a result with its prediction")
+            raise error("prediction", None, "a result with its prediction")
         if ax is None:
             fig, ax = plt.subplots(3, 1, sharex=True, figsize=(9, 7))
         else:
@@ -769,9 +777,9 @@ class _Shooter:
         n = log["t"].size
         self.W = max(2, round(window / self.dt))
         if self.W >= n:
-            raise _error("window", window, f"a window shorter than the log ({n * self.dt:g} s)")
+            raise error("window", window, f"a window shorter than the log ({n * self.dt:g} s)")
         self.starts = list(range(0, n - self.W, self.W))
-        self.plant, self.hifi, self.integ = plant, _hifi(hifi), _integrator(integrator)
+        self.plant, self.hifi, self.integ = plant, hifi_options(hifi), integrator_spec(integrator)
         self.workers = workers
         self.u = np.ascontiguousarray(log["u"], dtype=np.float64)
         self.x0 = _savgol(log["x"], 10, 0, self.dt)
@@ -856,10 +864,10 @@ def _weights(weights) -> dict[str, float]:
     if weights is None:
         return w
     if not isinstance(weights, Mapping):
-        raise _error("weights", weights, "a dict channel -> weight (channels x, p_v, p_a)")
+        raise error("weights", weights, "a dict channel -> weight (channels x, p_v, p_a)")
     for k, v in weights.items():
         if k not in w:
-            raise _error(f"weights.{k}", v, "a channel of x, p_v, p_a")
+            raise error(f"weights.{k}", v, "a channel of x, p_v, p_a")
         v = _real_where(
             f"weights.{k}", v, lambda w: w >= 0, "a weight >= 0 (1/m for x, 1/Pa for pressures)"
         )
@@ -872,16 +880,16 @@ def _fields(fields) -> tuple[str, ...]:
     if isinstance(fields, str):
         fields = tuple(f.strip() for f in fields.split(",") if f.strip())
     if not isinstance(fields, Sequence) or not fields:
-        raise _error("fields", fields, "a non-empty list of PlantParams fields")
+        raise error("fields", fields, "a non-empty list of PlantParams fields")
     out: list[str] = []
     for f in fields:
         if not isinstance(f, str) or f not in known:
-            raise _error("fields", f, f"PlantParams fields: {', '.join(known)}")
+            raise error("fields", f, f"PlantParams fields: {', '.join(known)}")
         if f in out:
-            raise _error("fields", f, "each field once")
+            raise error("fields", f, "each field once")
         out.append(f)
     if "d_f" in out and "p_b" in out:
-        raise _error(
+        raise error(
             "fields",
             "d_f and p_b",
             "at most one of d_f and p_b (both are a constant force on the piston: "
@@ -960,20 +968,20 @@ def identify(
 
     data = load_log(log)
     fields = _fields(fields)
-    params = _plant_params("params", params) or PlantParams()
+    params = plant_params_arg("params", params) or PlantParams()
     if not isinstance(plant, str) or plant not in _core.PLANT_NAMES:
-        raise _error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
+        raise error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
     w = _weights(weights)
     window = _real_where(
         "window", window, lambda v: 0.01 <= v <= 10, "a window length in [0.01, 10] s"
     )
     max_rel_se = _real_where("max_rel_se", max_rel_se, lambda v: v > 0, "a fraction > 0")
     max_corr = _real_where("max_corr", max_corr, lambda v: 0 < v <= 1, "a correlation in (0, 1]")
-    max_nfev = _int("max_nfev", max_nfev, 1, 100_000)
-    workers = _workers(workers)
+    max_nfev = integer("max_nfev", max_nfev, 1, 100_000)
+    workers = worker_count(workers)
     hifi_d = None if hifi is None else dict(hifi)
     if plant != "high-fidelity" and hifi_d is not None:
-        raise _error("hifi", hifi, "None with plant = lumped")
+        raise error("hifi", hifi, "None with plant = lumped")
     sh = _Shooter(data, window, plant, hifi_d, w, workers, integrator)
     defaults = PlantParams().to_dict()
     start = params.to_dict()
@@ -1070,7 +1078,7 @@ def identify(
         se0 = _se(JtJ0, 1.0)
         for i, f in enumerate(fields):
             if not JtJ0[i, i] > 0:
-                raise _error(
+                raise error(
                     f,
                     start[f],
                     "a field the log determines: the log's predictions do not depend on it",
@@ -1081,7 +1089,7 @@ def identify(
         for i, f in enumerate(fields):
             rel = se0[i] * scale[f] / typical[f]
             if not rel <= max_rel_se:
-                raise _error(
+                raise error(
                     f,
                     start[f],
                     "a field the log determines: even at the sensor-noise level its "
@@ -1161,7 +1169,7 @@ def identify(
     if check:
         for i, f in enumerate(fields):
             if r.active_mask[i] != 0:
-                err = _error(
+                err = error(
                     f,
                     values[f],
                     "a field the log determines: the fit ran to its bound (a factor 10 "
@@ -1176,7 +1184,7 @@ def identify(
             _check_corr(f, i, list(fields), cov, max_corr, values[f], result)
         for i, f in enumerate(fields):
             if not rel_se[f] <= max_rel_se:
-                err = _error(
+                err = error(
                     f,
                     values[f],
                     "a field the log determines: its fitted relative standard error is "
@@ -1197,7 +1205,7 @@ def _check_corr(f, i, names, cov, max_corr, value, result) -> None:
             continue
         c = abs(float(cov[i, j])) / (d[i] * d[j])
         if c > max_corr:
-            err = _error(
+            err = error(
                 f,
                 value,
                 f"a field the log determines apart from the others: its estimate is {c:.4f} "
@@ -1292,7 +1300,7 @@ def _check_motion(fields, sh: _Shooter) -> None:
         if f not in _MOTION_FIELDS:
             continue
         if frac < 0.02:
-            raise _error(
+            raise error(
                 f,
                 getattr(PlantParams(), f),
                 "a field the log determines: friction needs motion, and the piston moves "
@@ -1301,7 +1309,7 @@ def _check_motion(fields, sh: _Shooter) -> None:
                 "is needed): log motion through the stroke (pneumri.excitation('ramps'))",
             )
         if f == "F_f" and (not np.any(v > MOTION_SPEED) or not np.any(v < -MOTION_SPEED)):
-            raise _error(
+            raise error(
                 f,
                 getattr(PlantParams(), f),
                 "a field the log determines: Coulomb friction needs motion in both "
@@ -1344,13 +1352,13 @@ def predict(
     with the RMS error per channel. A window as long as the log is a plain open-loop
     replay (which drifts on closed-loop logs: see the module docstring)."""
     data = load_log(log)
-    params = _plant_params("params", params) or PlantParams()
+    params = plant_params_arg("params", params) or PlantParams()
     window = _real_where(
         "window", window, lambda v: 0.01 <= v <= 100, "a window length in [0.01, 100] s"
     )
     sh = _Shooter(
         data, window, plant, None if hifi is None else dict(hifi), DEFAULT_WEIGHTS,
-        _workers(workers), None,
+        worker_count(workers), None,
     )  # fmt: skip
     return _prediction(sh, params)
 

@@ -43,8 +43,9 @@ from typing import Any
 import numpy as np
 
 from . import scenarios
-from ._api import _error, _int, _real, _workers, simulate_many
+from ._api import simulate_many
 from ._core import DscGains, ParameterError, PlantParams
+from .validation import error, integer, real, worker_count
 
 #: The paper's experimental figures (:data:`pneumri.scenarios.PAPER_TARGETS`): reference ->
 #: (max_abs_error, steady_error), m.
@@ -208,23 +209,23 @@ def _check_targets(
     """The references and their targets, checked: every reference has a pair of finite
     targets > 0 (a zero target would divide by zero), the limits are finite and > 0."""
     if isinstance(references, str) or not isinstance(references, Sequence) or not references:
-        raise _error("references", references, "a non-empty list of reference names")
+        raise error("references", references, "a non-empty list of reference names")
     if not isinstance(targets, Mapping):
-        raise _error("targets", targets, "a dict reference -> (max_abs_error, steady_error)")
+        raise error("targets", targets, "a dict reference -> (max_abs_error, steady_error)")
     checked = {}
     for r in references:
         if r not in targets:
-            raise _error("targets", r, "a (max_abs_error, steady_error) pair for every reference")
+            raise error("targets", r, "a (max_abs_error, steady_error) pair for every reference")
         pair = targets[r]
         if isinstance(pair, (str, bytes)) or not isinstance(pair, Sequence) or len(pair) != 2:
-            raise _error(f"targets.{r}", pair, "a pair (max_abs_error, steady_error) in m")
-        a, b = (_real(f"targets.{r}", v, "targets in m, finite and > 0") for v in pair)
+            raise error(f"targets.{r}", pair, "a pair (max_abs_error, steady_error) in m")
+        a, b = (real(f"targets.{r}", v, "targets in m, finite and > 0") for v in pair)
         if not (a > 0 and b > 0):
-            raise _error(f"targets.{r}", pair, "targets in m, finite and > 0")
+            raise error(f"targets.{r}", pair, "targets in m, finite and > 0")
         checked[r] = (a, b)
     for name, v in (("saturation_limit", saturation_limit), ("robust_factor", robust_factor)):
-        if not _real(name, v, "a finite number > 0") > 0:
-            raise _error(name, v, "a finite number > 0")
+        if not real(name, v, "a finite number > 0") > 0:
+            raise error(name, v, "a finite number > 0")
     return list(references), checked
 
 
@@ -275,35 +276,35 @@ def tune(
     if base is None:
         base = DscGains()
     elif not isinstance(base, DscGains):
-        raise _error("base", type(base).__name__, "a pneumri.DscGains or None")
+        raise error("base", type(base).__name__, "a pneumri.DscGains or None")
     base_d = base.to_dict()
     references, targets = _check_targets(targets, references, saturation_limit, robust_factor)
     if not isinstance(method, str) or method not in METHODS:
-        raise _error(
+        raise error(
             "method", method, "'cma' (CMA-ES, the default) or 'es' (the earlier evolution strategy)"
         )
-    budget = _int("budget", budget, 1, MAX_BUDGET)
-    population = _int("population", population, 1, MAX_POPULATION)
+    budget = integer("budget", budget, 1, MAX_BUDGET)
+    population = integer("population", population, 1, MAX_POPULATION)
     if method == "cma" and population < 2:
-        raise _error("population", population, "an int >= 2 for method='cma' (>= 1 for 'es')")
-    parents = _int("parents", parents, 1)
-    seed = _int("seed", seed, 0)
-    workers = _workers(workers)
-    sigma0 = _real("sigma0", sigma0, "a finite step > 0")
+        raise error("population", population, "an int >= 2 for method='cma' (>= 1 for 'es')")
+    parents = integer("parents", parents, 1)
+    seed = integer("seed", seed, 0)
+    workers = worker_count(workers)
+    sigma0 = real("sigma0", sigma0, "a finite step > 0")
     if not sigma0 > 0:
-        raise _error("sigma0", sigma0, "a finite step > 0")
+        raise error("sigma0", sigma0, "a finite step > 0")
     if not isinstance(space, Mapping) or not space:
-        raise _error("space", space, "a non-empty dict DscGains field -> (low, high)")
+        raise error("space", space, "a non-empty dict DscGains field -> (low, high)")
     names = list(space)
     for n in names:
         if n not in base_d:
-            raise _error(f"space.{n}", n, f"a DscGains field: {', '.join(base_d)}")
+            raise error(f"space.{n}", n, f"a DscGains field: {', '.join(base_d)}")
         r = space[n]
         if isinstance(r, (str, bytes)) or not isinstance(r, Sequence) or len(r) != 2:
-            raise _error(f"space.{n}", r, "a range (low, high)")
-        a, b = (_real(f"space.{n}", v, "a finite range (low, high)") for v in r)
+            raise error(f"space.{n}", r, "a range (low, high)")
+        a, b = (real(f"space.{n}", v, "a finite range (low, high)") for v in r)
         if not (0 <= a < b):
-            raise _error(f"space.{n}", r, "a range (low, high) with 0 <= low < high")
+            raise error(f"space.{n}", r, "a range (low, high) with 0 <= low < high")
     lo = np.array([float(space[n][0]) for n in names])
     hi = np.array([float(space[n][1]) for n in names])
     rng = np.random.default_rng(seed)
@@ -680,7 +681,7 @@ def _main(args) -> int:
     # Refuse an unwritable --out before the budget is spent, not after.
     out_dir = os.path.dirname(os.path.abspath(args.out))
     if os.path.isdir(args.out) or not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
-        raise _error("--out", args.out, "a file path in an existing, writable directory")
+        raise error("--out", args.out, "a file path in an existing, writable directory")
     plants: list = [params] if args.nominal_only else training_plants(params)
     if args.hifi_factor is not None:
         hifi = PlantCase(params, {"plant": "high-fidelity"}, args.hifi_factor, "high-fidelity")
@@ -690,7 +691,7 @@ def _main(args) -> int:
         space.update(LINE_SPACE)
     if args.controller == "line-preview":
         if args.paper_law or args.line_extensions or args.start != "default":
-            raise _error(
+            raise error(
                 "--controller", args.controller,
                 "dsc with --paper-law, --line-extensions or --start (DSC options)",
             )  # fmt: skip

@@ -11,7 +11,7 @@ import warnings
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
-from .._api import TRACE_BYTES_PER_STEP, _check_memory, _error, _workers
+from ..validation import TRACE_BYTES_PER_STEP, check_memory, error, worker_count
 from . import executors
 from .executors import _chunk_task, _package_version, _parallelism, build_id
 from .plan import _FORMAT, _base, _keep_mask, _runs
@@ -91,17 +91,17 @@ def sweep(
     Raises :class:`pneumri.ParameterError` for a bad space, argument or ``out``, and
     :class:`SweepInterrupted` (a ``KeyboardInterrupt``) on Ctrl-C."""
     _deps()
-    workers = _workers(workers)
+    workers = worker_count(workers)
     if chunk_size is not None and (
         isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1
     ):
-        raise _error("chunk_size", chunk_size, "None or an int >= 1")
+        raise error("chunk_size", chunk_size, "None or an int >= 1")
     if executor is not None and not isinstance(executor, cf.Executor):
-        raise _error("executor", type(executor).__name__, "a concurrent.futures.Executor")
+        raise error("executor", type(executor).__name__, "a concurrent.futures.Executor")
     plan = _expand(space)
     clash = sorted(set(plan.columns) & set(_RESERVED))
     if clash:  # pragma: no cover - no parameter is named like a result column
-        raise _error(clash[0], clash[0], "a name that is not a result column")
+        raise error(clash[0], clash[0], "a name that is not a result column")
     base = _base(simulate_kwargs, plan)
     runs, hashes = _runs(plan, base)
     schema = _schema(plan)
@@ -112,7 +112,7 @@ def sweep(
     kept = [i for i in range(plan.n) if keep[i]]
     if kept:
         steps = sum(_steps(runs[i]) for i in kept)
-        _check_memory(
+        check_memory(
             "keep_traces",
             f"{len(kept)} runs",
             TRACE_BYTES_PER_STEP * steps,

@@ -10,14 +10,15 @@ from typing import Any
 
 import numpy as np
 
-from .. import _api
-from .._api import Reference, _error
+from .. import _api, validation
+from .._api import Reference
 from .._core import DscGains, ParameterError, PlantParams
 from ..scenarios import DT, OBSERVER_INIT
+from ..validation import error
 from .space import MODEL_PREFIX, _describe, _Plan, _reference_key
 
 #: simulate() keywords a sweep fixes for every run.
-FIXED_KEYS = tuple(k for k in _api._SIM_KEYS if k != "record")
+FIXED_KEYS = tuple(k for k in _api.SIM_KEYS if k != "record")
 
 _FORMAT = "pneumri-sweep/1"
 
@@ -25,27 +26,27 @@ _FORMAT = "pneumri-sweep/1"
 def _base(kwargs: Mapping[str, Any], plan: _Plan) -> dict[str, Any]:
     """The fixed simulate() arguments, checked and resolved."""
     if "record" in kwargs:
-        raise _error("record", kwargs["record"], "not given (use keep_traces=)")
+        raise error("record", kwargs["record"], "not given (use keep_traces=)")
     unknown = sorted(set(kwargs) - set(FIXED_KEYS))
     if unknown:
-        raise _error(
+        raise error(
             unknown[0],
             kwargs[unknown[0]],
             f"a keyword of sweep() or simulate(): {', '.join(FIXED_KEYS)}",
         )
     both = sorted(set(kwargs) & set(plan.columns))
     if both:
-        raise _error(both[0], kwargs[both[0]], "either swept or fixed, not both")
+        raise error(both[0], kwargs[both[0]], "either swept or fixed, not both")
     base = dict(kwargs)
     if "reference" not in base and "reference" not in plan.columns:
-        raise _error("reference", None, "given (fixed, or swept in the space)")
+        raise error("reference", None, "given (fixed, or swept in the space)")
     params = base.get("params")
     if params is None:
         params = PlantParams()
     elif isinstance(params, Mapping):
         params = PlantParams(**params)
     elif not isinstance(params, PlantParams):
-        raise _error("params", type(params).__name__, "a pneumri.PlantParams, a dict, or None")
+        raise error("params", type(params).__name__, "a pneumri.PlantParams, a dict, or None")
     gains = base.get("gains")
     if gains is None:
         gains = DscGains()
@@ -54,11 +55,11 @@ def _base(kwargs: Mapping[str, Any], plan: _Plan) -> dict[str, Any]:
     elif isinstance(gains, Mapping):
         gains = DscGains(**gains)
     elif not isinstance(gains, DscGains):
-        raise _error("gains", type(gains).__name__, "a pneumri.DscGains, a dict, a preset name")
+        raise error("gains", type(gains).__name__, "a pneumri.DscGains, a dict, a preset name")
     base["params"], base["gains"] = params, gains
     model = base.get("model")
     if model is not None and not isinstance(model, (Mapping, PlantParams)):
-        raise _error("model", type(model).__name__, "a pneumri.PlantParams, a dict, or None")
+        raise error("model", type(model).__name__, "a pneumri.PlantParams, a dict, or None")
     if isinstance(model, Mapping):
         base["model"] = dict(model)
     return base
@@ -136,7 +137,7 @@ def _spec_hash(run: Mapping[str, Any], cache: dict) -> str:
         float(run.get("observer_init", OBSERVER_INIT)),
         float(run.get("dt", DT)),
         # The plant's default integrator hashes as None however it is spelled.
-        _api._integrator_key(run.get("integrator"), run.get("plant", "lumped")),
+        validation.integrator_key(run.get("integrator"), run.get("plant", "lumped")),
         # Any other simulate() argument (e.g. faults, model), in a canonical form.
         _others(run),
     ]
@@ -195,7 +196,7 @@ def _runs(plan: _Plan, base: Mapping[str, Any]) -> tuple[list[dict], list[str]]:
             )
             if key not in checked:
                 kw = {k: v for k, v in run.items() if k != "reference"}
-                _api._spec(run["reference"], record=False, **kw)
+                _api.run_spec(run["reference"], record=False, **kw)
                 checked.add(key)
         except ParameterError as exc:
             values = ", ".join(f"{k}={_describe(plan.columns[k][i])!r}" for k in plan.columns)
@@ -223,9 +224,9 @@ def _keep_mask(keep_traces, plan: _Plan) -> np.ndarray:
         try:
             ids = [int(i) for i in keep_traces]
         except (TypeError, ValueError) as exc:
-            raise _error("keep_traces", keep_traces, "None, True, run ids, or a predicate") from exc
+            raise error("keep_traces", keep_traces, "None, True, run ids, or a predicate") from exc
         bad = [i for i in ids if not 0 <= i < plan.n]
         if bad:
-            raise _error("keep_traces", bad[0], f"run ids in [0, {plan.n})")
+            raise error("keep_traces", bad[0], f"run ids in [0, {plan.n})")
         mask[ids] = True
     return mask

@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 
 from .. import _api
-from .._api import Reference, _error
+from .._api import Reference
 from .._core import DscGains, PlantParams
+from ..validation import error
 
 #: Names of simulate() arguments that a grid can sweep (strings).
 LABEL_ARGS = ("reference", "controller", "plant")
@@ -51,12 +52,12 @@ def _kind(name: str, where: str) -> str:
     """``"params"``, ``"model"``, ``"gains"``, ``"label"`` or ``"number"``; refuses unknown
     names."""
     if not isinstance(name, str):
-        raise _error(f"{where} name", name, f"a string: {_valid_names()}")
+        raise error(f"{where} name", name, f"a string: {_valid_names()}")
     if name in PlantParams.fields:
         return "params"
     if name.startswith(MODEL_PREFIX) and name[len(MODEL_PREFIX) :] in PlantParams.fields:
-        if "model" not in _api._SIM_KEYS:  # pragma: no cover - a core without simulate(model=)
-            raise _error(f"{where}.{name}", name, "a name this build's simulate() takes")
+        if "model" not in _api.SIM_KEYS:  # pragma: no cover - a core without simulate(model=)
+            raise error(f"{where}.{name}", name, "a name this build's simulate() takes")
         return "model"
     if name in DscGains.fields:
         return "gains"
@@ -64,15 +65,15 @@ def _kind(name: str, where: str) -> str:
         return "label"
     if name in NUMBER_ARGS:
         return "number"
-    raise _error(f"{where}.{name}", name, f"a sweepable name: {_valid_names()}")
+    raise error(f"{where}.{name}", name, f"a sweepable name: {_valid_names()}")
 
 
 def _number(name: str, value: Any) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
-        raise _error(name, value, "a real number")
+        raise error(name, value, "a real number")
     value = float(value)
     if not math.isfinite(value):
-        raise _error(name, value, "a finite number")
+        raise error(name, value, "a finite number")
     return value
 
 
@@ -175,54 +176,52 @@ class MonteCarlo:
         for name in ("count", "seed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                raise _error(f"monte_carlo.{name}", v, "an int >= 0")
+                raise error(f"monte_carlo.{name}", v, "an int >= 0")
         if not 1 <= self.count <= MAX_COUNT:
-            raise _error("monte_carlo.count", self.count, f"an int in [1, {MAX_COUNT}]")
+            raise error("monte_carlo.count", self.count, f"an int in [1, {MAX_COUNT}]")
         if not isinstance(self.design, str) or self.design not in DESIGNS:
-            raise _error("monte_carlo.design", self.design, f"one of {', '.join(DESIGNS)}")
+            raise error("monte_carlo.design", self.design, f"one of {', '.join(DESIGNS)}")
         if self.design == "sobol" and (self.count < 2 or self.count & (self.count - 1)):
-            raise _error(
+            raise error(
                 "monte_carlo.count",
                 self.count,
                 "a power of two (2, 4, 8, ...) for design='sobol' (its balance properties "
                 "hold only there; use design='latin-hypercube' for any count)",
             )
         if not isinstance(self.fields, Mapping) or not self.fields:
-            raise _error("monte_carlo.fields", self.fields, "a non-empty dict name -> dist")
+            raise error("monte_carlo.fields", self.fields, "a non-empty dict name -> dist")
         fields = {}
         for name, dist in self.fields.items():
             kind = _kind(name, "monte_carlo.fields")
             if kind == "label":
-                raise _error(
-                    f"monte_carlo.fields.{name}", name, "a numeric name (sweep it in grid)"
-                )
+                raise error(f"monte_carlo.fields.{name}", name, "a numeric name (sweep it in grid)")
             fields[name] = _distribution(name, dist)
         object.__setattr__(self, "fields", fields)
         object.__setattr__(self, "count", int(self.count))
         object.__setattr__(self, "seed", int(self.seed))
         if self.grid is not None:
             if not isinstance(self.grid, Mapping):
-                raise _error("monte_carlo.grid", self.grid, "a dict of name -> list of values")
+                raise error("monte_carlo.grid", self.grid, "a dict of name -> list of values")
             both = sorted(set(self.grid) & set(fields))
             if both:
-                raise _error(f"monte_carlo.grid.{both[0]}", both[0], "a name not in fields")
+                raise error(f"monte_carlo.grid.{both[0]}", both[0], "a name not in fields")
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], grid: Mapping[str, Any] | None = None):
         """From ``{"count": ..., "seed": ..., "fields": {...}[, "grid": {...}][, "design":
         ...]}``."""
         if not isinstance(d, Mapping):
-            raise _error("monte_carlo", d, "a dict with count, seed and fields")
+            raise error("monte_carlo", d, "a dict with count, seed and fields")
         unknown = sorted(set(d) - {"count", "seed", "fields", "grid", "design"})
         if unknown:
-            raise _error(
+            raise error(
                 f"monte_carlo.{unknown[0]}", unknown[0], "count, seed, fields, grid, design"
             )
         for key in ("count", "seed", "fields"):
             if key not in d:
-                raise _error(f"monte_carlo.{key}", None, "given")
+                raise error(f"monte_carlo.{key}", None, "given")
         if grid is not None and d.get("grid") is not None:
-            raise _error("grid", grid, "given once (top level or inside monte_carlo)")
+            raise error("grid", grid, "given once (top level or inside monte_carlo)")
         return cls(
             d["count"],
             d["seed"],
@@ -291,18 +290,18 @@ def _distribution(name: str, dist: Any) -> tuple:
     where = f"monte_carlo.fields.{name}"
     allowed = "; ".join(f"({k!r}, {v[1:-1]})" for k, v in DISTRIBUTIONS.items())
     if isinstance(dist, str) or not isinstance(dist, Sequence) or not dist:
-        raise _error(where, dist, f"a distribution tuple: {allowed}")
+        raise error(where, dist, f"a distribution tuple: {allowed}")
     kind, *args = dist
     if not isinstance(kind, str) or kind not in DISTRIBUTIONS:
-        raise _error(where, dist, f"a distribution tuple: {allowed}")
+        raise error(where, dist, f"a distribution tuple: {allowed}")
     args = [_number(where, v) for v in args]
     if kind in ("uniform", "log-uniform"):
         if len(args) != 2 or not args[0] < args[1]:
-            raise _error(where, dist, f"({kind!r}, low, high) with low < high")
+            raise error(where, dist, f"({kind!r}, low, high) with low < high")
         if kind == "log-uniform" and not args[0] > 0:
-            raise _error(where, dist, "('log-uniform', low, high) with 0 < low < high")
+            raise error(where, dist, "('log-uniform', low, high) with 0 < low < high")
     elif len(args) not in (2, 4) or not args[1] > 0 or (len(args) == 4 and not args[2] < args[3]):
-        raise _error(where, dist, "('normal', mean, std[, low, high]) with std > 0, low < high")
+        raise error(where, dist, "('normal', mean, std[, low, high]) with std > 0, low < high")
     out = (kind, *args)
     # Every sample lies between the draws at the extreme unit numbers (the maps are
     # monotonic): if those two exist and are finite, so does every sample.
@@ -315,7 +314,7 @@ def _distribution(name: str, dist: Any) -> tuple:
         if not nd.cdf(args[3]) - nd.cdf(args[2]) > 1e-12:
             ends = np.array([np.nan])
     if not np.all(np.isfinite(ends)):
-        raise _error(
+        raise error(
             where,
             dist,
             "a distribution that can be sampled in floating point: finite samples, and for "
@@ -358,15 +357,15 @@ class _Plan:
 
 def _grid_columns(grid: Mapping[str, Any], where: str) -> tuple[dict, dict, int]:
     if not isinstance(grid, Mapping):
-        raise _error(where, grid, "a dict of name -> list of values")
+        raise error(where, grid, "a dict of name -> list of values")
     values, kinds = {}, {}
     for name, vs in grid.items():
         kinds[name] = _kind(name, where)
         if isinstance(vs, (str, bytes, Mapping)) or not isinstance(vs, Iterable):
-            raise _error(f"{where}.{name}", vs, "a list of values (wrap a single value in [])")
+            raise error(f"{where}.{name}", vs, "a list of values (wrap a single value in [])")
         vs = list(vs)
         if not vs:
-            raise _error(f"{where}.{name}", vs, "a non-empty list of values")
+            raise error(f"{where}.{name}", vs, "a non-empty list of values")
         if kinds[name] in ("params", "model", "gains", "number"):
             vs = [_number(f"{where}.{name}", v) for v in vs]
         elif name == "reference":
@@ -380,7 +379,7 @@ def _grid_columns(grid: Mapping[str, Any], where: str) -> tuple[dict, dict, int]
 
 def _label(name: str, v: Any) -> str:
     if not isinstance(v, str):
-        raise _error(name, v, "a name (string)")
+        raise error(name, v, "a name (string)")
     return v
 
 
@@ -398,7 +397,7 @@ def _expand(space: Any) -> _Plan:
     if isinstance(space, Mapping) and ("monte_carlo" in space or "grid" in space):
         unknown = sorted(set(space) - {"monte_carlo", "grid"})
         if unknown:
-            raise _error(f"space.{unknown[0]}", unknown[0], "only 'grid' and 'monte_carlo'")
+            raise error(f"space.{unknown[0]}", unknown[0], "only 'grid' and 'monte_carlo'")
         if "monte_carlo" in space:
             space = MonteCarlo.from_dict(space["monte_carlo"], space.get("grid"))
         else:
@@ -416,11 +415,9 @@ def _expand(space: Any) -> _Plan:
             plan.kinds[name] = _kind(name, "monte_carlo.fields")
         return plan
     if not isinstance(space, Mapping):
-        raise _error(
-            "space", type(space).__name__, "a dict name -> list of values, or a MonteCarlo"
-        )
+        raise error("space", type(space).__name__, "a dict name -> list of values, or a MonteCarlo")
     if not space:
-        raise _error("space", space, "at least one swept name")
+        raise error("space", space, "at least one swept name")
     values, kinds, n = _grid_columns(space, "space")
     plan = _Plan(
         n=n, description={"grid": {k: [_describe(v) for v in vs] for k, vs in values.items()}}

@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .._api import _error
+from ..validation import error
 from .plan import _FORMAT
 from .space import _describe, _Plan
 
@@ -52,19 +52,19 @@ def _check_out(out: Any) -> Path:
     """``out`` as a Path: a str or path-like whose name is valid UTF-8 (pyarrow and
     ``pandas.read_parquet`` need that)."""
     if not isinstance(out, (str, os.PathLike)):
-        raise _error("out", out, "a directory path (str or os.PathLike)")
+        raise error("out", out, "a directory path (str or os.PathLike)")
     try:
         raw = os.fsencode(out)
     except (TypeError, ValueError):
-        raise _error("out", out, "a directory path (str or os.PathLike)") from None
+        raise error("out", out, "a directory path (str or os.PathLike)") from None
     try:
         raw.decode("utf-8")
     except UnicodeDecodeError:
-        raise _error(
+        raise error(
             "out", repr(raw), "a path whose name is valid UTF-8 (Parquet readers need it)"
         ) from None
     if b"\0" in raw or not raw:
-        raise _error("out", out, "a non-empty path without NUL bytes")
+        raise error("out", out, "a non-empty path without NUL bytes")
     return Path(os.fsdecode(raw))
 
 
@@ -166,7 +166,7 @@ class _Store:
         try:
             return self._open(chunk_size)
         except OSError as exc:
-            raise _error("out", str(self.path), f"a writable directory ({exc})") from exc
+            raise error("out", str(self.path), f"a writable directory ({exc})") from exc
 
     def _clean_leftovers(self) -> None:
         if not self.path.is_dir():
@@ -180,26 +180,26 @@ class _Store:
         m = self.manifest
         mpath = self.path / _MANIFEST
         if self.path.exists() and not self.path.is_dir():
-            raise _error("out", str(self.path), "a directory (this is a file)")
+            raise error("out", str(self.path), "a directory (this is a file)")
         self._clean_leftovers()
         if mpath.exists():
             try:
                 stored = json.loads(mpath.read_text())
             except (OSError, ValueError) as exc:
-                raise _error("out", str(self.path), f"a readable sweep directory ({exc})") from exc
+                raise error("out", str(self.path), f"a readable sweep directory ({exc})") from exc
             if (
                 stored.get("format") != _FORMAT
                 or stored.get("sweep_hash") != m["sweep_hash"]
                 or stored.get("build") != m["build"]
             ):
-                raise _error(
+                raise error(
                     "out",
                     str(self.path),
                     "a directory holding this same sweep, or a new one: it holds a different "
                     f"sweep ({_differences(stored, m)}). Use another out, or delete it",
                 )
             if chunk_size is not None and chunk_size != stored["chunk_size"]:
-                raise _error(
+                raise error(
                     "chunk_size",
                     chunk_size,
                     f"{stored['chunk_size']} (the chunk size {self.path} was written with) or None",
@@ -209,7 +209,7 @@ class _Store:
             self.manifest = dict(m, chunk_size=int(stored["chunk_size"]), chunks=self.digests)
             return int(stored["chunk_size"])
         if self.path.exists() and any(self.path.iterdir()):
-            raise _error(
+            raise error(
                 "out", str(self.path), "a new or empty directory, or one holding this sweep"
             )
         self.path.mkdir(parents=True, exist_ok=True)
@@ -248,11 +248,11 @@ class _Store:
             warnings.warn(f"{p}: unreadable ({exc}); recomputing that chunk", stacklevel=3)
             return None
         if table.schema != schema:
-            raise _error("out", str(p), f"a chunk of this sweep (columns {schema.names})")
+            raise error("out", str(p), f"a chunk of this sweep (columns {schema.names})")
         if table.column("run_id").to_pylist() != list(ids) or table.column(
             "spec_hash"
         ).to_pylist() != list(hashes[ids.start : ids.stop]):
-            raise _error("out", str(p), "a chunk of this sweep (its runs differ)")
+            raise error("out", str(p), "a chunk of this sweep (its runs differ)")
         return table
 
     def write(self, k: int, table) -> None:
@@ -267,7 +267,7 @@ class _Store:
             self.digests[str(k)] = hashlib.sha256(data).hexdigest()
             self._write_manifest()
         except OSError as exc:
-            raise _error("out", str(self.path), f"a writable directory ({exc})") from exc
+            raise error("out", str(self.path), f"a writable directory ({exc})") from exc
 
     def _atomic_write(self, target: Path, data: bytes) -> None:
         tmp = target.with_name(f".{target.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")

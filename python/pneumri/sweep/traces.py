@@ -15,13 +15,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from .._api import SimulationResult, _error
+from .._api import SimulationResult
+from ..validation import error
 
 
 def _traces(df) -> Mapping[int, SimulationResult]:
     attrs = getattr(df, "attrs", None)
     if not isinstance(attrs, Mapping):
-        raise _error("df", type(df).__name__, "the DataFrame returned by pneumri.sweep")
+        raise error("df", type(df).__name__, "the DataFrame returned by pneumri.sweep")
     return attrs.get("traces") or {}
 
 
@@ -29,7 +30,7 @@ def _run_id(df, run_id: Any) -> int:
     import numpy as np
 
     if isinstance(run_id, (bool, np.bool_)) or not isinstance(run_id, (int, np.integer)):
-        raise _error("run_id", run_id, "an int: a run id of the sweep")
+        raise error("run_id", run_id, "an int: a run id of the sweep")
     traces = _traces(df)
     if int(run_id) not in traces:
         kept = sorted(traces)
@@ -39,7 +40,7 @@ def _run_id(df, run_id: Any) -> int:
             else "this sweep kept no traces: pass keep_traces=[run ids], a predicate or "
             "True to pneumri.sweep"
         )
-        raise _error("run_id", run_id, f"a run id whose trace was kept ({which})")
+        raise error("run_id", run_id, f"a run id whose trace was kept ({which})")
     return int(run_id)
 
 
