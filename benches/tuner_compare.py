@@ -4,7 +4,7 @@ at equal budget, population, initial step and seeds, on the same objective.
 
 The problem is the one of issue 16's remark: the paper's law (no desired-compensation
 extension, ``friction_ref = friction_lead = 0``) on the nominal lumped plant, the three
-paper references, the twelve gains of ``tune.DEFAULT_SPACE``, started from the ``default``
+paper references, the twelve gains of ``tune.PAPER_LAW_SPACE``, started from the ``default``
 preset with the extension switched off (what ``pneumri tune --paper-law --nominal-only``
 searches). The score is the tuner's (worst normalised figure: max and steady error
 against the paper's figures, valve saturation against its limit; <= 1 meets all six
@@ -40,13 +40,13 @@ def problem(corners: bool) -> dict:
     if corners:
         return {
             "base": pneumri.DscGains.preset("default"),
-            "space": dict(tune.DEFAULTS_SPACE),
+            "space": dict(tune.DSC_SPACE),
             "plants": tune.training_plants(),
             "robust_factor": 10.0,
         }
     return {
         "base": pneumri.DscGains.preset("default").replace(friction_ref=0.0, friction_lead=0.0),
-        "space": dict(tune.DEFAULT_SPACE),
+        "space": dict(tune.PAPER_LAW_SPACE),
         "plants": None,
         "robust_factor": 10.0,
     }

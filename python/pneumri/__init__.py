@@ -2,8 +2,12 @@
 
 Simulation and control of the MRI-compatible needle-insertion cylinder of "Pressure
 Observer Based Adaptive Dynamic Surface Control of Pneumatic Actuator with Long
-Transmission Lines": the lumped plant (line as an intermediate chamber), the pressure
-observer and the adaptive dynamic surface controller, in a Rust core (``pneumri._core``).
+Transmission Lines", in a Rust core (``pneumri._core``): the lumped plant (line as an
+intermediate chamber) and a high-fidelity one, and three controllers. The default
+controller (:data:`DEFAULT_CONTROLLER`) is ``"line-preview"``, an extension built for a
+line with waves (docs/controllers.md); the paper's pressure-observer adaptive dynamic
+surface controller and the comparison law of its Fig. 4 are selectable with
+``controller="dsc"`` and ``controller="no-line-compensation"``.
 
 Quick start::
 
@@ -26,6 +30,7 @@ from ._api import (
 )
 from ._core import (
     CONTROLLER_NAMES,
+    DEFAULT_CONTROLLER,
     FAULT_FLAGS,
     HIFI_DEFAULTS,
     HIFI_FIELDS,
@@ -43,6 +48,7 @@ from ._core import (
 
 __all__ = [
     "CONTROLLER_NAMES",
+    "DEFAULT_CONTROLLER",
     "FAULTS",
     "FAULT_FLAGS",
     "HIFI_DEFAULTS",

@@ -65,8 +65,9 @@ MAX_POPULATION = 10**5
 #: the scores, so any value worse than every finite score serves).
 _FAIL_SCORE = 1e12
 
-#: Searched fields and their ranges (log-uniform unless the lower bound is 0).
-DEFAULT_SPACE: dict[str, tuple[float, float]] = {
+#: The paper's law: its twelve DSC gains and their ranges (log-uniform unless the lower
+#: bound is 0); the default ``space`` of :func:`tune` (``pneumri tune --paper-law``).
+PAPER_LAW_SPACE: dict[str, tuple[float, float]] = {
     "k1": (10.0, 400.0),
     "k2": (5.0, 1000.0),
     "h1": (5.0, 100.0),
@@ -241,7 +242,7 @@ def _decode(z: float, lo: float, hi: float) -> float:
 def tune(
     *,
     base: DscGains | None = None,
-    space: Mapping[str, tuple[float, float]] = DEFAULT_SPACE,
+    space: Mapping[str, tuple[float, float]] = PAPER_LAW_SPACE,
     plants: Sequence[PlantParams | PlantCase] | None = None,
     references: Sequence[str] = tuple(PAPER_TARGETS),
     targets: Mapping[str, tuple[float, float]] = PAPER_TARGETS,
@@ -589,18 +590,21 @@ DEFAULT_CORNERS: tuple[dict[str, float], ...] = (
     {"b": 1.4, "F_f": 0.05, "d_f": -2.0, "p_b": 3.25e5},
 )
 
-#: The search space of the shipped defaults: the DSC gains plus the desired-compensation
-#: extension (friction_ref, friction_lead).
-DEFAULTS_SPACE: dict[str, tuple[float, float]] = {
-    **DEFAULT_SPACE,
+#: The DSC's space, where its shipped default gains were searched: the paper law's gains
+#: (:data:`PAPER_LAW_SPACE`) plus the desired-compensation extension (friction_ref,
+#: friction_lead); ``pneumri tune``'s default.
+DSC_SPACE: dict[str, tuple[float, float]] = {
+    **PAPER_LAW_SPACE,
     "friction_ref": (0.0, 1.0),
     "friction_lead": (0.0, 0.1),
 }
 
 
-#: The line extensions' ranges (searched with ``--line-extensions``; the two-plant preset
-#: was found with these, k2 down to 5 and friction_lead up to 0.2 s).
-LINE_SPACE: dict[str, tuple[float, float]] = {
+#: The DSC's line extensions' ranges, added to :data:`DSC_SPACE` by ``pneumri tune
+#: --line-extensions`` (the two-plant preset was found with these, k2 down to 5 and
+#: friction_lead up to 0.2 s). Not the line-preview controller's space
+#: (:data:`LINE_PREVIEW_SPACE`).
+DSC_LINE_EXTENSIONS_SPACE: dict[str, tuple[float, float]] = {
     "k2": (5.0, 1000.0),
     "friction_lead": (0.0, 0.2),
     "ref_lead": (0.0, 0.1),
@@ -686,9 +690,9 @@ def _main(args) -> int:
     if args.hifi_factor is not None:
         hifi = PlantCase(params, {"plant": "high-fidelity"}, args.hifi_factor, "high-fidelity")
         plants.insert(1, hifi)
-    space = dict(DEFAULT_SPACE if args.paper_law else DEFAULTS_SPACE)
+    space = dict(PAPER_LAW_SPACE if args.paper_law else DSC_SPACE)
     if args.line_extensions:
-        space.update(LINE_SPACE)
+        space.update(DSC_LINE_EXTENSIONS_SPACE)
     if args.controller == "line-preview":
         if args.paper_law or args.line_extensions or args.start != "default":
             raise error(
