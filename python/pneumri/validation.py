@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -40,6 +40,7 @@ __all__ = [
     "integrator_spec",
     "plant_params_arg",
     "real",
+    "real_where",
     "substep_count",
     "worker_count",
 ]
@@ -76,6 +77,15 @@ def integer(name: str, value: Any, low: int, high: int | None = None) -> int:
     v = int(value)
     if v < low or (high is not None and v > high):
         raise error(name, value, allowed)
+    return v
+
+
+def real_where(name: str, value: Any, ok: Callable[[float], bool], allowed: str) -> float:
+    """``value`` as a float for which ``ok`` holds, else a ParameterError naming ``name``
+    with ``allowed``."""
+    v = real(name, value, allowed)
+    if not ok(v):
+        raise error(name, v, allowed)
     return v
 
 

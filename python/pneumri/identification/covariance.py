@@ -1,0 +1,109 @@
+"""The statistics of a fit: covariances of the estimates (white and window-clustered),
+standard errors, and the refusals of fields that a log does not determine (a weak
+Jacobian column, or a correlation beyond ``max_corr`` with another field)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..validation import (
+    error,
+)
+
+
+def _check_corr(f, i, names, cov, max_corr, value, result) -> None:
+    """Refuses field ``i`` when its estimate is correlated beyond ``max_corr`` with an
+    earlier field's (the pair is then determined only as a combination)."""
+    d = np.sqrt(np.abs(np.diag(cov[: len(names), : len(names)])))
+    for j in range(i):
+        if not (np.isfinite(d[i]) and np.isfinite(d[j]) and d[i] > 0 and d[j] > 0):
+            continue
+        c = abs(float(cov[i, j])) / (d[i] * d[j])
+        if c > max_corr:
+            err = error(
+                f,
+                value,
+                f"a field the log determines apart from the others: its estimate is {c:.4f} "
+                f"correlated with {names[j]}'s (limit max_corr = {max_corr:g}), so the log "
+                "sets only a combination of the two; fit one of them with the other known"
+                + (
+                    " (L_l also sets V_l = A_l L_l, and a pressure response sees A_max / V_l)"
+                    if {f, names[j]} == {"A_max", "L_l"}
+                    else ""
+                ),
+            )
+            if result is not None:
+                err.result = result
+            raise err
+
+
+def _pct(rel: float) -> str:
+    return "unbounded" if not math.isfinite(rel) else f"{rel * 100:.3g} %"
+
+
+def _why(f: str, JtJ: np.ndarray, i: int, names: list[str]) -> str:
+    """Why a field is not determined: a weak column or a column nearly parallel to
+    another field's (the largest cosine between the Jacobian's columns)."""
+    diag = np.diag(JtJ)
+    best, other = 0.0, None
+    for j in range(len(names)):
+        if j != i and diag[i] > 0 and diag[j] > 0:
+            c = abs(float(JtJ[i, j])) / math.sqrt(diag[i] * diag[j])
+            if c > best:
+                best, other = c, names[j]
+    if other is not None and best > 0.99:
+        return (
+            f"its effect on the log is {best:.4f} correlated with {other}'s (fit one of "
+            "them, or log what tells them apart)"
+        )
+    if f in ("V_a0", "L_l", "m", "A_a"):
+        return (
+            "it changes the predictions too little over this log (the lumped chamber "
+            "follows the line within a millisecond); log p_a, or fix it from a drawing"
+        )
+    return "it changes the predictions too little over this log (excite it more)"
+
+
+def _cov(JtJ: np.ndarray, s2: float) -> np.ndarray:
+    """``s2 (J^T J)^-1`` by eigendecomposition; directions of a (numerically) null space
+    make every field with a component in them unbounded (inf)."""
+    w, V = np.linalg.eigh(0.5 * (JtJ + JtJ.T))
+    tol = max(float(w.max()), 0.0) * 1e-12 if w.size else 0.0
+    ok = w > tol
+    cov = (V[:, ok] / w[ok]) @ V[:, ok].T
+    if np.any(~ok):
+        bad = np.any(np.abs(V[:, ~ok]) > 1e-6, axis=1)
+        cov[bad, :] = np.inf
+        cov[:, bad] = np.inf
+    return s2 * cov
+
+
+def _cluster_cov(J, res, JtJ, sh, cov_white) -> np.ndarray:
+    """The window-clustered ("sandwich") covariance ``B M B``: ``B = (J^T J)^-1``, ``M =
+    sum_w g_w g_w^T`` with ``g_w = J_w^T r_w`` the gradient of window ``w``'s residuals.
+    Residuals correlated within a window (start-state errors, quantisation) count once
+    per window, not once per sample; never smaller than the white-residual covariance."""
+    from scipy.sparse import csr_matrix
+
+    nw, W = len(sh.starts), sh.W
+    rows = np.arange(res.size)
+    A = csr_matrix((np.ones(res.size), ((rows // W) % nw, rows)), shape=(nw, res.size))
+    Jr = J.multiply(res[:, None]) if hasattr(J, "multiply") else J * res[:, None]
+    G = A @ Jr
+    G = G.toarray() if hasattr(G, "toarray") else np.asarray(G)
+    M = G.T @ G
+    B = _cov(JtJ, 1.0)
+    if not np.all(np.isfinite(B)):
+        return cov_white
+    cov = B @ M @ B
+    # never claim more than the white estimate
+    d = np.maximum(np.abs(np.diag(cov)), np.abs(np.diag(cov_white)))
+    scale = np.sqrt(d / np.maximum(np.abs(np.diag(cov)), 1e-300))
+    return cov * np.outer(scale, scale)
+
+
+def _se(JtJ: np.ndarray, s: float) -> np.ndarray:
+    c = np.diag(_cov(JtJ, s * s))
+    return np.sqrt(np.where(np.isfinite(c), np.abs(c), np.inf))

@@ -1,0 +1,188 @@
+"""Multiple shooting: the windows of a log simulated through the Rust core from the
+states measured at their starts (``_Shooter``, what :func:`identify` minimises over), and
+:func:`predict`, a model's window-by-window :class:`Prediction` of a log."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .. import _core
+from .._core import PlantParams, SimulationError
+from ..validation import (
+    error,
+    hifi_options,
+    integrator_spec,
+    plant_params_arg,
+    real_where,
+    worker_count,
+)
+from .logs import load_log
+
+#: Default residual weights, 1 / (the scale of one channel's error): about twice the
+#: high-fidelity plant's sensor noise, so the weighted residual of a perfect model is
+#: about 0.5 in every channel and the channels count alike.
+DEFAULT_WEIGHTS = {"x": 1.0 / 1e-5, "p_v": 1.0 / 1e3, "p_a": 1.0 / 1e3}
+
+
+@dataclass
+class Prediction:
+    """Multiple-shooting prediction of a log: each window of ``window`` s simulated from
+    the state measured at its start. ``x``, ``p_v`` (and ``p_a``) are the predictions at
+    the log's samples (NaN where not predicted: each window's first sample and the tail
+    shorter than a window); ``rms`` the RMS error per channel (m, Pa)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    p_v: np.ndarray
+    p_a: np.ndarray
+    measured: dict[str, np.ndarray]
+    window: float
+    rms: dict[str, float]
+
+
+def _savgol(y: np.ndarray, half: int, deriv: int, dt: float) -> np.ndarray:
+    from scipy.signal import savgol_filter
+
+    w = min(2 * half + 1, y.size - (1 - y.size % 2))
+    return savgol_filter(y, w, 2, deriv=deriv, delta=dt, mode="interp")
+
+
+class _Shooter:
+    """The windows of a log and their simulation for a parameter set."""
+
+    def __init__(self, log, window, plant, hifi, weights, workers, integrator):
+        self.log = log
+        self.dt = float(log["t"][1] - log["t"][0])
+        n = log["t"].size
+        self.W = max(2, round(window / self.dt))
+        if self.W >= n:
+            raise error("window", window, f"a window shorter than the log ({n * self.dt:g} s)")
+        self.starts = list(range(0, n - self.W, self.W))
+        self.plant, self.hifi, self.integ = plant, hifi_options(hifi), integrator_spec(integrator)
+        self.workers = workers
+        self.u = np.ascontiguousarray(log["u"], dtype=np.float64)
+        self.x0 = _savgol(log["x"], 10, 0, self.dt)
+        self.v0 = _savgol(log["x"], 10, 1, self.dt)
+        self.pv0 = _savgol(log["p_v"], 5, 0, self.dt)
+        self.pa0 = _savgol(log["p_a"], 5, 0, self.dt) if "p_a" in log else None
+        self.channels = ["x", "p_v"] + (["p_a"] if "p_a" in log else [])
+        self.weights = weights
+        idx = np.concatenate([np.arange(k + 1, k + self.W + 1) for k in self.starts])
+        self.idx = idx
+        self.meas = {c: log[c][idx] for c in self.channels}
+
+    def size(self, channels) -> int:
+        """The length of the residual vector over ``channels``."""
+        return sum(self.meas[c].size for c in channels if c in self.channels)
+
+    def sparsity(self, n_global: int, channels) -> Any:
+        """Jacobian sparsity of the residuals in (globals, one start offset per window)."""
+        from scipy.sparse import lil_matrix
+
+        nw = len(self.starts)
+        used = [c for c in channels if c in self.channels]
+        S = lil_matrix((len(used) * nw * self.W, n_global + nw), dtype=int)
+        S[:, :n_global] = 1
+        for ci in range(len(used)):
+            for j in range(nw):
+                r0 = (ci * nw + j) * self.W
+                S[r0 : r0 + self.W, n_global + j] = 1
+        return S.tocsr()
+
+    def state0(self, p: PlantParams, k: int) -> tuple[float, float, float, float]:
+        half = p.L_c / 2
+        x = float(min(max(self.x0[k], -half), half))
+        v = float(self.v0[k])
+        if abs(x) >= half - 1e-6:
+            v = 0.0
+        p_l = float(self.pv0[k])
+        if self.pa0 is not None:
+            p_a = float(self.pa0[k])
+        else:
+            a = p_l * p.A_l * p.D_l**2 / (32 * p.R * p.T_s * p.L_l * p.mu)
+            rta = p.R * p.T_s * a
+            p_a = p_l * rta / max(rta + p.A_a * v, 0.1 * rta)
+        return (x, v, p_a, p_l)
+
+    def run(self, p: PlantParams, offsets=None) -> dict[str, np.ndarray]:
+        if offsets is None:
+            offsets = np.zeros(len(self.starts))
+
+        states = []
+        for k, dp in zip(self.starts, offsets):
+            x, v, p_a, p_l = self.state0(p, k)
+            states.append((x, v, p_a + float(dp), p_l + float(dp)))
+        # One batched call of the core (GIL released once, windows over `workers` threads).
+        x, p_v, p_a = _core.open_loop_windows(
+            self.u,
+            self.starts,
+            self.W,
+            states,
+            p,
+            self.dt,
+            self.integ,
+            plant=self.plant,
+            hifi=self.hifi,
+            workers=self.workers,
+        )
+        return {"x": x, "p_v": p_v, "p_a": p_a}
+
+    def residual(self, p: PlantParams, channels, offsets=None) -> np.ndarray:
+        try:
+            sim = self.run(p, offsets)
+        except SimulationError:
+            # A parameter set whose replay goes non-finite: a large, finite residual, so
+            # the trust region shrinks away from it.
+            return np.full(self.size(channels), 1e4)
+        parts = [self.weights[c] * (sim[c] - self.meas[c]) for c in channels if c in self.channels]
+        return np.concatenate(parts)
+
+
+def _prediction(sh: _Shooter, p: PlantParams, offsets=None) -> Prediction:
+    sim = sh.run(p, offsets)
+    n = sh.log["t"].size
+    out = {c: np.full(n, np.nan) for c in ("x", "p_v", "p_a")}
+    for c, arr in out.items():
+        arr[sh.idx] = sim[c]
+    rms = {
+        c: float(np.sqrt(np.mean((sim[c] - sh.meas[c]) ** 2)))
+        for c in sh.channels
+    }  # fmt: skip
+    return Prediction(
+        t=sh.log["t"],
+        x=out["x"],
+        p_v=out["p_v"],
+        p_a=out["p_a"],
+        measured={c: sh.log[c] for c in sh.channels},
+        window=sh.W * sh.dt,
+        rms=rms,
+    )
+
+
+def predict(
+    log: Any,
+    *,
+    params: PlantParams | Mapping[str, float] | None = None,
+    window: float = 1.0,
+    plant: str = "lumped",
+    hifi: Mapping[str, float] | None = None,
+    workers: int | None = None,
+) -> Prediction:
+    """A model's multiple-shooting prediction of ``log``: windows of ``window`` s, each
+    simulated open loop from the state measured at its start (as :func:`identify` does),
+    with the RMS error per channel. A window as long as the log is a plain open-loop
+    replay (which drifts on closed-loop logs: see the module docstring)."""
+    data = load_log(log)
+    params = plant_params_arg("params", params) or PlantParams()
+    window = real_where(
+        "window", window, lambda v: 0.01 <= v <= 100, "a window length in [0.01, 100] s"
+    )
+    sh = _Shooter(
+        data, window, plant, None if hifi is None else dict(hifi), DEFAULT_WEIGHTS,
+        worker_count(workers), None,
+    )  # fmt: skip
+    return _prediction(sh, params)
