@@ -176,19 +176,19 @@ def test_budget_is_exact_and_each_generation_is_one_batch(method, monkeypatch):
     generation of ``population`` gain sets, the last cut to the budget; the scores are
     those of ``evaluate`` for the gains returned."""
     calls = []
-    real = tune.simulate_many
+    real = tune.search.simulate_many  # what tune() calls
 
     def counting(runs, **kw):
         calls.append(len(runs))
         return real(runs, **kw)
 
-    monkeypatch.setattr(tune, "simulate_many", counting)
+    monkeypatch.setattr(tune.search, "simulate_many", counting)
     plants = [PlantParams(), PlantParams(b=2.0)]
     r = tune.tune(**{**KW, "budget": 11}, plants=plants, method=method)
     n_cases = len(plants) * len(KW["references"])
     assert calls == [n_cases, 4 * n_cases, 4 * n_cases, 2 * n_cases]
     assert r.evaluations == 11 and len(r.history) == 4
-    monkeypatch.setattr(tune, "simulate_many", real)
+    monkeypatch.setattr(tune.search, "simulate_many", real)
     s, _ = tune.evaluate(r.gains, plants=plants, references=("sine",), robust_factor=3.0,
                          duration=1.0)  # fmt: skip
     assert s == r.score

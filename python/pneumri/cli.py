@@ -1,14 +1,20 @@
-"""Command line: pneumri simulate | reproduce | sweep | tune | identify (see pneumri CMD
---help)."""
+"""Command line: ``pneumri simulate | reproduce | sweep | tune | identify`` (see ``pneumri
+COMMAND --help``). The one entry (:func:`main`, the ``pneumri`` console script and
+``python -m pneumri.cli``): it builds the parser of every sub-command from the registry
+:data:`COMMANDS` (each package registers its own: ``pneumri.reproduce.cli``,
+``pneumri.sweep.cli``, ``pneumri.tune.cli``, ``pneumri.identification.cli``) and runs the
+one given. Also the shared pieces of the sub-commands: :class:`OneLineParser`,
+:func:`plant_params`, :func:`report_errors`."""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import sys
 import time
-import warnings
+from typing import Any
 
 from . import _core
 from ._api import FAULTS, Reference, simulate
@@ -212,72 +218,6 @@ def plant_params(path: str | None, items: list[str]):
     return base.replace(**overrides) if overrides else base
 
 
-def _sweep(args: argparse.Namespace) -> int:
-    from .sweep import SweepInterrupted, load_config, sweep
-
-    space, kwargs, options = load_config(args.config)
-    out = args.out if args.out is not None else options.get("out")
-    csv = args.csv if args.csv is not None else options.get("csv")
-    if csv is not None:
-        parent = os.path.dirname(os.path.abspath(csv))
-        if os.path.isdir(csv) or not os.path.isdir(parent) or not os.access(parent, os.W_OK):
-            raise error("--csv", csv, "a file path in an existing, writable directory")
-    workers = args.workers if args.workers is not None else options.get("workers")
-    t0 = time.perf_counter()
-    try:
-        df = sweep(
-            space,
-            out=out,
-            workers=workers,
-            chunk_size=options.get("chunk_size"),
-            progress=options.get("progress", True) and not args.no_progress,
-            **kwargs,
-        )
-    except SweepInterrupted as exc:
-        print(f"pneumri: {exc}", file=sys.stderr)
-        return 130
-    elapsed = time.perf_counter() - t0
-    if csv is not None:
-        df.to_csv(csv, index=False)
-    failed = int(df["error"].notna().sum())
-    print(
-        f"pneumri sweep {args.config}: {len(df)} runs in {elapsed:.1f} s"
-        + (f", {failed} failed" if failed else "")
-        + (f"; chunks in {out}" if out is not None else "")
-        + (f"; table in {csv}" if csv is not None else "")
-    )
-    shown = _labelled(df.drop(columns=["spec_hash", "error"] if not failed else ["spec_hash"]))
-    print("  metrics in mm, kPa, % and V/s; swept values as given (SI); --csv is in SI units")
-    if len(shown) <= 60:
-        print(shown.to_string(index=False, float_format=_g))
-    else:
-        print(shown.head(20).to_string(index=False, float_format=_g))
-        print(f"... ({len(shown) - 20} more rows)")
-    return 0
-
-
-#: How ``pneumri sweep`` prints a metric column: SI unit -> (printed unit, factor).
-_PRINTED = {"m": ("mm", 1e3), "Pa": ("kPa", 1e-3), "fraction": ("%", 100.0), "V/s": ("V/s", 1.0)}
-
-
-def _labelled(df):
-    """The sweep table as printed: metric columns in mm, kPa, % and V/s, the unit in each
-    header (``max_abs_error[mm]``); the swept columns as they are."""
-    df = df.copy()
-    names = {}
-    for col in df.columns:
-        unit = METRIC_UNITS.get(col)
-        if unit in _PRINTED and col != "steps":
-            label, factor = _PRINTED[unit]
-            df[col] = df[col] * factor
-            names[col] = f"{col}[{label}]"
-    return df.rename(columns=names)
-
-
-def _g(v: float) -> str:
-    return f"{v:.4g}"
-
-
 def _reference_help() -> str:
     names = ", ".join(f"{n} ({TITLES[n]}, {DURATIONS[n]:g} s)" for n in Reference.NAMES)
     return f"the reference trajectory, one of the paper's experiments: {names}"
@@ -298,22 +238,28 @@ valve_stuck=START,END  (times in s), or NAME=none to remove one.
 etd4-adaptive[,...]."""
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["tune"]:
-        from . import tune
+#: The sub-commands, in the order ``pneumri --help`` lists them: name -> the
+#: ``module:function`` that adds the sub-command's parser to ``pneumri``'s sub-parsers
+#: (its options, and ``run``: its body, ``args -> exit status``, as a parser default).
+#: Each package registers its own command; ``simulate`` is this module's.
+COMMANDS: dict[str, str] = {
+    "simulate": "pneumri.cli:register_simulate",
+    "reproduce": "pneumri.reproduce.cli:register",
+    "sweep": "pneumri.sweep.cli:register",
+    "tune": "pneumri.tune.cli:register",
+    "identify": "pneumri.identification.cli:register",
+}
 
-        return tune.main(argv[1:])
-    if argv[:1] == ["identify"]:
-        return identify_main(argv[1:])
-    parser = OneLineParser(
-        prog="pneumri",
-        description="Simulation and control of pneumatic actuators with long transmission "
-        "lines. Commands: simulate (one closed loop), reproduce (the paper's Fig. 4-9 and a "
-        "report), sweep (grids and Monte Carlo from a TOML file), tune (DSC gains for a "
-        "plant), identify (PlantParams from a rig's log). See pneumri COMMAND --help.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
+DESCRIPTION = (
+    "Simulation and control of pneumatic actuators with long transmission "
+    "lines. Commands: simulate (one closed loop), reproduce (the paper's Fig. 4-9 and a "
+    "report), sweep (grids and Monte Carlo from a TOML file), tune (DSC gains for a "
+    "plant), identify (PlantParams from a rig's log). See pneumri COMMAND --help."
+)
+
+
+def register_simulate(sub) -> argparse.ArgumentParser:
+    """Adds ``pneumri simulate`` and its options to the sub-commands ``sub``."""
     sim = sub.add_parser(
         "simulate",
         help="run one closed loop and print its metrics",
@@ -360,99 +306,54 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--out", default=None, metavar="RUN.csv|RUN.parquet",
                      help="also write the recorded trace (SI units, indexed by t)")  # fmt: skip
     sim.add_argument("--json", action="store_true", help="print the metrics as JSON (SI)")
-    rep = sub.add_parser("reproduce", help="reproduce the paper's Fig. 4-9 and write a report")
-    from .reproduce import add_arguments as reproduce_arguments
+    sim.set_defaults(run=run_simulate)
+    return sim
 
-    reproduce_arguments(rep)
-    swp = sub.add_parser(
-        "sweep",
-        help="run a grid or Monte Carlo sweep described by a TOML file",
-        description="Runs the sweep a TOML config describes ([simulate], [grid] and/or "
-        "[monte_carlo], [sweep] tables; see pneumri.sweep's documentation and "
-        "examples/sweep_line_length.toml) and prints one row per run.",
-    )
-    swp.add_argument("config", help="TOML config file")
-    swp.add_argument("--out", default=None, help="results directory (streamed, resumable)")
-    swp.add_argument("--workers", type=int, default=None, help="Rust threads (default: all)")
-    swp.add_argument("--csv", default=None, help="also write the table as CSV")
-    swp.add_argument("--no-progress", action="store_true", help="no progress bar")
-    sub.add_parser("tune", help="tune DSC gains for a plant (pneumri tune --help)", add_help=False)
-    sub.add_parser(
-        "identify",
-        help="fit PlantParams fields to a rig's log (pneumri identify --help)",
-        add_help=False,
-    )
-    args = parser.parse_args(argv)
-    # Bad input, a failed run or a file that cannot be read or written: one line, status 2.
+
+def run_simulate(args: argparse.Namespace) -> int:
+    """The body of ``pneumri simulate``: the exit status (2 after a one-line error)."""
+    return report_errors("pneumri", _simulate, args)
+
+
+def report_errors(prog: str, body, args: argparse.Namespace) -> int:
+    """``body(args)``, with bad input, a failed run or a file that cannot be read or
+    written reported as one line, ``PROG: error: ...``, and exit status 2."""
     try:
-        if args.command == "sweep":
-            return _sweep(args)
-        if args.command == "reproduce":
-            from . import reproduce
-
-            return reproduce.execute(args.out, args.quick)
-        return _simulate(args)
+        return body(args)
     except (ParameterError, SimulationError, OSError, ImportError) as exc:
-        print(f"pneumri: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
         return 2
 
 
-# --------------------------------------------------------------------------- identify
+def build_parser() -> tuple[OneLineParser, dict[str, tuple[argparse.ArgumentParser, Any]]]:
+    """``pneumri``'s parser, with every sub-command of :data:`COMMANDS` registered; and per
+    sub-command, its parser and its module."""
+    parser = OneLineParser(prog="pneumri", description=DESCRIPTION)
+    sub = parser.add_subparsers(dest="command", required=True)
+    commands = {}
+    for name, target in COMMANDS.items():
+        module_name, _, function = target.partition(":")
+        module = importlib.import_module(module_name)
+        commands[name] = (getattr(module, function)(sub), module)
+    return parser, commands
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``pneumri COMMAND ARGS`` (``sys.argv[1:]`` when ``argv`` is None): the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser, commands = build_parser()
+    args, unrecognized = parser.parse_known_args(argv)
+    if unrecognized:
+        command_parser, module = commands[args.command]
+        # tune and identify name themselves in this error (``pneumri tune: error: ...``).
+        owner = command_parser if getattr(module, "OWN_PROG_ERRORS", False) else parser
+        owner.error(f"unrecognized arguments: {' '.join(unrecognized)}")
+    return args.run(args)
 
 
 def identify_main(argv: list[str]) -> int:
-    """``pneumri identify LOG.csv --fields b,F_f,A_max --out rig.json``: fits PlantParams
-    fields to a log (columns t, u, x, p_v and optionally p_a, SI units; CSV or Parquet) by
-    multiple shooting (pneumri.identify) and writes the fitted plant as JSON, for
-    ``pneumri simulate --params rig.json`` and ``pneumri tune --params rig.json``."""
-    from . import identification as ident
-
-    ap = OneLineParser(prog="pneumri identify", description=identify_main.__doc__)
-    ap.add_argument("log", metavar="LOG.csv|LOG.parquet", help="the log (t, u, x, p_v[, p_a])")
-    ap.add_argument("--fields", default=",".join(ident.DEFAULT_FIELDS),
-                    help="comma-separated PlantParams fields to fit (default "
-                    f"{','.join(ident.DEFAULT_FIELDS)})")  # fmt: skip
-    ap.add_argument("--params", default=None, metavar="FILE.json",
-                    help="the starting plant (what is known of the rig), JSON")  # fmt: skip
-    ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                    help="a PlantParams field of the starting plant (repeatable)")  # fmt: skip
-    ap.add_argument("--window", type=float, default=0.25, help="window length, s")
-    ap.add_argument("--max-rel-se", type=float, default=0.1,
-                    help="refuse a field whose relative standard error exceeds this")  # fmt: skip
-    ap.add_argument("--no-check", action="store_true", help="fit without the refusals")
-    ap.add_argument("--workers", type=int, default=None, help="threads (default: the cores)")
-    ap.add_argument("--plot", default=None, metavar="FIT.png", help="also save the fit plot")
-    ap.add_argument("--out", default="rig.json", help="the fitted plant, JSON")
-    args = ap.parse_args(argv)
-    try:
-        out_dir = os.path.dirname(os.path.abspath(args.out))
-        if os.path.isdir(args.out) or not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
-            raise error("--out", args.out, "a file path in an existing, writable directory")
-        start = plant_params(args.params, args.param)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", ident.ModelInadequacyWarning)
-            res = ident.identify(
-                args.log,
-                fields=args.fields,
-                params=start,
-                window=args.window,
-                max_rel_se=args.max_rel_se,
-                check=not args.no_check,
-                workers=args.workers,
-            )
-        for w in caught:
-            print(f"pneumri identify: warning: {w.message}", file=sys.stderr)
-        res.save(args.out)
-        print(res.summary())
-        print(f"fitted plant written to {args.out}")
-        if args.plot is not None:
-            fig = res.plot()
-            fig.savefig(args.plot, dpi=120)
-            print(f"fit plot written to {args.plot}")
-        return 0
-    except (ParameterError, SimulationError, OSError, ImportError) as exc:
-        print(f"pneumri identify: error: {_one_line(exc)}", file=sys.stderr)
-        return 2
+    """``pneumri identify ARGS`` from an argument list."""
+    return main(["identify", *argv])
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):
@@ -464,7 +365,8 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
         return argparse.HelpFormatter._fill_text(self, text, width, indent)
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line."""
     text = " ".join(str(exc).split())
     return text if isinstance(exc, (ParameterError, SimulationError)) else f"{exc}"
 

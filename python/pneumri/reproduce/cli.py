@@ -1,4 +1,6 @@
-"""Command line of the reproduction: ``pneumri reproduce`` and ``python -m pneumri.reproduce``."""
+"""Command line of the reproduction: ``pneumri reproduce`` (:func:`register` adds it to
+``pneumri``'s sub-commands, :func:`run_command` is its body) and ``python -m pneumri.reproduce``
+(:func:`main`, a parser of its own with the same options, :func:`add_arguments`)."""
 
 from __future__ import annotations
 
@@ -25,6 +27,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help=f"shortened runs (duration_scale = {QUICK_SCALE}) for a smoke test",
     )
+
+
+#: What ``pneumri --help`` says of the sub-command.
+HELP = "reproduce the paper's Fig. 4-9 and write a report"
+
+
+def register(sub) -> argparse.ArgumentParser:
+    """Adds ``pneumri reproduce`` and its options to the sub-commands ``sub`` of
+    ``pneumri``."""
+    rep = sub.add_parser("reproduce", help=HELP)
+    add_arguments(rep)
+    rep.set_defaults(run=run_command)
+    return rep
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """The body of ``pneumri reproduce``: the exit status (2 after a one-line error)."""
+    from ..cli import report_errors
+
+    return report_errors("pneumri", lambda a: execute(a.out, a.quick), args)
 
 
 def main(argv: list[str] | None = None) -> int:
