@@ -145,23 +145,41 @@ def test_an_estimator_delay_beyond_its_history_is_refused():
 
 def test_step_api_equals_the_batch_run_and_checkpoints_resume():
     """The step API (for a real-time host) gives the batch run's commands bit for bit, and a
-    checkpoint mid-run resumes identically."""
+    checkpoint mid-run resumes identically: a controller and a plant restored from the bytes
+    saved at step 700 and stepped to the end (1300 steps) give the uninterrupted run's
+    commands and readings bit for bit."""
     run = pneumri.simulate("sine", controller="line-preview", duration=2.0)
     ctrl = pneumri.Controller(controller="line-preview")
     plant = pneumri.Plant(state0=(run.x[0], 0.0, NOMINAL.rest_pressure(), NOMINAL.rest_pressure()))
     x_d, dx_d, ddx_d = pneumri._core.reference_samples("sine", len(run.t), scenarios.DT)
     x, p_v = plant.measure()
-    u = []
+    u, readings = [], []
     saved = None
     for k in range(len(run.t)):
         if k == 700:
-            saved = ctrl.state_bytes()
+            saved = (ctrl.state_bytes(), plant.state_bytes(), (x, p_v))
         u.append(ctrl.step(x, p_v, x_d[k], dx_d[k], ddx_d[k]))
         x, p_v = plant.step(u[-1])
+        readings.append((x, p_v))
     assert np.array_equal(np.asarray(u), run.u)
     again = pneumri.Controller(controller="line-preview")
-    again.restore(saved)
-    assert again.state_bytes() == saved
+    again.restore(saved[0])
+    assert again.state_bytes() == saved[0]
+    plant_again = pneumri.Plant(
+        state0=(run.x[0], 0.0, NOMINAL.rest_pressure(), NOMINAL.rest_pressure())
+    )
+    plant_again.restore(saved[1])
+    x, p_v = saved[2]
+    u_again, readings_again = [], []
+    for k in range(700, len(run.t)):
+        u_again.append(again.step(x, p_v, x_d[k], dx_d[k], ddx_d[k]))
+        x, p_v = plant_again.step(u_again[-1])
+        readings_again.append((x, p_v))
+    assert len(u_again) >= 300
+    assert np.asarray(u_again).tobytes() == np.asarray(u[700:]).tobytes()
+    assert np.asarray(readings_again).tobytes() == np.asarray(readings[700:]).tobytes()
+    assert again.state_bytes() == ctrl.state_bytes()
+    assert plant_again.state_bytes() == plant.state_bytes()
 
 
 #: The tuner's friction and load corners the line-preview controller meets at twice the

@@ -12,7 +12,8 @@ The numbers in the report are the metrics computed by the core for each run (doc
 ``e = x - x_d`` with the true piston position), set beside the paper's experimental figures.
 
 Modules: :mod:`.experiments` (the runs), :mod:`.figures` (matplotlib), :mod:`.report`
-(table, findings, markdown), :mod:`.job` (:func:`run`), :mod:`.cli` (``pneumri reproduce``).
+(table, findings, markdown), :mod:`.report_sections` (robustness, high-fidelity plant,
+trade-off sections), :mod:`.job` (:func:`run`), :mod:`.cli` (``pneumri reproduce``).
 """
 
 from __future__ import annotations
