@@ -1146,3 +1146,94 @@ def test_two_plant_preset_uses_the_line_extensions():
     for name in ("paper-table1", "tuned-paper-law"):
         p = DscGains.preset(name)
         assert p.ref_lead == p.notch_freq == p.obs_injection == p.friction_ref == 0.0
+
+
+# --- refused arguments, faults, geometry, errors in place, sampled references ---------
+
+
+def _field(exc_info) -> str:
+    return exc_info.value.field
+
+
+@pytest.mark.parametrize(
+    "call, field",
+    [
+        (lambda: simulate("sine", controller="no-line-compensation", observer_init=3e5),
+         "observer_init"),
+        (lambda: Controller(controller="no-line-compensation", observer_init=3e5),
+         "observer_init"),
+        (lambda: simulate("sine", integrator=("rk4-fixed", 2.7)), "integrator"),
+        (lambda: simulate("sine", hifi={"n_segments": 10}), "hifi"),
+        (lambda: simulate("sine", plant="high-fidelity", integrator=("etd4-adaptive",)),
+         "integrator"),
+        (lambda: pneumri.open_loop([5.0], hifi={"n_segments": 10}), "hifi"),
+        (lambda: pneumri.Plant(hifi={"n_segments": 10}), "hifi"),
+    ],
+)  # fmt: skip
+def test_arguments_that_would_be_ignored_are_refused(call, field):
+    with pytest.raises(ParameterError) as e:
+        call()
+    assert _field(e) == field
+
+
+def test_the_default_observer_init_with_the_comparison_controller_is_fine():
+    r = simulate("sine", controller="no-line-compensation", duration=0.1, observer_init=2e5)
+    assert math.isfinite(r.metrics["max_abs_error"])
+
+
+def test_fault_flags_exports_every_flag():
+    flags = pneumri.FAULT_FLAGS
+    assert len(flags) == 7
+    assert sorted(flags.values()) == [1, 2, 4, 8, 16, 32, 64]
+
+
+def test_plant_params_line_geometry_is_consistent_and_immutable():
+    for kw, field in (({"V_l": 1.0, "L_l": 5.0}, "V_l"), ({"A_l": 1e-6, "D_l": 0.004}, "A_l")):
+        with pytest.raises(ParameterError) as e:
+            PlantParams(**kw)
+        assert _field(e) == field
+    p = PlantParams(L_l=5.0)
+    assert not hasattr(p, "__setstate__") or _setstate_refused(p)
+    q = pickle.loads(pickle.dumps(p))
+    assert q == p and q.V_l == p.V_l
+    g = pneumri.DscGains(k1=50.0)
+    assert pickle.loads(pickle.dumps(g)) == g
+
+
+def _setstate_refused(p) -> bool:
+    before = p.to_dict()
+    try:
+        p.__setstate__({"b": 3.0, "m": -1.0})
+    except (AttributeError, TypeError, ParameterError):
+        pass
+    return p.to_dict() == before
+
+
+def test_simulate_many_can_return_errors_in_place():
+    runs = [
+        {"reference": "sine", "duration": 0.1},
+        {"reference": "sine", "duration": 0.1, "params": {"p_s": 1.1e5}},
+        {"reference": "sine", "duration": -1.0},
+        {"reference": "sine", "duration": 0.1, "controller": "no-line-compensation"},
+    ]
+    with pytest.raises(ParameterError):
+        simulate_many(runs)
+    res = simulate_many(runs, errors="return")
+    assert len(res) == 4
+    assert isinstance(res[0], pneumri.SimulationResult)
+    assert isinstance(res[1], (ParameterError, SimulationError)) and res[1].run == 1
+    assert isinstance(res[2], ParameterError) and res[2].run == 2
+    assert np.array_equal(res[0].trace, simulate("sine", duration=0.1).trace)
+    assert np.array_equal(
+        res[3].trace, simulate("sine", duration=0.1, controller="no-line-compensation").trace
+    )
+    with pytest.raises(ParameterError):
+        simulate_many(runs, errors="ignore")
+
+
+def test_a_sampled_reference_whose_differences_overflow_is_refused():
+    """Found by the fuzz test: positions near the float range give infinite finite
+    differences; the reference is refused naming the derivative, not sampled as inf."""
+    with pytest.raises(ParameterError) as e:
+        pneumri.Reference.from_arrays(np.array([0.0, 1e-3]), [0.0, 1.797693134862316e305])
+    assert e.value.field.startswith("dx_d")

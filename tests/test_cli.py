@@ -441,3 +441,52 @@ def test_identify_refuses_a_field_the_log_cannot_determine(tmp_path):
     assert r.returncode == 2
     assert r.stderr.startswith("pneumri identify: error: F_f =") and "motion" in r.stderr
     assert not (tmp_path / "r.json").exists()
+
+
+# --- one-line errors with exit status 2 -----------------------------------------------
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "pneumri.cli", *args],
+        check=False,
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["sweep", "{nonutf8}"],
+        ["sweep", "{wrongtypes}"],
+        ["sweep", "{wrongtable}"],
+        ["sweep", "{good}", "--out", "/proc/nonexistent/out"],
+        ["sweep", "{good}", "--csv", "/proc/nonexistent/t.csv"],
+        ["tune", "--param", "L_l", "--budget", "1"],
+        ["tune", "--param", "nosuch=1", "--budget", "1"],
+        ["tune", "--budget", "1", "--out", "/proc/nonexistent/g.json"],
+        ["tune", "--budget", "x"],
+        ["simulate", "sine", "--duration", "1e400"],
+    ],
+)
+def test_cli_prints_one_line_and_exits_2(tmp_path, argv):
+    pytest.importorskip("pandas")
+    good = '[simulate]\nreference = "sine"\nduration = 0.1\n[grid]\nb = [1.0]\n'
+    contents = {
+        "nonutf8": b"[grid]\nb = [1.0]\n# \xff\xfe\n",
+        "good": good.encode(),
+        "wrongtypes": b'[grid]\nb = [1.0]\n[sweep]\nworkers = "2"\nout = 3\n',
+        "wrongtable": b"simulate = 3\n[grid]\nb = [1.0]\n",
+    }
+    files = {}
+    for name, data in contents.items():
+        files[name] = tmp_path / f"{name}.toml"
+        files[name].write_bytes(data)
+    argv = [a.format(**{k: str(v) for k, v in files.items()}) for a in argv]
+    r = _cli(*argv, cwd=tmp_path)
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "error" in lines[0] and "Traceback" not in r.stderr, r.stderr

@@ -5,12 +5,26 @@ from __future__ import annotations
 
 import math
 import pickle
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 
 import pneumri
-from pneumri import Controller, MeasurementError, ParameterError, Plant, PlantParams
+from pneumri import (
+    Controller,
+    MeasurementError,
+    MonteCarlo,
+    ParameterError,
+    Plant,
+    PlantParams,
+    Reference,
+    simulate,
+    simulate_many,
+)
 
 DT = 1e-3
 
@@ -273,3 +287,198 @@ def test_open_loop_result_or_value_error(u):
     except pneumri.SimulationError:
         return
     assert np.all(np.isfinite(out.x)) and len(out.x) == len(u) + 1
+
+
+# --- crashes, hangs, restores and errors of the wrong kind ----------------------------
+
+
+def _field(exc_info) -> str:
+    return exc_info.value.field
+
+
+@pytest.mark.parametrize(
+    "call, field",
+    [
+        (lambda: simulate("sine", duration=1e6), "duration"),
+        (lambda: simulate("sine", dt=1e-9, duration=1e3), "duration"),
+        (lambda: simulate("sine", dt=5e-324, duration=1.0), "duration"),
+        (lambda: simulate("sine", dt=5e-324, duration=1.0, record=False), "duration"),
+        (lambda: Reference("sine").sample(duration=1e6, dt=1e-9), "duration"),
+        (lambda: Reference("sine").sample(dt=0), "dt"),
+        (
+            lambda: simulate_many(
+                [{"reference": "sine", "duration": 0.01}, {"reference": "sine", "duration": 1e6}]
+            ),
+            "duration",
+        ),
+        (
+            lambda: pneumri.sweep(
+                {"b": [1.0, 2.0]}, reference="sine", duration=1e6, keep_traces=True, progress=False
+            ),
+            "keep_traces",
+        ),
+    ],
+)
+def test_sizes_are_checked_before_allocating(call, field):
+    """Too many steps or a trace larger than the memory: a ParameterError naming the
+    field, before anything is allocated (the process survives: this test runs)."""
+    with pytest.raises(ParameterError) as e:
+        call()
+    assert field in _field(e)
+
+
+def test_workers_are_bounded_by_the_work():
+    runs = [{"reference": "sine", "duration": 0.05}] * 3
+    t0 = time.perf_counter()
+    many = simulate_many(runs, workers=10**6)
+    assert time.perf_counter() - t0 < 30
+    one = simulate("sine", duration=0.05)
+    assert all(np.array_equal(r.trace, one.trace) for r in many)
+    for bad in (2**64, 0, -1, True, 2.0, "2"):
+        with pytest.raises(ParameterError) as e:
+            simulate_many(runs, workers=bad)
+        assert _field(e) == "workers"
+
+
+_SIGINT_SCRIPT = """
+import sys, time, pneumri
+print("ready", flush=True)
+t0 = time.perf_counter()
+try:
+    pneumri.{call}
+except KeyboardInterrupt:
+    print("interrupted", time.perf_counter() - t0, flush=True)
+    sys.exit(0)
+print("finished", flush=True)
+"""
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        'simulate("sine", duration=1e5, record=False)',
+        'simulate_many([dict(reference="sine", duration=1e5, record=False)] * 4, workers=2)',
+    ],
+)
+def test_ctrl_c_stops_a_long_run(call):
+    """SIGINT during a long Rust call raises KeyboardInterrupt within half a second (the
+    bound checked here is generous: 10 s for a run of minutes)."""
+    p = subprocess.Popen(
+        [sys.executable, "-c", _SIGINT_SCRIPT.format(call=call)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(1.0)
+    sent = time.perf_counter()
+    p.send_signal(signal.SIGINT)
+    try:
+        out, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert time.perf_counter() - sent < 10, (out, err)
+    assert out.startswith("interrupted"), (out, err)
+
+
+def test_controller_restore_checks_kind_dt_format_and_finiteness():
+    c = Controller(controller="dsc")
+    good = c.state_bytes()
+    with pytest.raises(ParameterError, match="no-line-compensation|dsc"):
+        Controller(controller="no-line-compensation").restore(good)
+    with pytest.raises(ParameterError, match="dt"):
+        Controller(controller="dsc", dt=2e-3).restore(good)
+    old = b"PNEUCS02" + good[8:]
+    with pytest.raises(ParameterError, match="no longer read"):
+        c.restore(old)
+    nan = bytearray(good)
+    at = 8 + 8 * (4 + 13)  # b_hat
+    nan[at : at + 8] = np.float64(np.nan).tobytes()
+    with pytest.raises(ParameterError) as e:
+        c.restore(bytes(nan))
+    assert _field(e) == "checkpoint.b_hat"
+    c.restore(good)  # unchanged and still usable
+    assert math.isfinite(c.step(-0.0625, 2.8e5, -0.0625, 0.0))
+    with pytest.raises(ParameterError):
+        c.restore("not bytes")
+
+
+class _Reenter:
+    def __init__(self, ctrl):
+        self.ctrl = ctrl
+
+    def __float__(self):
+        self.ctrl.step(-0.0625, 2.8e5, -0.0625, 0.0)
+        return -0.0625
+
+
+WRONG_KIND = [
+    ("Controller(dt='1e-3')", lambda: Controller(dt="1e-3"), "dt"),
+    ("Controller(dt=None-like)", lambda: Controller(dt=[1e-3]), "dt"),
+    ("Controller(controller=1)", lambda: Controller(controller=1), "controller"),
+    ("Controller(model={})", lambda: Controller(model={"L_l": 5.0}), "model"),
+    ("Controller(gains=1)", lambda: Controller(gains=1), "gains"),
+    ("Controller(strict=1)", lambda: Controller(strict=1), "strict"),
+    ("Controller(observer_init='x')", lambda: Controller(observer_init="x"), "observer_init"),
+    ("step(x=None)", lambda: Controller().step(None, 2e5, 0.0, 0.0), "x"),
+    ("step(p='1')", lambda: Controller().step(0.0, "1", 0.0, 0.0), "p"),
+    ("step(x_d=10**400)", lambda: Controller().step(0.0, 2e5, 10**400, 0.0), "x_d"),
+    ("step(ddx_d=[])", lambda: Controller().step(0.0, 2e5, 0.0, 0.0, []), "ddx_d"),
+    ("Plant(state0=array 3)", lambda: Plant(state0=np.array([0.0, 0.0, 3e5])), "state0"),
+    ("Plant(state0='abcd')", lambda: Plant(state0="abcd"), "state0.x"),
+    ("Plant(dt='x')", lambda: Plant(dt="x"), "dt"),
+    ("Plant(params=1)", lambda: Plant(params=1), "params"),
+    ("Plant.step(None)", lambda: Plant().step(None), "u"),
+    ("Plant.restore(1)", lambda: Plant().restore(1), "checkpoint"),
+    ("duration=10**400", lambda: simulate("sine", duration=10**400), "duration"),
+    ("duration='1'", lambda: simulate("sine", duration="1"), "duration"),
+    ("dt=10**400", lambda: simulate("sine", dt=10**400), "dt"),
+    ("observer_init=None", lambda: simulate("sine", observer_init=None), "observer_init"),
+    ("record='no'", lambda: simulate("sine", record="no"), "record"),
+    ("integrator=()", lambda: simulate("sine", integrator=()), "integrator"),
+    ("integrator=[[]]", lambda: simulate("sine", integrator=[[]]), "integrator"),
+    ("integrator=('rk4-fixed', 10**400)", lambda: simulate("sine", integrator=("rk4-fixed", 10**400)), "integrator"),
+    ("workers=2**64", lambda: simulate_many([{"reference": "sine"}], workers=2**64), "workers"),
+    ("runs=None", lambda: simulate_many(None), "runs"),
+    ("runs=[1]", lambda: simulate_many([1]), "runs[0]"),
+    ("sample(dt=0)", lambda: Reference("sine").sample(dt=0), "dt"),
+    ("sample(dt='x')", lambda: Reference("sine").sample(dt="x"), "dt"),
+    ("sample(duration=nan)", lambda: Reference("sine").sample(duration=float("nan")), "duration"),
+    ("tune(budget=0)", lambda: pneumri.tune.tune(budget=0, progress=False), "budget"),
+    ("tune(population=0)", lambda: pneumri.tune.tune(population=0, progress=False), "population"),
+    ("tune(parents=0)", lambda: pneumri.tune.tune(parents=0, progress=False), "parents"),
+    ("tune(sigma0=nan)", lambda: pneumri.tune.tune(sigma0=float("nan"), progress=False), "sigma0"),
+    ("tune(targets=0)", lambda: pneumri.tune.tune(targets={"sine": (0.0, 0.0)}, references=["sine"], progress=False), "targets.sine"),
+    ("tune(space=bad)", lambda: pneumri.tune.tune(space={"nosuch": (1, 2)}, progress=False), "space.nosuch"),
+    ("evaluate(targets=0)", lambda: pneumri.tune.evaluate(pneumri.DscGains(), targets={"sine": (1e-3, 0)}, references=["sine"]), "targets.sine"),
+    ("PlantParams(L_l=10**400)", lambda: PlantParams(L_l=10**400), "L_l"),
+    ("DscGains.preset(1)", lambda: pneumri.DscGains.preset(1), "preset"),
+    ("open_loop(dt='x')", lambda: pneumri.open_loop([5.0], dt="x"), "dt"),
+    ("open_loop(state0=['a'] * 4)", lambda: pneumri.open_loop([5.0], state0=["a"] * 4), "state0"),
+    ("MonteCarlo(count=2.0)", lambda: MonteCarlo(count=2.0, seed=0, fields={"b": ("uniform", 0, 1)}), "monte_carlo.count"),
+    ("sweep(workers=2**64)", lambda: pneumri.sweep({"b": [1.0]}, reference="sine", workers=2**64), "workers"),
+    ("sweep(out=1)", lambda: pneumri.sweep({"b": [1.0]}, reference="sine", out=1, progress=False), "out"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("name, call, field", WRONG_KIND, ids=[w[0] for w in WRONG_KIND])
+def test_bad_values_raise_parameter_error_naming_the_field(name, call, field):
+    with pytest.raises(ParameterError) as e:
+        call()
+    assert _field(e) == field, str(e.value)
+
+
+def test_valid_numpy_scalars_are_accepted():
+    a = simulate("sine", duration=np.float32(0.25), dt=np.float64(1e-3))
+    b = simulate("sine", duration=0.25)
+    assert np.array_equal(a.trace, b.trace)
+    c = Controller(controller="dsc", dt=np.float32(0.5) * 2e-3 / np.float32(1.0))
+    assert math.isfinite(c.step(np.float32(-0.06), np.int64(280000), -0.0625, 0.0))
+
+
+def test_a_reentrant_step_runs_in_order_not_already_borrowed():
+    """An argument whose __float__ steps the same controller: the arguments are converted
+    first, so the inner step runs, then the outer one; no 'Already borrowed'."""
+    c = Controller(controller="dsc")
+    u = c.step(_Reenter(c), 2.8e5, -0.0625, 0.0)
+    assert math.isfinite(u) and c.state["steps"] == 2

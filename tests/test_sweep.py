@@ -10,6 +10,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import importlib
 import inspect
+import json
 import math
 import os
 import signal
@@ -22,11 +23,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import pneumri
+from pneumri import (
+    MonteCarlo,
+    ParameterError,
+)
+
 pd = pytest.importorskip("pandas")
 pytest.importorskip("pyarrow")
 
-import pneumri
-from pneumri import MonteCarlo, ParameterError, SweepInterrupted
+from pneumri import SweepInterrupted
 
 sweep_mod = importlib.import_module("pneumri.sweep")
 ROOT = Path(__file__).resolve().parents[1]
@@ -801,3 +807,103 @@ def test_line_length_example(tmp_path):
     ).metrics
     assert table["steady_nolc_mm"].iloc[-1] == pytest.approx(direct["steady_error"] * 1e3)
     assert "with line compensation" in run.stdout and "without line compensation" in run.stdout
+
+
+# --- corrupted chunks, names, validation, resume and hashing --------------------------
+
+
+def _field(exc_info) -> str:
+    return exc_info.value.field
+
+
+def _small_sweep(out, **kw):
+    return pneumri.sweep(
+        {"b": [5.0, 8.0, 11.0, 14.0]},
+        reference="sine",
+        duration=0.3,
+        out=out,
+        chunk_size=2,
+        progress=False,
+        **kw,
+    )
+
+
+def test_a_corrupted_chunk_is_recomputed_with_a_warning(tmp_path):
+    out = tmp_path / "s"
+    want = _small_sweep(out)
+    chunk = out / "chunk-000000.parquet"
+    data = bytearray(chunk.read_bytes())
+    rng = np.random.default_rng(0)
+    for at in rng.integers(0, len(data), 20).tolist():
+        bad = bytearray(data)
+        bad[at] ^= 0xFF
+        chunk.write_bytes(bytes(bad))
+        with pytest.warns(UserWarning, match="digest"):
+            got = _small_sweep(out)
+        pd.testing.assert_frame_equal(got, want)
+        assert chunk.read_bytes() == bytes(data)  # recomputed and rewritten
+    manifest = json.loads((out / "_sweep.json").read_text())
+    assert set(manifest["chunks"]) == {"0", "1"}
+
+
+def test_an_out_with_a_non_utf8_name_is_refused(tmp_path):
+    out = os.fsdecode(bytes(tmp_path) + b"/bad\xff")
+    with pytest.raises(ParameterError) as e:
+        _small_sweep(out)
+    assert _field(e) == "out"
+
+
+def test_sweep_validation_sees_every_parameter():
+    """p_0 swept against a supply_sag fault: refused before anything runs."""
+    with pytest.raises(ParameterError, match="supply_sag"):
+        pneumri.sweep(
+            {"p_0": [1.0e5, 1.2e5]},
+            reference="sine",
+            duration=0.2,
+            faults={"supply_sag": (0.05, 0.1, 1.1e5)},
+            progress=False,
+        )
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"count": 0},
+        {"count": -3},
+        {"fields": {"b": ("cauchy", 0, 1)}},
+        {"fields": {"b": ("uniform", 2.0, 2.0)}},
+        {"fields": {"b": ("normal", 0.0, 1.0, 50.0, 60.0)}},
+        {"fields": {"b": ("uniform", -1e308, 1e308)}},
+        {"fields": {"b": ("normal", 0.0, 1e308)}},
+    ],
+)
+def test_monte_carlo_refuses_what_it_cannot_sample(kw):
+    args = {"count": 4, "seed": 1, "fields": {"b": ("uniform", 0, 1)}, **kw}
+    with pytest.raises(ParameterError):
+        MonteCarlo(**args)
+
+
+def test_resume_cleans_leftovers_of_killed_runs(tmp_path):
+    out = tmp_path / "s"
+    out.mkdir()
+    dead = 2**22 + 12345  # above the default pid_max: no such process
+    (out / f"._sweep.json.{dead}.0123abcd.tmp").write_bytes(b"{")
+    want = _small_sweep(out)  # a killed first manifest write does not block the sweep
+    (out / f".chunk-000001.parquet.{dead}.89abcdef.tmp").write_bytes(b"PAR1")
+    mine = out / f".chunk-000001.parquet.{os.getpid()}.89abcdef.tmp"
+    mine.write_bytes(b"PAR1")  # a live process's temp file is not touched
+    got = _small_sweep(out)
+    pd.testing.assert_frame_equal(got, want)
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(["_sweep.json", "chunk-000000.parquet", "chunk-000001.parquet",
+                            mine.name])  # fmt: skip
+
+
+def test_the_default_integrator_spelled_out_hashes_as_none(tmp_path):
+    out = tmp_path / "s"
+    want = _small_sweep(out)
+    for spelled in (("rk4-adaptive",), ("rk4-adaptive", 2.0, 1, 200), "rk4-adaptive"):
+        got = _small_sweep(out, integrator=spelled)
+        pd.testing.assert_frame_equal(got, want)
+    with pytest.raises(ParameterError):
+        _small_sweep(out, integrator=("rk4-fixed", 4))
