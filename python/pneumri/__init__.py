@@ -14,7 +14,8 @@ Quick start::
     import pneumri
     res = pneumri.simulate("sine")
     print(res.metrics["max_abs_error"])      # m
-    res.x, res.x_d, res.p_a, res.p_a_hat     # numpy arrays, one sample per 1 ms step
+    res.x, res.x_d, res.p_a, res.u           # numpy arrays, one sample per 1 ms step
+    res.signals                              # the recorded signals' names
 """
 
 from ._api import (
@@ -34,11 +35,13 @@ from ._core import (
     FAULT_FLAGS,
     HIFI_DEFAULTS,
     HIFI_FIELDS,
+    LINE_PREVIEW_SIGNALS,
     PLANT_NAMES,
     REFERENCE_NAMES,
     SIGNALS,
     Controller,
     DscGains,
+    LinePreviewGains,
     MeasurementError,
     ParameterError,
     Plant,
@@ -53,12 +56,14 @@ __all__ = [
     "FAULT_FLAGS",
     "HIFI_DEFAULTS",
     "HIFI_FIELDS",
+    "LINE_PREVIEW_SIGNALS",
     "PLANT_NAMES",
     "REFERENCE_NAMES",
     "SIGNALS",
     "Controller",
     "DscGains",
     "FrequencyResponse",
+    "LinePreviewGains",
     "MeasurementError",
     "OpenLoopResult",
     "ParameterError",

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._core import DscGains, ParameterError, PlantParams
+from ._core import DscGains, LinePreviewGains, ParameterError, PlantParams
 from .results import (  # re-exported: they are part of this module's API
     FrequencyResponse,
     OpenLoopResult,
@@ -183,7 +183,7 @@ def run_spec(
     plant: str = "lumped",
     params: PlantParams | Mapping[str, float] | None = None,
     model: PlantParams | Mapping[str, float] | None = None,
-    gains: DscGains | Mapping[str, float] | None = None,
+    gains: DscGains | LinePreviewGains | Mapping[str, float] | None = None,
     duration: float | None = None,
     observer_init: float = OBSERVER_INIT,
     dt: float = DT,
@@ -202,10 +202,18 @@ def run_spec(
         )
     params = plant_params_arg("params", params)
     model = controller_model(model, params)
+    if not isinstance(controller, str):
+        raise error("controller", controller, f"one of {', '.join(_core.CONTROLLER_NAMES)}")
     if isinstance(gains, Mapping):
-        gains = DscGains(**gains)
-    elif gains is not None and not isinstance(gains, DscGains):
-        raise error("gains", type(gains).__name__, "a pneumri.DscGains, a dict of fields, or None")
+        # The law's gains by name, each refused unless the chosen law has it (core rule).
+        gains = _core.gains_for(controller, dict(gains))
+    elif gains is not None and not isinstance(gains, (DscGains, LinePreviewGains)):
+        raise error(
+            "gains",
+            type(gains).__name__,
+            "a pneumri.DscGains (dsc, no-line-compensation), a pneumri.LinePreviewGains "
+            "(line-preview), a dict of fields, or None",
+        )
     dt = real("dt", dt)
     observer_init = real("observer_init", observer_init)
     if duration is None:
@@ -250,7 +258,7 @@ def run_spec(
 
 
 def _result(raw, labels) -> SimulationResult:
-    trace, metrics, warnings = raw
+    trace, metrics, warnings, signals = raw
     return SimulationResult(
         metrics=metrics,
         trace=trace,
@@ -258,6 +266,13 @@ def _result(raw, labels) -> SimulationResult:
         controller=labels[1],
         plant=labels[2],
         warnings=warnings,
+        signals=tuple(
+            signals
+            if signals is not None
+            else _core.LINE_PREVIEW_SIGNALS
+            if labels[1] == "line-preview"
+            else _core.SIGNALS
+        ),
     )
 
 
@@ -268,7 +283,7 @@ def simulate(
     plant: str = "lumped",
     params: PlantParams | Mapping[str, float] | None = None,
     model: PlantParams | Mapping[str, float] | None = None,
-    gains: DscGains | Mapping[str, float] | None = None,
+    gains: DscGains | LinePreviewGains | Mapping[str, float] | None = None,
     duration: float | None = None,
     observer_init: float = OBSERVER_INIT,
     dt: float = DT,
@@ -283,8 +298,10 @@ def simulate(
     ``"line-preview"`` (the default: an extension built for a line with waves, see
     docs/controllers.md), ``"dsc"`` (the paper's) or ``"no-line-compensation"`` (paper
     Fig. 4); ``params`` (the true plant) and ``gains`` default to the model documentation's
-    values (a gain the chosen controller does not use, set away from its default, is
-    refused); ``model`` is the controller's model of the plant: ``None`` (it knows the
+    values (``gains`` is the chosen law's: a :class:`DscGains` for ``"dsc"`` and
+    ``"no-line-compensation"``, a :class:`LinePreviewGains` for ``"line-preview"``, or a dict
+    of that law's fields; a field the law does not have is refused, named as the other
+    law's gain when it is one); ``model`` is the controller's model of the plant: ``None`` (it knows the
     truth), a ``PlantParams``, or a dict of the fields that differ from ``params``
     (``{"L_l": 11.0}``: the controller believes in a 10 % longer line; the DSC never uses
     its ``b``, ``F_f``, ``d_f`` and adapts its own estimates from ``gains``, the

@@ -10,9 +10,12 @@ import numpy as np
 
 from . import _core
 
-#: Units of the recorded signals (:data:`pneumri.SIGNALS`), SI: ``A_u`` is the valve
-#: orifice area the command ``u`` opens, ``b_hat``, ``F_hat``, ``d_hat`` the controller's
-#: estimates of the viscous friction coefficient, the Coulomb friction and the offset force.
+#: Units of the recorded signals (:data:`pneumri.SIGNALS`, and the line-preview law's
+#: :data:`pneumri.LINE_PREVIEW_SIGNALS`), SI: ``A_u`` is the valve orifice area the command
+#: ``u`` opens, ``b_hat``, ``F_f_hat``, ``d_f_hat`` the controller's estimates of the viscous
+#: friction coefficient, the Coulomb friction and the offset force; ``p_a_hat``, ``p_l_hat``
+#: the DSC observer's estimates, ``p_a_rec`` the line-preview law's reconstruction of the
+#: chamber pressure ``est_delay`` ago.
 SIGNAL_UNITS = {
     "t": "s",
     "x": "m",
@@ -22,11 +25,12 @@ SIGNAL_UNITS = {
     "p_l": "Pa",
     "p_a_hat": "Pa",
     "p_l_hat": "Pa",
+    "p_a_rec": "Pa",
     "u": "V",
     "A_u": "m^2",
     "b_hat": "N s/m",
-    "F_hat": "N",
-    "d_hat": "N",
+    "F_f_hat": "N",
+    "d_f_hat": "N",
 }
 
 #: Units of the :func:`simulate` metrics (``valve_saturation`` is a fraction of the steps).
@@ -37,6 +41,7 @@ METRIC_UNITS = {
     "valve_saturation": "fraction",
     "observer_error": "Pa",
     "observer_error_p_l": "Pa",
+    "reconstruction_error": "Pa",
     "steady_error_excl_edges": "m",
     "command_variation": "V/s",
     "steps": "count",
@@ -78,10 +83,13 @@ class SimulationResult:
     """A closed-loop run: one sample per control step (SI units), and the metrics.
 
     ``trace`` is the ``(len(SIGNALS), steps)`` float64 array filled by the core; the named
-    attributes (``t``, ``x``, ``x_d``, ``p_a``, ``p_a_hat``, ``u``, ...: :data:`SIGNALS`,
-    units in :data:`SIGNAL_UNITS`) are views of its rows (no copy), and ``dir(res)`` lists
-    them (tab completion). For the no-line-compensation controller, ``p_a_hat`` and
-    ``p_l_hat`` hold the measured ``p_a`` its single-volume model uses.
+    attributes (``t``, ``x``, ``x_d``, ``p_a``, ``u``, ...: ``signals``, which is
+    :data:`SIGNALS` for the DSC and the comparison law and :data:`LINE_PREVIEW_SIGNALS`
+    for line-preview; units in :data:`SIGNAL_UNITS`) are views of its rows (no copy), and
+    ``dir(res)`` lists them (tab completion). The DSC records its observer's ``p_a_hat``,
+    ``p_l_hat``; for the no-line-compensation controller they hold the measured ``p_a``
+    its single-volume model uses; line-preview records ``p_a_rec``, its reconstruction of
+    the chamber pressure ``est_delay`` ago (not an estimate of the present one).
 
     :meth:`to_pandas` tabulates the traces (a DataFrame indexed by ``t``), :meth:`plot`
     draws them (matplotlib), :meth:`to_dict` gives plain arrays."""
@@ -151,8 +159,10 @@ class SimulationResult:
 
     def plot(self, *, figsize: tuple[float, float] = (9.0, 8.0)):
         """Plots the run (matplotlib): position and reference (mm), tracking error
-        ``x - x_d`` (mm), chamber and line pressures, true and observed (kPa; measured for
-        the no-line-compensation controller, which has no observer), and the valve command
+        ``x - x_d`` (mm), chamber and line pressures, true and as the controller sees them
+        (kPa: the DSC's observed ones; the measured ``p_a`` of the no-line-compensation
+        controller, which has no observer; line-preview's reconstruction of ``p_a``, which
+        runs ``est_delay`` late), and the valve command
         (V), against time. The title names the plant, the controller and the reference.
         Returns the ``matplotlib.figure.Figure``.
 
@@ -172,12 +182,24 @@ class SimulationResult:
         ax.axhline(0.0, color="0.7", lw=0.6)
         ax.set_ylabel("error $x - x_d$ (mm)")
         ax = axes[2]
-        estimated = "measured" if self.controller == "no-line-compensation" else "observed"
         ax.plot(t, self.p_a / 1e3, color="C0", lw=1.0, label="$p_a$ true")
         ax.plot(t, self.p_l / 1e3, color="C2", lw=1.0, label="$p_l$ true")
-        ax.plot(t, self.p_a_hat / 1e3, "--", color="C1", lw=0.9, label=f"$p_a$ {estimated}")
-        if self.controller != "no-line-compensation":
-            ax.plot(t, self.p_l_hat / 1e3, "--", color="C4", lw=0.9, label=f"$p_l$ {estimated}")
+        if "p_a_rec" in self.signals:
+            ax.plot(
+                t,
+                self.p_a_rec / 1e3,
+                "--",
+                color="C1",
+                lw=0.9,
+                label="$p_a$ reconstructed, est_delay late (line-preview)",
+            )
+        else:
+            estimated = "measured" if self.controller == "no-line-compensation" else "observed"
+            ax.plot(t, self.p_a_hat / 1e3, "--", color="C1", lw=0.9, label=f"$p_a$ {estimated}")
+            if self.controller != "no-line-compensation":
+                ax.plot(
+                    t, self.p_l_hat / 1e3, "--", color="C4", lw=0.9, label=f"$p_l$ {estimated}"
+                )
         ax.set_ylabel("pressure (kPa)")
         ax.legend(loc="best", fontsize="small", ncols=2)
         ax = axes[3]
