@@ -31,8 +31,8 @@ from pneumri.tune import LINE_PREVIEW_SPACE
 
 #: Fields searched on a log scale (gains and bandwidths); the others (times, weights) linearly.
 LOG_FIELDS = {
-    "lp_pv_filter", "lp_friction_width", "lp_kp", "lp_kd", "lp_ki", "lp_omega_v",
-    "lp_est_bandwidth", "lp_est_memory", "lp_est_v_min",
+    "pv_filter", "friction_width", "kp", "kd", "ki", "omega_v",
+    "est_bandwidth", "est_memory", "est_v_min",
 }  # fmt: skip
 
 

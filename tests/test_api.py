@@ -120,7 +120,8 @@ def assert_results_identical(a, b):
         assert a.trace is None and b.trace is None
         return
     assert a.trace.shape == b.trace.shape
-    for name in pneumri.SIGNALS:
+    assert a.signals == b.signals
+    for name in a.signals:
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
@@ -162,8 +163,8 @@ def test_module_name_lists():
         "u",
         "A_u",
         "b_hat",
-        "F_hat",
-        "d_hat",
+        "F_f_hat",
+        "d_f_hat",
     ]
 
 
@@ -599,12 +600,12 @@ def test_simulate_valve_command(sine_run):
 def test_simulate_estimates_within_projection_bounds(sine_run):
     res = sine_run
     g = DscGains()
-    assert (res.b_hat[0], res.F_hat[0], res.d_hat[0]) == (g.b_hat0, g.F_f_hat0, g.d_f_hat0)
+    assert (res.b_hat[0], res.F_f_hat[0], res.d_f_hat[0]) == (g.b_hat0, g.F_f_hat0, g.d_f_hat0)
     assert np.all((res.b_hat >= g.b_min) & (res.b_hat <= g.b_max))
-    assert np.all((res.F_hat >= g.F_f_min) & (res.F_hat <= g.F_f_max))
-    assert np.all((res.d_hat >= g.d_f_min) & (res.d_hat <= g.d_f_max))
+    assert np.all((res.F_f_hat >= g.F_f_min) & (res.F_f_hat <= g.F_f_max))
+    assert np.all((res.d_f_hat >= g.d_f_min) & (res.d_f_hat <= g.d_f_max))
     # The adaptation is active (Eq. 16-18).
-    assert np.ptp(res.b_hat) > 0 and np.ptp(res.F_hat) > 0 and np.ptp(res.d_hat) > 0
+    assert np.ptp(res.b_hat) > 0 and np.ptp(res.F_f_hat) > 0 and np.ptp(res.d_f_hat) > 0
 
 
 def test_simulate_metrics_recomputed(sine_run):
@@ -760,7 +761,7 @@ def test_simulate_short_durations():
     res = simulate("sine", duration=2.0)
     assert res.metrics["steps"] == 2000
     assert res.metrics["steady_error"] is None
-    assert res.metrics["observer_error"] is not None
+    assert res.metrics["reconstruction_error"] is not None  # line-preview, the default
     assert res.x.shape == (2000,)
     res = simulate("sine", duration=0.5, record=False)
     assert res.metrics["steady_error"] is None
@@ -1020,8 +1021,8 @@ def test_controller_plant_loop_matches_simulate():
     assert ctrl.state["steps"] == 2000
     assert ctrl.p_a_hat == pytest.approx(ctrl.state["p_a_hat"])
     assert ctrl.b_hat == res.b_hat[-1]
-    assert ctrl.F_f_hat == res.F_hat[-1]
-    assert ctrl.d_f_hat == res.d_hat[-1]
+    assert ctrl.F_f_hat == res.F_f_hat[-1]
+    assert ctrl.d_f_hat == res.d_f_hat[-1]
     assert ctrl.state["u"] == res.u[-1]
     # The trace records A_u of the voltage map; the controller keeps the area it computed.
     assert ctrl.A_u == pytest.approx(res.A_u[-1], rel=1e-12)
@@ -1037,10 +1038,29 @@ def test_controller_plant_loop_no_line_compensation():
 def test_controller_state_and_reset():
     ctrl = Controller(controller="dsc")
     fresh = ctrl.state
-    expected_keys = {
+    # The frame's fields (counters, position filters, valve command, faults) and the DSC's
+    # (observer, filters, estimates, surface errors): the checkpoint's one field list.
+    frame_keys = {
         "steps",
+        "started",
+        "x_prev",
+        "p_prev",
         "x_hat",
+        "notch.x1",
+        "notch.x2",
+        "notch.y1",
+        "notch.y2",
         "v_hat",
+        "q_d",
+        "A_u",
+        "u",
+        "saturated",
+        "fault",
+        "fault_count",
+        "gap",
+        "stale",
+    }
+    dsc_keys = {
         "p_a_hat",
         "p_l_hat",
         "x2d",
@@ -1053,14 +1073,15 @@ def test_controller_state_and_reset():
         "s1",
         "s2",
         "s3",
-        "q_d",
-        "A_u",
-        "u",
-        "saturated",
-        "fault",
-        "fault_count",
     }
-    assert set(fresh) == expected_keys
+    assert set(fresh) == frame_keys | dsc_keys
+    # The line-preview law's state is visible too: its own fields, arrays as lists.
+    lp = Controller().state
+    assert set(lp) - frame_keys == {
+        "b_hat", "F_f_hat", "d_f_hat", "p_a_rec", "e", "history", "head", "cov", "lp1",
+        "lp2", "force_i", "a_prev", "p_star", "p_src", "f_fb", "p_v_filtered",
+    }  # fmt: skip
+    assert len(lp["history"]) == 64 and len(lp["cov"]) == 6 and lp["head"] == 0
     g = DscGains()
     assert (fresh["b_hat"], fresh["F_f_hat"], fresh["d_f_hat"]) == (
         g.b_hat0,
@@ -1183,8 +1204,8 @@ def test_the_default_observer_init_with_the_comparison_controller_is_fine():
 
 def test_fault_flags_exports_every_flag():
     flags = pneumri.FAULT_FLAGS
-    assert len(flags) == 7
-    assert sorted(flags.values()) == [1, 2, 4, 8, 16, 32, 64]
+    assert len(flags) == 8
+    assert sorted(flags.values()) == [1, 2, 4, 8, 16, 32, 64, 128]
 
 
 def test_plant_params_line_geometry_is_consistent_and_immutable():

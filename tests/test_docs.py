@@ -1,5 +1,5 @@
 """The documentation's parameter tables (docs/model.md section 9) against the package: every
-field of ``PlantParams``, ``DscGains`` and the high-fidelity options is listed once, with
+field of ``PlantParams``, ``DscGains``, ``LinePreviewGains`` and the high-fidelity options is listed once, with
 its default, so the documentation cannot drift from the code."""
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ def table(heading: str) -> dict[str, float]:
     [
         ("Plant: `pneumri.PlantParams`", pneumri.PlantParams().to_dict()),
         ("Controller: `pneumri.DscGains`", pneumri.DscGains().to_dict()),
+        ("Controller: `pneumri.LinePreviewGains`", pneumri.LinePreviewGains().to_dict()),
         ("High-fidelity plant", pneumri.HIFI_DEFAULTS),
     ],
 )

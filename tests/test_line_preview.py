@@ -82,7 +82,7 @@ def test_estimates_converge_to_the_true_friction_from_a_wrong_model(plant):
         duration=60.0,
         model={"b": 7.0, "F_f": 1.5, "d_f": 0.0},
     )
-    b, f, d = res.b_hat[-1], res.F_hat[-1], res.d_hat[-1]
+    b, f, d = res.b_hat[-1], res.F_f_hat[-1], res.d_f_hat[-1]
     assert abs(b - NOMINAL.b) < 0.25 * NOMINAL.b, b
     assert abs(f - NOMINAL.F_f) < 0.4, f
     assert abs(d - NOMINAL.d_f) < 0.4, d
@@ -95,8 +95,8 @@ def test_estimates_stay_bounded_and_hold_at_rest():
     g = pneumri.DscGains()
     res = pneumri.simulate("smooth-square", controller="line-preview", plant="high-fidelity",
                            duration=120.0)  # fmt: skip
-    for name, lo, hi in (("b_hat", g.b_min, g.b_max), ("F_hat", g.F_f_min, g.F_f_max),
-                         ("d_hat", g.d_f_min, g.d_f_max)):  # fmt: skip
+    for name, lo, hi in (("b_hat", g.b_min, g.b_max), ("F_f_hat", g.F_f_min, g.F_f_max),
+                         ("d_f_hat", g.d_f_min, g.d_f_max)):  # fmt: skip
         v = getattr(res, name)
         assert np.all((v >= lo) & (v <= hi)), name
     # The last hold is [119, 120) s; over its last 0.2 s the piston and the estimator's
@@ -104,7 +104,7 @@ def test_estimates_stay_bounded_and_hold_at_rest():
     hold = (res.t >= 119.8) & (res.t < 120.0)
     assert np.ptp(res.x_d[hold]) == 0.0
     assert np.ptp(res.b_hat[hold]) == 0.0
-    assert np.ptp(res.F_hat[hold]) == 0.0
+    assert np.ptp(res.F_f_hat[hold]) == 0.0
 
 
 def test_observer_init_is_refused_for_the_line_preview_controller():
@@ -113,21 +113,34 @@ def test_observer_init_is_refused_for_the_line_preview_controller():
 
 
 def test_its_gains_take_effect_and_the_dscs_are_refused():
-    """An lp_ gain changes the line-preview run; a DSC gain given to it, or an lp_ gain given
-    to the DSC, is refused naming the field (never accepted and ignored)."""
+    """A line-preview gain changes the line-preview run; a DSC gain given to it, or a
+    line-preview gain given to the DSC, is refused naming the field (never accepted and
+    ignored), and so is the other law's gains object, and a gain under its old lp_ name
+    with a hint to the new one."""
     base = pneumri.simulate("sine", controller="line-preview", duration=3.0)
     other = pneumri.simulate("sine", controller="line-preview", duration=3.0,
-                             gains={"lp_kp": 100.0})  # fmt: skip
+                             gains={"kp": 100.0})  # fmt: skip
     assert not np.array_equal(base.u, other.u)
     with pytest.raises(pneumri.ParameterError) as e:
         pneumri.simulate("sine", controller="line-preview", gains={"k1": 20.0})
     assert e.value.field == "k1"
     with pytest.raises(pneumri.ParameterError) as e:
-        pneumri.simulate("sine", controller="dsc", gains={"lp_kp": 100.0})
-    assert e.value.field == "lp_kp"
+        pneumri.simulate("sine", controller="dsc", gains={"kp": 100.0})
+    assert e.value.field == "kp"
     with pytest.raises(pneumri.ParameterError) as e:
         pneumri.Controller(controller="line-preview", gains=pneumri.DscGains.preset("two-plant"))
-    assert e.value.field == "k1"
+    assert e.value.field == "gains" and "LinePreviewGains" in e.value.allowed
+    with pytest.raises(pneumri.ParameterError) as e:
+        pneumri.simulate("sine", controller="dsc", gains=pneumri.LinePreviewGains())
+    assert e.value.field == "gains" and "DscGains" in e.value.allowed
+    with pytest.raises(pneumri.ParameterError) as e:
+        pneumri.simulate("sine", gains={"lp_kp": 100.0})
+    assert e.value.field == "lp_kp" and "without the lp_ prefix, here kp" in e.value.allowed
+    g = pneumri.LinePreviewGains(kp=100.0)
+    same = pneumri.simulate("sine", controller="line-preview", duration=3.0, gains=g)
+    assert np.array_equal(same.u, other.u)
+    ctrl = pneumri.Controller(gains={"kp": 100.0})
+    assert ctrl.controller == "line-preview" and ctrl.gains == g
 
 
 def test_step_api_requires_the_reference_acceleration():
@@ -139,8 +152,8 @@ def test_step_api_requires_the_reference_acceleration():
 
 
 def test_an_estimator_delay_beyond_its_history_is_refused():
-    with pytest.raises(pneumri.ParameterError, match="lp_est_delay"):
-        pneumri.simulate("sine", controller="line-preview", gains={"lp_est_delay": 0.5})
+    with pytest.raises(pneumri.ParameterError, match="est_delay"):
+        pneumri.simulate("sine", controller="line-preview", gains={"est_delay": 0.5})
 
 
 def test_step_api_equals_the_batch_run_and_checkpoints_resume():

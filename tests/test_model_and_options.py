@@ -23,7 +23,13 @@ def test_a_ten_percent_longer_line_in_the_model_changes_the_run():
     longer = pneumri.simulate("sine", duration=3.0, model={"L_l": 1.1 * PlantParams().L_l})
     # The plant is the truth: same start; the controller's estimates differ right away.
     assert base.p_a[0] == longer.p_a[0]
-    assert not np.array_equal(base.p_l_hat[1:], longer.p_l_hat[1:])
+    assert not np.array_equal(base.p_a_rec[1:], longer.p_a_rec[1:])
+    # So does the DSC's observer (it integrates the model's line volume).
+    dsc = pneumri.simulate("sine", duration=3.0, controller="dsc")
+    dsc_longer = pneumri.simulate(
+        "sine", duration=3.0, controller="dsc", model={"L_l": 1.1 * PlantParams().L_l}
+    )
+    assert not np.array_equal(dsc.p_l_hat[1:], dsc_longer.p_l_hat[1:])
     assert base.metrics["max_abs_error"] != longer.metrics["max_abs_error"]
     # A dict model is applied on top of the true params, not on the defaults.
     truth = {"b": 6.0, "L_l": 8.0}

@@ -213,16 +213,25 @@ def test_reruns_are_bit_identical():
 
 def test_short_soak():
     """Two simulated minutes of the sine (the hour-long soak is `python benches/soak.py`):
-    errors stay bounded, estimates in bounds, the observer does not drift."""
-    res = pneumri.simulate("sine", duration=120.0)
+    errors stay bounded, estimates in bounds, the pressure estimate does not drift: the
+    DSC's observer and the default controller's reconstruction."""
+    res = pneumri.simulate("sine", duration=120.0, controller="dsc")
     g = pneumri.DscGains()
     assert np.all(np.isfinite(res.trace))
     per_period = [window_max(res, t, t + 10.0) for t in range(10, 120, 10)]
     assert max(per_period) <= 1.2 * min(per_period) + 2e-4, per_period
     assert g.b_min <= res.b_hat.min() and res.b_hat.max() <= g.b_max
-    assert g.F_f_min <= res.F_hat.min() and res.F_hat.max() <= g.F_f_max
-    assert g.d_f_min <= res.d_hat.min() and res.d_hat.max() <= g.d_f_max
+    assert g.F_f_min <= res.F_f_hat.min() and res.F_f_hat.max() <= g.F_f_max
+    assert g.d_f_min <= res.d_f_hat.min() and res.d_f_hat.max() <= g.d_f_max
     obs = [np.max(np.abs(res.p_a[(res.t >= t) & (res.t < t + 10)] - res.p_a_hat[(res.t >= t) & (res.t < t + 10)])) for t in (60, 110)]  # fmt: skip
+    assert obs[1] <= obs[0] * 1.05 + 50.0, obs
+    lp = pneumri.simulate("sine", duration=120.0)
+    per_period = [window_max(lp, t, t + 10.0) for t in range(10, 120, 10)]
+    assert max(per_period) <= 1.2 * min(per_period) + 2e-4, per_period
+    d = round(pneumri.LinePreviewGains().est_delay / 1e-3)
+    rec = np.abs(lp.p_a[:-d] - lp.p_a_rec[d:])  # p_a_rec stands for p_a est_delay ago
+    t = lp.t[d:]
+    obs = [np.max(rec[(t >= s) & (t < s + 10)]) for s in (60, 110)]
     assert obs[1] <= obs[0] * 1.05 + 50.0, obs
 
 

@@ -36,7 +36,8 @@ def _close_figures():
 
 def test_dir_lists_the_signals(run):
     names = dir(run)
-    for s in SIGNALS:
+    assert run.signals == tuple(pneumri.LINE_PREVIEW_SIGNALS)  # the default controller's
+    for s in run.signals:
         assert s in names
     assert {"to_pandas", "plot", "to_dict", "metrics", "trace"} <= set(names)
     assert names == sorted(names)
@@ -50,14 +51,17 @@ def test_to_pandas_is_indexed_by_time_with_units(run):
     assert isinstance(df, pd.DataFrame)
     assert df.index.name == "t"
     assert np.array_equal(df.index.to_numpy(), run.t)
-    assert list(df.columns) == [s for s in SIGNALS if s != "t"]
+    assert list(df.columns) == [s for s in run.signals if s != "t"]
     for s in df.columns:
         assert df[s].dtype == np.float64
         assert np.array_equal(df[s].to_numpy(), getattr(run, s)), s
     units = df.attrs["units"]
-    assert set(units) == set(SIGNALS)
+    assert set(units) == set(run.signals)
     assert units["t"] == "s" and units["x"] == "m" and units["v"] == "m/s"
-    assert units["p_a"] == units["p_a_hat"] == "Pa" and units["u"] == "V"
+    assert units["p_a"] == units["p_a_rec"] == "Pa" and units["u"] == "V"
+    dsc = pneumri.simulate("sine", controller="dsc", duration=0.2).to_pandas()
+    assert list(dsc.columns) == [s for s in SIGNALS if s != "t"]
+    assert dsc.attrs["units"]["p_a_hat"] == "Pa"
     assert all(units.values())
     assert df.attrs["reference"] == "sine"
     assert df.attrs["controller"] == "line-preview"
@@ -107,7 +111,12 @@ def test_plot_shows_position_error_pressures_and_command(run):
     assert any("reference" in s for s in labels) and any("position" in s for s in labels)
     pressure = [line.get_label() for line in axes[2].get_lines()]
     assert sum("true" in s for s in pressure) == 2
-    assert sum("observed" in s for s in pressure) == 2
+    # Line-preview has no observer: its reconstruction is labelled as one.
+    assert sum("reconstructed" in s for s in pressure) == 1
+    assert not any("observed" in s for s in pressure)
+    dsc = pneumri.simulate("sine", controller="dsc", duration=0.3).plot()
+    labels = [line.get_label() for line in dsc.axes[2].get_lines()]
+    assert sum("observed" in s for s in labels) == 2
     np.testing.assert_allclose(axes[3].get_lines()[0].get_ydata(), run.u)
 
 

@@ -12,6 +12,8 @@ __all__ = [
     "FAULT_FLAGS",
     "HIFI_DEFAULTS",
     "HIFI_FIELDS",
+    "INTEGRATOR_NAMES",
+    "LINE_PREVIEW_SIGNALS",
     "MAX_STEPS",
     "PLANT_NAMES",
     "REFERENCE_NAMES",
@@ -19,6 +21,7 @@ __all__ = [
     "SIGNALS",
     "Controller",
     "DscGains",
+    "LinePreviewGains",
     "MeasurementError",
     "ParameterError",
     "Plant",
@@ -26,10 +29,12 @@ __all__ = [
     "RunSpec",
     "SimulationError",
     "_dsc_gains_from_state",
+    "_line_preview_gains_from_state",
     "_plant_params_from_state",
     "_restore_controller",
     "_restore_plant",
     "frequency_response",
+    "gains_for",
     "open_loop",
     "open_loop_windows",
     "reference_samples",
@@ -42,12 +47,17 @@ _Warnings: TypeAlias = dict[str, int]
 #: ``(kind, h_lambda, n_min, n_max)``; ``None`` entries take the plant's defaults.
 _IntegratorArg: TypeAlias = tuple[str, float | None, int | None, int | None]
 
+#: The signals a run of the DSC or the comparison law records, in row order.
 SIGNALS: list[str]
+#: The signals a run of the line-preview law records (``p_a_rec`` for the estimates).
+LINE_PREVIEW_SIGNALS: list[str]
+#: The integrator schemes by name.
+INTEGRATOR_NAMES: list[str]
 REFERENCE_NAMES: list[str]
 CONTROLLER_NAMES: list[str]
 DEFAULT_CONTROLLER: str
 PLANT_NAMES: list[str]
-#: The controller's fault flags, name -> bit (all 7).
+#: The controller's fault flags, name -> bit (all 8).
 FAULT_FLAGS: dict[str, int]
 #: Plant name -> its default integrator ``(kind, h_lambda, n_min, n_max)``.
 DEFAULT_INTEGRATORS: dict[str, tuple[str, float, int, int]]
@@ -138,24 +148,6 @@ class DscGains:
     notch_freq: float
     notch_q: float
     stale_time: float
-    lp_preview: float
-    lp_preview_lag: float
-    lp_friction_preview: float
-    lp_friction_width: float
-    lp_impedance: float
-    lp_pv_filter: float
-    lp_flow_ff: float
-    lp_kp: float
-    lp_kd: float
-    lp_ki: float
-    lp_omega_v: float
-    lp_est_delay: float
-    lp_est_bandwidth: float
-    lp_est_memory: float
-    lp_est_v_min: float
-    lp_b_spread: float
-    lp_F_spread: float
-    lp_d_spread: float
     def __new__(cls, **overrides: float) -> DscGains: ...
     @staticmethod
     def preset(name: str, **overrides: float) -> DscGains: ...
@@ -163,9 +155,47 @@ class DscGains:
     def to_dict(self) -> dict[str, float]: ...
 
 @final
+class LinePreviewGains:
+    fields: list[str]
+    preview: float
+    preview_lag: float
+    friction_preview: float
+    friction_width: float
+    impedance: float
+    pv_filter: float
+    flow_ff: float
+    kp: float
+    kd: float
+    ki: float
+    omega_v: float
+    est_delay: float
+    est_bandwidth: float
+    est_memory: float
+    est_v_min: float
+    b_spread: float
+    F_f_spread: float
+    d_f_spread: float
+    b_min: float
+    b_max: float
+    F_f_min: float
+    F_f_max: float
+    d_f_min: float
+    d_f_max: float
+    notch_freq: float
+    notch_q: float
+    stale_time: float
+    def __new__(cls, **overrides: float) -> LinePreviewGains: ...
+    def replace(self, **overrides: float) -> LinePreviewGains: ...
+    def to_dict(self) -> dict[str, float]: ...
+
+_Gains: TypeAlias = DscGains | LinePreviewGains
+
+@final
 class RunSpec:
     @property
     def steps(self) -> int: ...
+    @property
+    def controller(self) -> str: ...
     def __new__(
         cls,
         reference: str,
@@ -176,12 +206,12 @@ class RunSpec:
         dropout: tuple[float, float] | None = None,
         supply_sag: tuple[float, float, float] | None = None,
         valve_stuck: tuple[float, float] | None = None,
-        controller: str = "dsc",
+        controller: str | None = None,
         plant: str = "lumped",
         hifi: dict[str, float] | None = None,
         params: PlantParams | None = None,
         model: PlantParams | None = None,
-        gains: DscGains | None = None,
+        gains: _Gains | dict[str, float] | None = None,
         duration: float = 10.0,
         observer_init: float = 2.0e5,
         dt: float = 1e-3,
@@ -193,6 +223,7 @@ class RunSpec:
 class Controller:
     p_a_hat: float
     p_l_hat: float
+    p_a_rec: float
     v_hat: float
     b_hat: float
     F_f_hat: float
@@ -201,10 +232,14 @@ class Controller:
     fault: int
     dt: float
     state: dict[str, Any]
+    @property
+    def controller(self) -> str: ...
+    @property
+    def gains(self) -> _Gains: ...
     def __new__(
         cls,
         model: PlantParams | None = None,
-        gains: DscGains | None = None,
+        gains: _Gains | dict[str, float] | None = None,
         *,
         controller: str | None = None,
         dt: float | None = None,
@@ -242,12 +277,18 @@ class Plant:
     def state_bytes(self) -> bytes: ...
     def restore(self, data: bytes) -> None: ...
 
-def simulate(
-    spec: RunSpec,
-) -> tuple[npt.NDArray[np.float64] | None, dict[str, Any], _Warnings]: ...
+#: ``(trace or None, metrics, warnings, signals or None)``.
+_RunResult: TypeAlias = tuple[
+    npt.NDArray[np.float64] | None, dict[str, Any], _Warnings, list[str] | None
+]
+
+def simulate(spec: RunSpec) -> _RunResult: ...
 def simulate_many(
     specs: list[RunSpec], workers: int | None = None, return_errors: bool = False
-) -> list[tuple[npt.NDArray[np.float64] | None, dict[str, Any], _Warnings] | Exception]: ...
+) -> list[_RunResult | Exception]: ...
+def gains_for(
+    controller: str | None = None, gains: _Gains | dict[str, float] | None = None
+) -> _Gains: ...
 def open_loop(
     u: npt.NDArray[np.float64],
     params: PlantParams | None = None,
@@ -272,9 +313,10 @@ def reference_samples(
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
 def _plant_params_from_state(state: dict[str, float]) -> PlantParams: ...
 def _dsc_gains_from_state(state: dict[str, float]) -> DscGains: ...
+def _line_preview_gains_from_state(state: dict[str, float]) -> LinePreviewGains: ...
 def _restore_controller(
     params: PlantParams,
-    gains: DscGains,
+    gains: _Gains,
     controller: str,
     dt: float,
     observer_init: float,
@@ -289,7 +331,6 @@ def _restore_plant(
     hifi: dict[str, float] | None = None,
 ) -> Plant: ...
 
-# identification (pneumri.identification): batched open-loop replays of a log's windows
 def open_loop_windows(
     u: npt.NDArray[np.float64],
     starts: list[int],

@@ -18,7 +18,7 @@ from typing import Any
 
 from . import _core
 from ._api import FAULTS, Reference, simulate
-from ._core import DscGains, ParameterError, PlantParams, SimulationError
+from ._core import DscGains, LinePreviewGains, ParameterError, PlantParams, SimulationError
 from .results import METRIC_UNITS
 from .scenarios import DT, DURATIONS, OBSERVER_INIT, TITLES
 from .validation import error
@@ -59,9 +59,10 @@ def _pairs(flag: str, items: list[str], what: str) -> dict[str, float]:
     return out
 
 
-def _gains(args: argparse.Namespace) -> tuple[DscGains, str]:
-    """The gains of ``--preset`` and ``--gains`` (overrides on top of the preset; a bare
-    preset name given to ``--gains`` is the same as ``--preset``), and their description."""
+def _gains(args: argparse.Namespace) -> tuple[DscGains | LinePreviewGains, str]:
+    """The gains of ``--preset`` and ``--gains`` for ``--controller`` (overrides on top of
+    the preset; a bare preset name given to ``--gains`` is the same as ``--preset``; the
+    presets are the DSC's), and their description."""
     presets = [g for g in args.gains if "=" not in g]
     overrides = [g for g in args.gains if "=" in g]
     preset = args.preset
@@ -69,11 +70,21 @@ def _gains(args: argparse.Namespace) -> tuple[DscGains, str]:
         if preset is not None and name != preset:
             raise error("--gains", name, f"the preset of --preset ({preset}) or NAME=VALUE")
         preset = name
-    preset = preset or "default"
-    gains = DscGains.preset(preset)
-    values = _pairs("--gains", overrides, "a DscGains field")
-    if values:
-        gains = gains.replace(**values)
+    line_preview = args.controller == "line-preview"
+    if preset is not None and line_preview:
+        raise error(
+            "--preset",
+            preset,
+            "a preset with --controller dsc or no-line-compensation (the presets are the DSC's)",
+        )
+    values = _pairs("--gains", overrides, f"a gain of controller {args.controller}")
+    # The names are checked against the law by the core (another law's gain is named).
+    _core.gains_for(args.controller, values)
+    if line_preview:
+        gains, preset = LinePreviewGains(**values), "line-preview defaults"
+    else:
+        preset = preset or "default"
+        gains = DscGains.preset(preset, **values)
     label = preset + "".join(f" {k}={v:g}" for k, v in values.items())
     return gains, label
 
@@ -196,8 +207,12 @@ def _simulate(args: argparse.Namespace) -> int:
     print(f"  valve_saturation    {m['valve_saturation'] * 100:8.2f} %")
     cv = m.get("command_variation")
     print(f"  command_variation   {'     n/a' if cv is None else f'{cv:8.1f} V/s'}")
-    print(f"  observer_error p_a  {kpa(m['observer_error'])}")
-    print(f"  observer_error p_l  {kpa(m['observer_error_p_l'])}")
+    if m.get("reconstruction_error") is not None:
+        # line-preview has no observer: the error of its p_a reconstruction, est_delay late
+        print(f"  reconstruction p_a  {kpa(m['reconstruction_error'])}")
+    else:
+        print(f"  observer_error p_a  {kpa(m['observer_error'])}")
+        print(f"  observer_error p_l  {kpa(m['observer_error_p_l'])}")
     if res.warnings.get("substep_cap"):
         print(f"  warning: {res.warnings['substep_cap']} periods hit the substep cap")
     if args.out is not None:
@@ -290,10 +305,12 @@ def register_simulate(sub) -> argparse.ArgumentParser:
                      help="a high-fidelity plant option, e.g. n_segments=40 (repeatable; "
                      "with --plant high-fidelity)")  # fmt: skip
     sim.add_argument("--preset", default=None, choices=DscGains.presets,
-                     help="gain preset (default: default)")  # fmt: skip
+                     help="a preset of the DSC's gains (with --controller dsc or "
+                     "no-line-compensation; default: default)")  # fmt: skip
     sim.add_argument("--gains", action="append", default=[], metavar="NAME=VALUE",
-                     help="a DscGains field on top of the preset, e.g. k1=20 (repeatable; a "
-                     "bare preset name is the same as --preset)")  # fmt: skip
+                     help="a gain of the chosen controller on top of the preset, e.g. k1=20 "
+                     "for the DSC or kp=150 for line-preview (repeatable; a bare preset name "
+                     "is the same as --preset)")  # fmt: skip
     sim.add_argument("--faults", action="append", default=[], metavar="NAME=a,b[,c]",
                      help="a rig fault: " + ", ".join(FAULTS) + " (repeatable; see below)")  # fmt: skip
     sim.add_argument("--integrator", default=None, metavar="KIND[,N...]",

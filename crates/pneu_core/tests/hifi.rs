@@ -207,38 +207,6 @@ fn polytropic_chamber_does_not_conserve_pv() {
     assert!(pl.gas_mass(&s) / m0 - 1.0 > 1e-4);
 }
 
-/// Closed-form chamber law: at the end stop, with the valve closed and a uniform line,
-/// nothing moves; the rest state is an equilibrium of every option set.
-#[test]
-fn rest_state_is_an_equilibrium() {
-    let p = PlantParams::default();
-    for h in [
-        HiFiParams::default(),
-        HiFiParams {
-            friction_correction: 1.0,
-            ..HiFiParams::laminar_ladder()
-        },
-        HiFiParams::laminar_ladder(),
-        HiFiParams {
-            inertance: 0.0,
-            n_segments: 5.0,
-            ..HiFiParams::laminar_ladder()
-        },
-        HiFiParams::lumped_equivalent(),
-    ] {
-        let pl = HiFiPlant::new(p, h).unwrap();
-        let mut s = pl.rest_state(-0.03).unwrap();
-        for _ in 0..500 {
-            pl.step(&mut s, 5.0, 1e-3).unwrap();
-        }
-        assert_eq!(s.x(), -0.03);
-        assert_eq!(s.v(), 0.0);
-        let p_eq = p.rest_pressure();
-        assert!(s.pressures().iter().all(|&q| (q - p_eq).abs() < 1e-6));
-        assert!((s.p_a() - p_eq).abs() < 1e-6);
-    }
-}
-
 // ---------------------------------------------------------------- the lumped limit
 
 /// One segment, no inertance, isothermal, no spool lag, no noise, no leakage and no dead

@@ -33,9 +33,11 @@
 #define PNEU_CONTROLLER_LINE_PREVIEW 2
 
 /**
- * Length of a controller checkpoint, bytes (`pneu_controller_state_size`).
+ * Length of the longest controller checkpoint, bytes: a buffer this long holds any
+ * kind's (`pneu_controller_state_size` gives a controller's own: 264 bytes for the DSC and
+ * the comparison law, 872 for line-preview).
  */
-#define PNEU_CONTROLLER_STATE_BYTES 928
+#define PNEU_CONTROLLER_STATE_BYTES 872
 
 /**
  * Fault flag: the position measurement was not finite.
@@ -73,6 +75,12 @@
  * moves (frozen sensor).
  */
 #define PNEU_FAULT_X_STALE 64
+
+/**
+ * Fault flag: the state was not made by a controller of this kind (not reachable through
+ * this API, whose controllers own their state; listed for the core's flag set).
+ */
+#define PNEU_FAULT_STATE_KIND 128
 
 /**
  * What `pneu_controller_fault` returns for a NULL controller (every bit set).
@@ -120,7 +128,8 @@
 
 /**
  * A configuration: the plant model (every `PlantParams` field by its symbol), the gains
- * (every `DscGains` field), the controller kind and the observer's initial pressure.
+ * of each law (every `DscGains` and `LinePreviewGains` field; a name both have, such as
+ * `notch_freq`, sets both), the controller kind and the observer's initial pressure.
  * Opaque to C.
  */
 typedef struct PneuConfig PneuConfig;
@@ -141,8 +150,9 @@ extern "C" {
 #endif // __cplusplus
 
 /**
- * A new configuration with the defaults: `PlantParams` and `DscGains` defaults, the `dsc`
- * controller, the observer starting at 2e5 Pa. Free it with `pneu_config_free`. Returns
+ * A new configuration with the defaults: `PlantParams`, `DscGains` and
+ * `LinePreviewGains` defaults, the default controller (`line-preview`,
+ * `PNEU_CONTROLLER_LINE_PREVIEW`), the observer's start at 2e5 Pa (the DSC's only). Free it with `pneu_config_free`. Returns
  * NULL only on an internal error.
  */
 PneuConfig *pneu_config_new(void);
@@ -158,7 +168,10 @@ PneuConfig *pneu_config_copy(const PneuConfig *c);
 
 /**
  * Sets the field `name` to `value`: a plant field by its symbol (`m`, `A_a`, ..., `L_l`,
- * `b`, `F_f`, `d_f`), a gain field (`k1`, ..., `stale_time`), `controller` (a
+ * `b`, `F_f`, `d_f`), a DSC gain (`k1`, ..., `stale_time`) or a line-preview gain
+ * (`preview`, ..., `kp`, ...; a name both laws have, such as `notch_freq`, sets both; a
+ * gain of the law the controller does not run, set away from its default, is refused by
+ * `pneu_controller_new`), `controller` (a
  * `PNEU_CONTROLLER_*` code) or `observer_init` (Pa). The configuration stays valid: a value
  * that would make it invalid is refused (`PNEU_ERR_RANGE`) and the old one kept. A new
  * `D_l` also sets `A_l = pi D_l^2/4`, a new `L_l`, `A_l` or `D_l` sets `V_l = A_l L_l`;
@@ -180,9 +193,9 @@ int pneu_config_set(PneuConfig *c, const char *name, double value);
 int pneu_config_get(const PneuConfig *c, const char *name, double *value);
 
 /**
- * Replaces all the gains by the preset `preset`: `default`, `two-plant`, `paper-table1`
- * or `tuned-paper-law` (unknown name: `PNEU_ERR_FIELD`). Gains set before are lost; set
- * single gains after the preset.
+ * Replaces all the DSC's gains by the preset `preset`: `default`, `two-plant`,
+ * `paper-table1` or `tuned-paper-law` (unknown name: `PNEU_ERR_FIELD`). DSC gains set
+ * before are lost; set single gains after the preset.
  *
  * # Safety
  * As `pneu_config_set`.

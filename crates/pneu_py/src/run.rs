@@ -110,6 +110,12 @@ impl PyRunSpec {
     fn steps(&self) -> usize {
         self.inner.steps()
     }
+
+    /// The controller the run uses (the core's default when none was given).
+    #[getter]
+    fn controller(&self) -> &'static str {
+        self.inner.controller.name()
+    }
 }
 
 fn metrics_dict<'py>(py: Python<'py>, m: &core::Metrics) -> PyResult<Bound<'py, PyDict>> {

@@ -179,8 +179,8 @@ def _fig7(plt, runs, path: Path, params: PlantParams, g: str = "") -> None:
     r = runs["sine"]["dsc"]
     panels = (
         ("b_hat", r"$\hat b$", params.b, "viscous friction b (N s/m)"),
-        ("F_hat", r"$\hat F_f$", params.F_f, "Coulomb friction $F_f$ (N)"),
-        ("d_hat", r"$\hat d_f$", params.d_f, "disturbance $d_f$ (N)"),
+        ("F_f_hat", r"$\hat F_f$", params.F_f, "Coulomb friction $F_f$ (N)"),
+        ("d_f_hat", r"$\hat d_f$", params.d_f, "disturbance $d_f$ (N)"),
     )
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
     for ax, (sig, sym, true, ylabel) in zip(axes, panels):

@@ -235,7 +235,7 @@ def findings(metrics, runs, extra, params: PlantParams) -> list[str]:
     )
     out.append(text)
 
-    truth = {"b_hat": params.b, "F_hat": params.F_f, "d_hat": params.d_f}
+    truth = {"b_hat": params.b, "F_f_hat": params.F_f, "d_f_hat": params.d_f}
     finals = {k: float(getattr(sine, k)[-1]) for k in truth}
     far = [k for k in truth if abs(finals[k] - truth[k]) > 0.2 * max(abs(truth[k]), 1.0)]
     text = "Estimates at the end of the sine (Fig. 7): " + ", ".join(

@@ -98,7 +98,9 @@ def _labelled(df):
         unit = METRIC_UNITS.get(col)
         if unit in _PRINTED and col != "steps":
             label, factor = _PRINTED[unit]
-            df[col] = df[col] * factor
+            # A metric the controller does not have (None: e.g. observer_error of
+            # line-preview) prints as nan.
+            df[col] = df[col].astype("float64") * factor
             names[col] = f"{col}[{label}]"
     return df.rename(columns=names)
 

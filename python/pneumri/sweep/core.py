@@ -130,12 +130,16 @@ def sweep(
             "space": plan.description,
             "simulate": json.loads(
                 json.dumps(
-                    {k: _describe(v) for k, v in base.items() if k not in ("params", "gains")},
+                    {
+                        k: _describe(v)
+                        for k, v in base.items()
+                        if k not in ("params", "gains", "_gains_by_controller")
+                    },
                     default=repr,
                 )
             ),
             "params": base["params"].to_dict(),
-            "gains": base["gains"].to_dict(),
+            "gains": {c: g.to_dict() for c, g in base["_gains_by_controller"].items()},
             "pneumri_version": _package_version(),
             "build": build,
         }

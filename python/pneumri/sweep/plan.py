@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from .. import _api, validation
+from .. import _api, _core, validation
 from .._api import Reference
-from .._core import DscGains, ParameterError, PlantParams
+from .._core import DscGains, LinePreviewGains, ParameterError, PlantParams
 from ..scenarios import DT, OBSERVER_INIT
 from ..validation import error
 from .space import MODEL_PREFIX, _describe, _Plan, _reference_key
@@ -21,6 +21,21 @@ from .space import MODEL_PREFIX, _describe, _Plan, _reference_key
 FIXED_KEYS = tuple(k for k in _api.SIM_KEYS if k != "record")
 
 _FORMAT = "pneumri-sweep/1"
+
+
+def base_gains(gains: Any, controller: Any):
+    """The base gains of a run of ``controller``: ``None`` (its law's defaults), a DSC
+    preset name, a dict of the law's fields, or a gains object (refused if it is another
+    law's)."""
+    if not isinstance(controller, str):
+        raise error("controller", controller, f"one of {', '.join(_core.CONTROLLER_NAMES)}")
+    if isinstance(gains, str):
+        if controller == "line-preview":
+            raise error(
+                "gains", gains, "a preset with controller dsc or no-line-compensation (the DSC's)"
+            )
+        return DscGains.preset(gains)
+    return _core.gains_for(controller, gains)
 
 
 def _base(kwargs: Mapping[str, Any], plan: _Plan) -> dict[str, Any]:
@@ -48,15 +63,21 @@ def _base(kwargs: Mapping[str, Any], plan: _Plan) -> dict[str, Any]:
     elif not isinstance(params, PlantParams):
         raise error("params", type(params).__name__, "a pneumri.PlantParams, a dict, or None")
     gains = base.get("gains")
-    if gains is None:
-        gains = DscGains()
-    elif isinstance(gains, str):
-        gains = DscGains.preset(gains)
-    elif isinstance(gains, Mapping):
-        gains = DscGains(**gains)
-    elif not isinstance(gains, DscGains):
-        raise error("gains", type(gains).__name__, "a pneumri.DscGains, a dict, a preset name")
+    if isinstance(gains, Mapping):
+        gains = dict(gains)
+    elif not (gains is None or isinstance(gains, (str, DscGains, LinePreviewGains))):
+        raise error(
+            "gains",
+            type(gains).__name__,
+            "a pneumri.DscGains, a pneumri.LinePreviewGains, a dict, a preset name (the DSC's)",
+        )
+    # The gains are the controller's law's: resolved once per controller the sweep runs
+    # (in `_runs`, so that a refusal names its run); a fixed controller's up front.
     base["params"], base["gains"] = params, gains
+    base["_gains_by_controller"] = {}
+    if "controller" not in plan.columns:
+        controller = base.get("controller", _core.DEFAULT_CONTROLLER)
+        base["_gains_by_controller"][controller] = base_gains(gains, controller)
     model = base.get("model")
     if model is not None and not isinstance(model, (Mapping, PlantParams)):
         raise error("model", type(model).__name__, "a pneumri.PlantParams, a dict, or None")
@@ -129,7 +150,7 @@ def _spec_hash(run: Mapping[str, Any], cache: dict) -> str:
     canon = [
         _FORMAT,
         _reference_key(ref_obj),
-        run.get("controller", "dsc"),
+        run.get("controller", _core.DEFAULT_CONTROLLER),
         run.get("plant", "lumped"),
         resolved(run["params"]),
         resolved(run["gains"]),
@@ -150,7 +171,8 @@ def _runs(plan: _Plan, base: Mapping[str, Any]) -> tuple[list[dict], list[str]]:
     m_names = [k for k, kind in plan.kinds.items() if kind == "model"]
     g_names = [k for k, kind in plan.kinds.items() if kind == "gains"]
     a_names = [k for k, kind in plan.kinds.items() if kind in ("label", "number")]
-    fixed = {k: v for k, v in base.items() if k not in ("params", "gains")}
+    fixed = {k: v for k, v in base.items() if k not in ("params", "gains", "_gains_by_controller")}
+    by_controller = base["_gains_by_controller"]
     runs, hashes, cache, checked = [], [], {}, set()
 
     def resolved_params(p):
@@ -167,7 +189,10 @@ def _runs(plan: _Plan, base: Mapping[str, Any]) -> tuple[list[dict], list[str]]:
             p = base["params"]
             if p_names:
                 p = p.replace(**{k: plan.columns[k][i] for k in p_names})
-            g = base["gains"]
+            controller = run.get("controller", _core.DEFAULT_CONTROLLER)
+            if controller not in by_controller:
+                by_controller[controller] = base_gains(base["gains"], controller)
+            g = by_controller[controller]
             if g_names:
                 g = g.replace(**{k: plan.columns[k][i] for k in g_names})
             run["params"], run["gains"] = p, g

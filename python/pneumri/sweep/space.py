@@ -15,7 +15,7 @@ import numpy as np
 
 from .. import _api
 from .._api import Reference
-from .._core import DscGains, PlantParams
+from .._core import DscGains, LinePreviewGains, PlantParams
 from ..validation import error
 
 #: Names of simulate() arguments that a grid can sweep (strings).
@@ -43,7 +43,8 @@ def _valid_names() -> str:
     return (
         f"PlantParams fields ({', '.join(PlantParams.fields)}), the same with the "
         f"{MODEL_PREFIX!r} prefix (the controller's model of the plant, e.g. "
-        f"{MODEL_PREFIX}L_l), DscGains fields ({', '.join(DscGains.fields)}), or "
+        f"{MODEL_PREFIX}L_l), DscGains fields ({', '.join(DscGains.fields)}), "
+        f"LinePreviewGains fields ({', '.join(LinePreviewGains.fields)}), or "
         f"{', '.join(LABEL_ARGS + NUMBER_ARGS)}"
     )
 
@@ -59,7 +60,7 @@ def _kind(name: str, where: str) -> str:
         if "model" not in _api.SIM_KEYS:  # pragma: no cover - a core without simulate(model=)
             raise error(f"{where}.{name}", name, "a name this build's simulate() takes")
         return "model"
-    if name in DscGains.fields:
+    if name in DscGains.fields or name in LinePreviewGains.fields:
         return "gains"
     if name in LABEL_ARGS:
         return "label"

@@ -7,7 +7,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from .._core import DscGains, ParameterError, PlantParams
+from .._core import DscGains, LinePreviewGains, ParameterError, PlantParams
 from ..validation import error
 from .scoring import PlantCase
 from .search import METHODS, tune
@@ -59,7 +59,7 @@ def register(sub) -> argparse.ArgumentParser:
     )
     ap.add_argument("--controller", choices=("dsc", "line-preview"), default="dsc",
                     help="whose gains: the DSC's (default; run them with --controller dsc) or "
-                    "the line-preview controller's (its lp_* fields, LINE_PREVIEW_SPACE)")  # fmt: skip
+                    "the line-preview controller's (LinePreviewGains, LINE_PREVIEW_SPACE)")  # fmt: skip
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--out", default="gains.json")
     ap.set_defaults(run=run_command)
@@ -107,7 +107,7 @@ def _main(args) -> int:
                 "dsc with --paper-law, --line-extensions or --start (DSC options)",
             )  # fmt: skip
         space = dict(LINE_PREVIEW_SPACE)
-    base = DscGains.preset(args.start)
+    base = DscGains.preset(args.start) if args.controller == "dsc" else LinePreviewGains()
     if args.paper_law:
         base = base.replace(friction_ref=0.0, friction_lead=0.0)
     result = tune(

@@ -14,7 +14,8 @@ import numpy as np
 
 from .. import scenarios
 from .._api import simulate_many
-from .._core import DscGains, PlantParams
+from .. import _core
+from .._core import DscGains, LinePreviewGains, PlantParams
 from ..validation import error, integer, real, worker_count
 from .scoring import PAPER_TARGETS, PlantCase, _cases, _check_targets, _runs, score_runs
 from .spaces import PAPER_LAW_SPACE
@@ -39,7 +40,7 @@ class TuneResult:
     """Best gains found, their score (<= 1 meets every target), the figures per case, and
     the history of best scores per generation."""
 
-    gains: DscGains
+    gains: DscGains | LinePreviewGains
     score: float
     cases: list[dict[str, Any]]
     history: list[float] = field(default_factory=list)
@@ -60,7 +61,7 @@ def _decode(z: float, lo: float, hi: float) -> float:
 
 def tune(
     *,
-    base: DscGains | None = None,
+    base: DscGains | LinePreviewGains | None = None,
     space: Mapping[str, tuple[float, float]] = PAPER_LAW_SPACE,
     plants: Sequence[PlantParams | PlantCase] | None = None,
     references: Sequence[str] = tuple(PAPER_TARGETS),
@@ -82,7 +83,8 @@ def tune(
     ``plants[0]`` is the nominal plant, which must meet ``targets``; the other plants
     (robustness cases) may miss them by ``robust_factor``. ``budget`` is the number of
     gain sets evaluated (each costs ``len(plants) *
-    len(references)`` closed-loop runs); ``base`` (default ``DscGains()``) gives the
+    len(references)`` closed-loop runs); ``base`` (default: the default gains of the
+    ``controller`` in the keyword arguments, the DSC's without one) gives the
     fields not searched and the starting point. Extra keyword arguments go to
     ``simulate`` for every run (e.g. ``observer_init``, ``duration``).
 
@@ -93,10 +95,13 @@ def tune(
     coordinate's first samples have a standard deviation of ``sigma0 / 4`` of its encoded
     range in both methods. ``parents`` is the number of parents of ``"es"``; CMA-ES
     recombines the best half of each generation with its own weights."""
+    controller = simulate_kwargs.get("controller", "dsc")
     if base is None:
-        base = DscGains()
-    elif not isinstance(base, DscGains):
-        raise error("base", type(base).__name__, "a pneumri.DscGains or None")
+        base = _core.gains_for(controller)
+    elif not isinstance(base, (DscGains, LinePreviewGains)):
+        raise error(
+            "base", type(base).__name__, "a pneumri.DscGains, a pneumri.LinePreviewGains or None"
+        )
     base_d = base.to_dict()
     references, targets = _check_targets(targets, references, saturation_limit, robust_factor)
     if not isinstance(method, str) or method not in METHODS:
@@ -114,11 +119,11 @@ def tune(
     if not sigma0 > 0:
         raise error("sigma0", sigma0, "a finite step > 0")
     if not isinstance(space, Mapping) or not space:
-        raise error("space", space, "a non-empty dict DscGains field -> (low, high)")
+        raise error("space", space, f"a non-empty dict {type(base).__name__} field -> (low, high)")
     names = list(space)
     for n in names:
         if n not in base_d:
-            raise error(f"space.{n}", n, f"a DscGains field: {', '.join(base_d)}")
+            raise error(f"space.{n}", n, f"a {type(base).__name__} field: {', '.join(base_d)}")
         r = space[n]
         if isinstance(r, (str, bytes)) or not isinstance(r, Sequence) or len(r) != 2:
             raise error(f"space.{n}", r, "a range (low, high)")
@@ -131,13 +136,13 @@ def tune(
     cases = _cases(plants, references)
     t0 = time.perf_counter()
 
-    def to_gains(z: np.ndarray) -> DscGains:
+    def to_gains(z: np.ndarray) -> DscGains | LinePreviewGains:
         d = dict(base_d)
         for n, zi, a, b in zip(names, z, lo, hi):
             d[n] = _decode(float(zi), a, b)
         return base.replace(**d)
 
-    def score_many(zs: list[np.ndarray]) -> list[tuple[float, list, DscGains]]:
+    def score_many(zs: list[np.ndarray]) -> list[tuple[float, list, Any]]:
         gains = [to_gains(z) for z in zs]
         runs = [run for g in gains for run in _runs(g, cases, simulate_kwargs)]
         results = simulate_many(runs, workers=workers)

@@ -49,21 +49,21 @@ DSC_LINE_EXTENSIONS_SPACE: dict[str, tuple[float, float]] = {
 #: its shipped defaults were searched in (with the nominal plant on both plants at the
 #: targets of docs/scenarios.md).
 LINE_PREVIEW_SPACE: dict[str, tuple[float, float]] = {
-    "lp_preview": (0.0, 0.09),
-    "lp_preview_lag": (0.0, 0.06),
-    "lp_pv_filter": (15.0, 300.0),
-    "lp_friction_preview": (0.0, 0.06),
-    "lp_friction_width": (3e-4, 0.02),
-    "lp_impedance": (0.4, 1.5),
-    "lp_flow_ff": (0.0, 2.5),
-    "lp_kp": (30.0, 800.0),
-    "lp_kd": (1.0, 50.0),
-    "lp_ki": (0.5, 2000.0),
-    "lp_omega_v": (50.0, 1500.0),
-    "lp_est_delay": (0.02, 0.05),
-    "lp_est_bandwidth": (3.0, 40.0),
-    "lp_est_memory": (0.5, 30.0),
-    "lp_est_v_min": (0.001, 0.02),
+    "preview": (0.0, 0.09),
+    "preview_lag": (0.0, 0.06),
+    "pv_filter": (15.0, 300.0),
+    "friction_preview": (0.0, 0.06),
+    "friction_width": (3e-4, 0.02),
+    "impedance": (0.4, 1.5),
+    "flow_ff": (0.0, 2.5),
+    "kp": (30.0, 800.0),
+    "kd": (1.0, 50.0),
+    "ki": (0.5, 2000.0),
+    "omega_v": (50.0, 1500.0),
+    "est_delay": (0.02, 0.05),
+    "est_bandwidth": (3.0, 40.0),
+    "est_memory": (0.5, 30.0),
+    "est_v_min": (0.001, 0.02),
 }
 
 

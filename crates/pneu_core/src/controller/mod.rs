@@ -754,6 +754,120 @@ mod tests {
         assert_eq!(other, st);
     }
 
+    /// The rollback of a non-finite step and the fault path hold for the line-preview law
+    /// too: a step whose result overflows leaves its state as it was, an unusable input
+    /// touches neither the law's state nor the filters, and the next usable step goes on.
+    #[test]
+    fn line_preview_steps_roll_back_and_hold_on_faults() {
+        let c = controller(ControllerKind::LinePreview);
+        let inp = |k: usize| ControllerInput {
+            x: 0.01 + 1e-5 * k as f64,
+            p_v: 3.0e5,
+            p_a: f64::NAN,
+            x_d: 0.012,
+            dx_d: 0.01,
+            ddx_d: 0.1,
+        };
+        let mut st = c.initial_state(OBSERVER_INIT).unwrap();
+        for k in 0..20 {
+            c.step(&mut st, &inp(k));
+        }
+        assert_eq!(st.fault(), 0);
+        // An integral at the edge of the f64 range overflows the wanted pressure.
+        st.line_preview_mut().unwrap().force_i = f64::MAX;
+        let before = st;
+        assert_eq!(c.step(&mut st, &inp(20)), U_NEUTRAL);
+        assert_eq!(st.fault(), fault::NUMERIC);
+        assert_eq!(st.law, before.law);
+        assert_eq!(st.frame.velocity, before.frame.velocity);
+        assert_eq!(st.frame.steps, before.frame.steps + 1);
+        // Unusable inputs: neutral, flagged, nothing else touched.
+        st.line_preview_mut().unwrap().force_i = 0.0;
+        c.step(&mut st, &inp(21));
+        assert_eq!(st.fault(), 0);
+        let held = st;
+        for bad in [
+            ControllerInput {
+                x: f64::NAN,
+                ..inp(22)
+            },
+            ControllerInput {
+                p_v: 1e9,
+                ..inp(22)
+            },
+            ControllerInput {
+                ddx_d: f64::INFINITY,
+                ..inp(22)
+            },
+        ] {
+            assert_eq!(c.step(&mut st, &bad), U_NEUTRAL);
+            assert_ne!(st.fault(), 0);
+            assert_eq!(st.law, held.law);
+            assert_eq!(st.frame.velocity, held.frame.velocity);
+        }
+        // Back from the gap it steps again, from the held state.
+        let u = c.step(&mut st, &inp(25));
+        assert_eq!(st.fault(), 0);
+        assert!(u.is_finite() && st.frame.gap == 0);
+    }
+
+    /// A state of another law is refused by the step (`STATE_KIND`), untouched.
+    #[test]
+    fn a_state_of_another_law_is_refused() {
+        let (dsc, lp) = (
+            controller(ControllerKind::Dsc),
+            controller(ControllerKind::LinePreview),
+        );
+        let mut st = dsc.initial_state(OBSERVER_INIT).unwrap();
+        let before = st;
+        let inp = ControllerInput {
+            x: 0.0,
+            p_v: 3e5,
+            p_a: f64::NAN,
+            x_d: 0.0,
+            dx_d: 0.0,
+            ddx_d: 0.0,
+        };
+        assert_eq!(lp.step(&mut st, &inp), U_NEUTRAL);
+        assert_eq!(st.fault(), fault::STATE_KIND);
+        assert_eq!(st.law, before.law);
+    }
+
+    /// The one gains rule: each law takes its own gains type or a flat list of its own
+    /// fields; another law's gain is refused as such, an old lp_ name with its new name.
+    #[test]
+    fn gains_are_the_laws_own() {
+        use ControllerKind as K;
+        for kind in [K::Dsc, K::NoLineCompensation, K::LinePreview] {
+            let g = Gains::default_for(kind);
+            assert!(g.is_for(kind));
+            assert!(Controller::new(PlantParams::default(), g, kind, 1e-3).is_ok());
+        }
+        let e = Controller::new(
+            PlantParams::default(),
+            DscGains::default(),
+            K::LinePreview,
+            1e-3,
+        )
+        .unwrap_err();
+        assert_eq!(e.field, "gains");
+        let lp = Gains::default_for(K::LinePreview);
+        let g = lp.with_overrides(K::LinePreview, [("kp", 100.0)]).unwrap();
+        assert_eq!(g.get("kp"), Some(100.0));
+        let e = lp.with_overrides(K::LinePreview, [("k1", 20.0)]).unwrap_err();
+        assert!(e.field == "k1" && e.allowed.contains("DSC"), "{e}");
+        let e = lp.with_overrides(K::LinePreview, [("lp_kp", 20.0)]).unwrap_err();
+        assert!(e.allowed.contains("here kp"), "{e}");
+        let dsc = Gains::default_for(K::Dsc);
+        let e = dsc.with_overrides(K::Dsc, [("kp", 20.0)]).unwrap_err();
+        assert!(e.field == "kp" && e.allowed.contains("line-preview"), "{e}");
+        let e = dsc.with_overrides(K::Dsc, [("bogus", 1.0)]).unwrap_err();
+        assert!(e.allowed.contains("k1"), "{e}");
+        // A name both laws have is each law's own.
+        assert!(dsc.with_overrides(K::Dsc, [("notch_q", 2.0)]).is_ok());
+        assert!(lp.with_overrides(K::LinePreview, [("notch_q", 2.0)]).is_ok());
+    }
+
     /// `ref_lead` is exactly the velocity feedforward previewed by `ref_lead ddx_d`: a
     /// controller with the lead equals one without it fed `dx_d + ref_lead ddx_d`, bit for
     /// bit (the acceleration is otherwise unused with `friction_ref = 0`).

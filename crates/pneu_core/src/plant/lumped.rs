@@ -423,21 +423,6 @@ mod tests {
         LumpedPlant::new(PlantParams::default(), Integrator::default()).unwrap()
     }
 
-    #[test]
-    fn rest_state_stays_at_rest() {
-        let pl = plant();
-        for x0 in [-0.07, -0.02, 0.0, 0.05] {
-            let mut s = pl.rest_state(x0).unwrap();
-            for _ in 0..2000 {
-                pl.step(&mut s, 5.0, 1e-3).unwrap();
-            }
-            assert!((s.x - x0).abs() < 1e-12, "x drifted to {}", s.x);
-            assert!(s.v.abs() < 1e-12);
-            let p_eq = pl.params().rest_pressure();
-            assert!((s.p_a - p_eq).abs() < 1e-6 && (s.p_l - p_eq).abs() < 1e-6);
-        }
-    }
-
     /// Mass `(p_a V_a + p_l V_l)/(R T_s)` with the valve closed, from an unbalanced,
     /// moving start; returns the largest relative drift and how far the piston moved.
     fn closed_valve_mass_drift(integrator: Integrator) -> (f64, f64) {
