@@ -28,23 +28,26 @@ def _runs():
     refs = list(pneumri.REFERENCE_NAMES)
     for ref in refs:
         for ctrl in pneumri.CONTROLLER_NAMES:
-            yield f"lumped/{ref}/{ctrl}", dict(reference=ref, controller=ctrl)
+            yield f"lumped/{ref}/{ctrl}", {"reference": ref, "controller": ctrl}
     for preset in ("default", "paper-table1", "tuned-paper-law", "two-plant"):
         yield (
             f"lumped/sine/dsc/{preset}",
-            dict(reference="sine", controller="dsc", gains=pneumri.DscGains.preset(preset)),
+            {"reference": "sine", "controller": "dsc", "gains": pneumri.DscGains.preset(preset)},
         )
     for ref in refs:
         for ctrl in ("line-preview", "dsc"):
             yield (
                 f"high-fidelity/{ref}/{ctrl}",
-                dict(reference=ref, controller=ctrl, plant="high-fidelity"),
+                {"reference": ref, "controller": ctrl, "plant": "high-fidelity"},
             )
     faults = {"dropout": (2.0, 2.3), "sensor_step": (4.0, 4.5, 0.002), "valve_stuck": (6.0, 6.1)}
     for ctrl in pneumri.CONTROLLER_NAMES:
-        yield f"lumped/sine/{ctrl}/faults", dict(reference="sine", controller=ctrl, faults=faults)
+        yield (
+            f"lumped/sine/{ctrl}/faults",
+            {"reference": "sine", "controller": ctrl, "faults": faults},
+        )
     ext = {"notch_freq": 8.0, "ref_lead": 0.03, "obs_injection": 100.0}
-    yield "lumped/sine/dsc/extensions", dict(reference="sine", controller="dsc", gains=ext)
+    yield "lumped/sine/dsc/extensions", {"reference": "sine", "controller": "dsc", "gains": ext}
 
 
 def _digest(a) -> str:
@@ -56,7 +59,7 @@ def fingerprints() -> dict[str, dict[str, str]]:
     for name, kw in _runs():
         try:
             res = pneumri.simulate(**kw)
-        except Exception as e:  # a run the build refuses is part of its fingerprint
+        except (pneumri.ParameterError, pneumri.SimulationError) as e:  # part of the print
             out[name] = {"error": f"{type(e).__name__}: {e}"}
             continue
         row = {f"signal:{s}": _digest(res.trace[i]) for i, s in enumerate(res.signals)}

@@ -363,15 +363,17 @@ def test_sweep_prints_labelled_units(tmp_path):
     assert out.returncode == 0, out.stderr
     header = next(line for line in out.stdout.splitlines() if "run_id" in line).split()
     for col in ("max_abs_error[mm]", "rms_error[mm]", "valve_saturation[%]",
-                "observer_error[kPa]", "command_variation[V/s]"):  # fmt: skip
+                "reconstruction_error[kPa]", "command_variation[V/s]"):  # fmt: skip
         assert col in header, header
     assert "max_abs_error" not in header  # no unlabelled metric column
     row = next(line for line in out.stdout.splitlines() if line.split()[:1] == ["1"]).split()
     expected = pneumri.simulate("sine", params={"L_l": 12.0}, duration=1.5, record=False).metrics
     col = header.index("max_abs_error[mm]")
     assert row[col] == f"{expected['max_abs_error'] * 1e3:.4g}"
-    col = header.index("observer_error[kPa]")
-    assert row[col] == f"{expected['observer_error'] / 1e3:.4g}"
+    col = header.index("reconstruction_error[kPa]")
+    assert row[col] == f"{expected['reconstruction_error'] / 1e3:.4g}"
+    # The default controller has no observer: its observer_error column is nan.
+    assert row[header.index("observer_error[kPa]")] == "NaN"
     # The CSV stays in SI units, unlabelled as the API's table.
     table = pd.read_csv(tmp_path / "table.csv")
     assert table.loc[1, "max_abs_error"] == pytest.approx(expected["max_abs_error"], rel=1e-15)

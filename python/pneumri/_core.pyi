@@ -330,7 +330,6 @@ def _restore_plant(
     plant: str = "lumped",
     hifi: dict[str, float] | None = None,
 ) -> Plant: ...
-
 def open_loop_windows(
     u: npt.NDArray[np.float64],
     starts: list[int],

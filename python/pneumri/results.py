@@ -197,9 +197,7 @@ class SimulationResult:
             estimated = "measured" if self.controller == "no-line-compensation" else "observed"
             ax.plot(t, self.p_a_hat / 1e3, "--", color="C1", lw=0.9, label=f"$p_a$ {estimated}")
             if self.controller != "no-line-compensation":
-                ax.plot(
-                    t, self.p_l_hat / 1e3, "--", color="C4", lw=0.9, label=f"$p_l$ {estimated}"
-                )
+                ax.plot(t, self.p_l_hat / 1e3, "--", color="C4", lw=0.9, label=f"$p_l$ {estimated}")
         ax.set_ylabel("pressure (kPa)")
         ax.legend(loc="best", fontsize="small", ncols=2)
         ax = axes[3]

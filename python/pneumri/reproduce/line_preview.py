@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import tune
 from .._api import simulate_many
-from .._core import DscGains, PlantParams
+from .._core import DscGains, LinePreviewGains, PlantParams
 from ..scenarios import (
     COMMAND_VARIATION_LIMIT,
     HIFI_TARGET_FACTOR,
@@ -33,8 +33,8 @@ from .experiments import PAPER_LAW_NOMINAL, durations
 PLANTS = ("lumped", "high-fidelity")
 
 #: The compared controllers: label -> (controller, gains).
-COMPARED: dict[str, tuple[str, DscGains]] = {
-    "line-preview": ("line-preview", DscGains()),
+COMPARED: dict[str, tuple[str, DscGains | LinePreviewGains]] = {
+    "line-preview": ("line-preview", LinePreviewGains()),
     "DSC (default preset)": ("dsc", DscGains()),
     "DSC (two-plant preset)": ("dsc", DscGains.preset("two-plant")),
     "DSC, paper's law (nominal gains)": ("dsc", DscGains(**PAPER_LAW_NOMINAL)),

@@ -49,9 +49,11 @@ A pandas DataFrame, one row per run in run-id order (the index equals ``run_id``
 run id (the run's index in the expanded space), ``sample`` (Monte Carlo only), the swept
 values, then every metric of docs/scenarios.md (``max_abs_error``, ``steady_error``,
 ``rms_error``, ``valve_saturation``, ``observer_error``, ``observer_error_p_l``,
-``steady_error_excl_edges``; m, m, m, fraction, Pa, Pa, m; NaN where a metric is not
-defined, e.g. ``steady_error`` of a run shorter than 5 s or ``steady_error_excl_edges``
-outside the ``disturbance`` scenario), ``steps``, ``error`` (``None``, or the message of
+``reconstruction_error``, ``steady_error_excl_edges``, ``command_variation``; m, m, m,
+fraction, Pa, Pa, Pa, m, V/s; NaN where a metric is not defined, e.g. ``steady_error`` of a
+run shorter than 5 s, ``steady_error_excl_edges`` outside the ``disturbance`` scenario,
+``observer_error`` of a controller without an observer, ``reconstruction_error`` of one
+other than line-preview), ``steps``, ``error`` (``None``, or the message of
 a run that failed with :class:`pneumri.SimulationError`: one failed run does not stop the
 sweep; its metrics are NaN and ``steps`` counts the steps done) and ``spec_hash`` (a
 SHA-256 of the run's full spec: reference, controller, plant, every parameter and gain,

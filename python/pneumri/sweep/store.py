@@ -19,7 +19,8 @@ from .space import _describe, _Plan
 
 #: Runs per chunk when ``chunk_size`` is not given.
 DEFAULT_CHUNK_SIZE = 256
-#: The metrics of docs/scenarios.md, one float column each (m, m, m, fraction, Pa, Pa, m).
+#: The metrics of docs/scenarios.md, one float column each (m, m, m, fraction, Pa, Pa, Pa,
+#: m, V/s).
 METRICS = (
     "max_abs_error",
     "steady_error",
@@ -27,6 +28,7 @@ METRICS = (
     "valve_saturation",
     "observer_error",
     "observer_error_p_l",
+    "reconstruction_error",
     "steady_error_excl_edges",
     "command_variation",
 )

@@ -12,9 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import scenarios
+from .. import _core, scenarios
 from .._api import simulate_many
-from .. import _core
 from .._core import DscGains, LinePreviewGains, PlantParams
 from ..validation import error, integer, real, worker_count
 from .scoring import PAPER_TARGETS, PlantCase, _cases, _check_targets, _runs, score_runs
