@@ -32,7 +32,10 @@ fn contract<P: Plant>(plant: &P, what: &str) {
         assert!((t.p_l - p0).abs() < 1e-6, "{what}: p_l {}", t.p_l);
         let m = plant.measure(&mut s);
         assert!(m.x.is_finite() && m.p_v.is_finite(), "{what}");
-        assert!((m.x - t.x).abs() < 1e-4 && (m.p_v - t.p_v).abs() < 2e3, "{what}: {m:?}");
+        assert!(
+            (m.x - t.x).abs() < 1e-4 && (m.p_v - t.p_v).abs() < 2e3,
+            "{what}: {m:?}"
+        );
     }
     // The supply at its nominal value is the plain step, bit for bit.
     let s0 = plant.rest_state(0.0).unwrap();
@@ -110,7 +113,10 @@ fn the_high_fidelity_plant_keeps_the_contract() {
         ),
         ("lumped equivalent", HiFiParams::lumped_equivalent()),
     ] {
-        contract(&HiFiPlant::new(p, h).unwrap(), &format!("high-fidelity {name}"));
+        contract(
+            &HiFiPlant::new(p, h).unwrap(),
+            &format!("high-fidelity {name}"),
+        );
     }
 }
 

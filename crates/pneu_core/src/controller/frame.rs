@@ -26,6 +26,10 @@ pub(crate) trait LawStep {
     ) -> f64;
     /// Whether the values `st` carries to the next step are finite.
     fn finite(st: &Self::State) -> bool;
+    /// Whether the step runs on the state in place with a backup for the rollback (a
+    /// large state: one copy per step) rather than on a local copy committed when finite
+    /// (a small state the compiler keeps in registers: the faster of the two there).
+    const IN_PLACE: bool = false;
 }
 
 /// The frame's mutable state: counters, the last valid sample, the position filters, the
@@ -298,14 +302,27 @@ impl Frame {
         state: &mut L::State,
         inp: &ControllerInput,
     ) -> f64 {
-        let (mut f, mut s) = (*frame, *state);
+        let mut f = *frame;
         let sample = self.begin(&mut f, inp);
-        let u = law.step(&mut s, &mut f.command, &sample, inp);
-        if Self::finite(&f) && L::finite(&s) {
-            (*frame, *state) = (f, s);
-            u
+        if L::IN_PLACE {
+            let backup = *state;
+            let u = law.step(state, &mut f.command, &sample, inp);
+            if Self::finite(&f) && L::finite(state) {
+                *frame = f;
+                u
+            } else {
+                *state = backup;
+                frame.fault_step(fault::NUMERIC)
+            }
         } else {
-            frame.fault_step(fault::NUMERIC)
+            let mut s = *state;
+            let u = law.step(&mut s, &mut f.command, &sample, inp);
+            if Self::finite(&f) && L::finite(&s) {
+                (*frame, *state) = (f, s);
+                u
+            } else {
+                frame.fault_step(fault::NUMERIC)
+            }
         }
     }
 

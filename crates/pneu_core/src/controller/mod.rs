@@ -854,9 +854,13 @@ mod tests {
         let lp = Gains::default_for(K::LinePreview);
         let g = lp.with_overrides(K::LinePreview, [("kp", 100.0)]).unwrap();
         assert_eq!(g.get("kp"), Some(100.0));
-        let e = lp.with_overrides(K::LinePreview, [("k1", 20.0)]).unwrap_err();
+        let e = lp
+            .with_overrides(K::LinePreview, [("k1", 20.0)])
+            .unwrap_err();
         assert!(e.field == "k1" && e.allowed.contains("DSC"), "{e}");
-        let e = lp.with_overrides(K::LinePreview, [("lp_kp", 20.0)]).unwrap_err();
+        let e = lp
+            .with_overrides(K::LinePreview, [("lp_kp", 20.0)])
+            .unwrap_err();
         assert!(e.allowed.contains("here kp"), "{e}");
         let dsc = Gains::default_for(K::Dsc);
         let e = dsc.with_overrides(K::Dsc, [("kp", 20.0)]).unwrap_err();
@@ -865,7 +869,9 @@ mod tests {
         assert!(e.allowed.contains("k1"), "{e}");
         // A name both laws have is each law's own.
         assert!(dsc.with_overrides(K::Dsc, [("notch_q", 2.0)]).is_ok());
-        assert!(lp.with_overrides(K::LinePreview, [("notch_q", 2.0)]).is_ok());
+        assert!(lp
+            .with_overrides(K::LinePreview, [("notch_q", 2.0)])
+            .is_ok());
     }
 
     /// `ref_lead` is exactly the velocity feedforward previewed by `ref_lead ddx_d`: a

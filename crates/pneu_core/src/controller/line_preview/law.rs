@@ -206,6 +206,7 @@ impl LinePreviewLaw {
 
 impl LawStep for LinePreviewLaw {
     type State = LinePreviewState;
+    const IN_PLACE: bool = true;
 
     #[inline(always)]
     fn step(
