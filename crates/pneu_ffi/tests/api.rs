@@ -417,3 +417,28 @@ fn a_gain_the_controller_does_not_use_is_refused_at_construction() {
         pneu_config_free(c);
     }
 }
+
+/// The core's rules hold through C: an observer start for a controller without an observer
+/// is refused (not ignored), and the DSC takes it.
+#[test]
+fn observer_init_is_refused_for_a_controller_without_an_observer() {
+    let c = pneu_config_new();
+    assert_eq!(set(c, "observer_init", 3.0e5), PNEU_OK);
+    // SAFETY: live config; the controller is freed once.
+    unsafe {
+        for kind in [
+            PNEU_CONTROLLER_LINE_PREVIEW,
+            PNEU_CONTROLLER_NO_LINE_COMPENSATION,
+        ] {
+            assert_eq!(set(c, "controller", kind as f64), PNEU_OK);
+            assert!(pneu_controller_new(c, 1e-3).is_null());
+            assert_eq!(pneu_last_error_code(), PNEU_ERR_RANGE);
+            assert!(last_error().contains("observer_init"), "{}", last_error());
+        }
+        assert_eq!(set(c, "controller", PNEU_CONTROLLER_DSC as f64), PNEU_OK);
+        let k = pneu_controller_new(c, 1e-3);
+        assert!(!k.is_null());
+        pneu_controller_free(k);
+        pneu_config_free(c);
+    }
+}

@@ -57,12 +57,14 @@ fn steps_and_checkpoints_do_not_allocate() {
                 assert_eq!(pneu_plant_state(p, s.as_mut_ptr()), PNEU_OK);
                 if i == 2500 {
                     assert!(!pneu_controller_measures(k).is_null());
-                    assert_eq!(pneu_controller_state_size(k), buf.len());
+                    // Each law's own length, within the longest.
+                    let n = pneu_controller_state_size(k);
+                    assert!(n > 0 && n <= buf.len());
                     assert_eq!(
                         pneu_controller_save(k, buf.as_mut_ptr(), buf.len()),
                         PNEU_OK
                     );
-                    assert_eq!(pneu_controller_restore(k, buf.as_ptr(), buf.len()), PNEU_OK);
+                    assert_eq!(pneu_controller_restore(k, buf.as_ptr(), n), PNEU_OK);
                 }
             }
             // The refusals of the step functions, twice (the second overwrites a message).
