@@ -82,7 +82,7 @@ __version__ = "0.1.0"
 
 # The submodules, available after ``import pneumri``. ``pneumri.sweep`` is the sweep
 # package and is callable: ``pneumri.sweep(space, ...)`` is ``pneumri.sweep.sweep(space, ...)``.
-from . import identification, reproduce, scenarios, sweep, tune
+from . import benchmark, identification, reproduce, scenarios, sweep, tune
 from .identification import (
     Excitation,
     IdentificationResult,
@@ -98,6 +98,7 @@ __all__ += [
     "IdentificationResult",
     "MonteCarlo",
     "SweepInterrupted",
+    "benchmark",
     "excitation",
     "identification",
     "identify",
