@@ -13,11 +13,13 @@ nav:
   - Scenarios and metrics: scenarios.md
   - Controllers and extensions: controllers.md
   - Identification: identification.md
+  - Benchmark of rigs and references: benchmark.md
   - Embedding (C API): embedding.md
   - API reference:
       - pneumri: api/pneumri.md
       - pneumri.scenarios: api/scenarios.md
       - pneumri.sweep: api/sweep.md
+      - pneumri.benchmark: api/benchmark.md
       - pneumri.tune: api/tune.md
       - pneumri.identification: api/identification.md
       - pneumri.reproduce: api/reproduce.md
