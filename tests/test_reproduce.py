@@ -302,3 +302,17 @@ def test_command_variation_is_in_the_lumped_table(report):
         row = rows[ref, "command_variation"]
         for ctrl in CONTROLLERS:
             assert row[ctrl] == report["runs"][ref][ctrl]["command_variation"]
+
+
+def test_report_has_the_benchmark_of_rigs_per_plant_and_controller(report, result):
+    """The held-out benchmark's distribution, one row per plant and controller, in the JSON
+    and the Markdown report; the ratios are the benchmark's own (median <= p90 <= worst)."""
+    rows = report["benchmark"]
+    assert {(r["plant"], r["controller"]) for r in rows} == {
+        (p, c) for p in ("lumped", "high-fidelity") for c in pneumri.CONTROLLER_NAMES
+    }
+    for r in rows:
+        assert r["split"] == "held-out" and r["cases"] == 4  # --quick: 2 rigs x 2 references
+        assert r["median"] <= r["p90"] <= r["worst"]
+    md = Path(result[1]["report_md"]).read_text(encoding="utf-8")
+    assert "## The benchmark of rigs and references (held-out set)" in md

@@ -11,8 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__, tune
+from .. import benchmark as bench
 from .._api import simulate_many
-from .._core import DscGains, PlantParams
+from .._core import CONTROLLER_NAMES, DscGains, PlantParams
 from ..scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT, REFERENCES
 from . import experiments, figures, line_preview, report
 from .experiments import CONTROLLERS, PAPER, PLANT, PRESET_NAMES
@@ -134,6 +135,8 @@ def run(
     _log(progress, "the line-preview controller beside the others, and with a wrong model...")
     lp_rows, lp_sine = line_preview.comparison(duration_scale)
     lp_mismatch = line_preview.mismatch(duration_scale)
+    _log(progress, "the benchmark of rigs and references (held-out set), three controllers...")
+    bench_rows = _benchmark(duration_scale)
 
     writers = figures.writers(
         runs, params, rob_rows, hifi, line_resp, gains, closed, trade, hifi_rows, lp_sine
@@ -213,6 +216,7 @@ def run(
         ],
         "fig4_verdict_high_fidelity": report.fig4_verdict(hifi_rows),
         "line_preview": {"comparison": lp_rows, "model_mismatch": lp_mismatch},
+        "benchmark": bench_rows,
         "figures": list(FIGURES),
         "elapsed_s": elapsed,
     }
@@ -221,6 +225,7 @@ def run(
     extra_lines += report.hifi_md(hifi_rows, split, closed, causes, phys, line_resp, gains)
     extra_lines += report.tradeoff_md(trade)
     extra_lines += line_preview.markdown(lp_rows, lp_mismatch)
+    extra_lines += _benchmark_md(bench_rows, duration_scale)
     report_md.write_text(
         report.markdown(settings, rows, findings, FIGURES, elapsed, extra_lines), encoding="utf-8"
     )
@@ -235,3 +240,40 @@ def run(
         "settings": settings,
         "elapsed": elapsed,
     }
+
+
+def _benchmark(duration_scale: float) -> list[dict[str, Any]]:
+    """The distribution of the ratio to the targets on the benchmark's held-out set, per
+    plant and controller (16 rigs x 4 references; 2 x 2 with ``--quick``)."""
+    n_rigs, n_refs = (16, 4) if duration_scale == 1.0 else (2, 2)
+    tables = [
+        bench.benchmark(c, plant=p, split="held-out", n_rigs=n_rigs, n_references=n_refs)
+        for p in ("lumped", "high-fidelity")
+        for c in CONTROLLER_NAMES
+    ]
+    return [{k: _finite_or_none(v) for k, v in s.items()} for s in bench.summary(tables)]
+
+
+def _benchmark_md(rows: list[dict[str, Any]], duration_scale: float) -> list[str]:
+    lines = [
+        "",
+        "## The benchmark of rigs and references (held-out set)",
+        "",
+        "Each controller with its shipped gains and its model equal to the rig, on the "
+        "held-out set of `pneumri.benchmark` (rigs over the envelope b 0.5-15 N s/m, F_f "
+        "0.05-4.5 N, d_f -5..5 N, L_l 5-15 m, A_max and V_a0 scaled, p_b 2.5-3.5 bar; "
+        "multisines, ramp-and-hold, slow passes and chirps within the paper's envelope). "
+        "The ratio is the larger of the max and steady errors over the target (the paper's "
+        "sine figures on the lumped plant, 1.5x them on the high-fidelity one)"
+        + (" (`--quick`: 4 cases per row)." if duration_scale != 1.0 else "."),
+        "",
+        "| plant | controller | cases | median | 90th pct | worst | meet every target |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    fmt = lambda v: "n/a" if v is None else f"{v:.2f}"
+    for r in rows:
+        lines.append(
+            f"| {r['plant']} | {r['controller']} | {r['cases']} | {fmt(r['median'])} | "
+            f"{fmt(r['p90'])} | {fmt(r['worst'])} | {100 * (r['meets'] or 0):.0f} % |"
+        )
+    return lines
