@@ -21,13 +21,24 @@ def main(argv=None) -> int:
     ap.add_argument("--rigs", type=int, default=16)
     ap.add_argument("--references", type=int, default=4)
     ap.add_argument("--plants", default="lumped,high-fidelity")
+    ap.add_argument("--controllers", default=",".join(pneumri.CONTROLLER_NAMES))
+    ap.add_argument("--lp-gain", action="append", default=[], metavar="NAME=VALUE",
+                    help="a LinePreviewGains field for the line-preview runs, e.g. "
+                    "design_bandwidth=1.2 (repeatable)")  # fmt: skip
     args = ap.parse_args(argv)
+    lp = {k: float(v) for k, v in (item.split("=", 1) for item in args.lp_gain)}
     tables = []
     for plant in args.plants.split(","):
-        for ctrl in pneumri.CONTROLLER_NAMES:
+        for ctrl in args.controllers.split(","):
             t0 = time.perf_counter()
+            gains = pneumri.LinePreviewGains(**lp) if ctrl == "line-preview" else None
             df = B.benchmark(
-                ctrl, plant=plant, split=args.split, n_rigs=args.rigs, n_references=args.references
+                ctrl,
+                plant=plant,
+                split=args.split,
+                n_rigs=args.rigs,
+                n_references=args.references,
+                gains=gains,
             )
             tables.append(df)
             print(f"# {plant} {ctrl}: {len(df)} cases in {time.perf_counter() - t0:.1f} s")

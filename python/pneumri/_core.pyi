@@ -167,6 +167,10 @@ class LinePreviewGains:
     kp: float
     kd: float
     ki: float
+    design_bandwidth: float
+    design_lead: float
+    design_integral: float
+    design_lag: float
     omega_v: float
     est_delay: float
     est_bandwidth: float

@@ -374,6 +374,16 @@ impl Controller {
         }
     }
 
+    /// The line-preview law's position feedback `(kp, kd, ki)` as it runs: its gains', or
+    /// designed from the model (`LinePreviewGains::design_bandwidth > 0`); `None` for the
+    /// other laws.
+    pub fn line_preview_feedback(&self) -> Option<(f64, f64, f64)> {
+        match &self.law {
+            Law::LinePreview(l) => Some(l.feedback()),
+            Law::Dsc(_) => None,
+        }
+    }
+
     /// The delay of the line-preview law's frame, control periods: its reconstruction
     /// `p_a_rec` estimates the chamber pressure this many samples ago (`None` for the
     /// other laws).

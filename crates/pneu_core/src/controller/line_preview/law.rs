@@ -39,6 +39,11 @@ pub(crate) struct LinePreviewLaw {
     pub(super) cov_trace: f64,
     /// Factor of the valve loop's low-pass on `p_v`, `1 - exp(-2 pi f T)` (1: off).
     pub(super) pv_factor: f64,
+    /// Position feedback `kp`, `kd`, `ki`: the gains', or designed from the model
+    /// (`design_bandwidth > 0`, `gains::designed_feedback`).
+    pub(super) kp: f64,
+    pub(super) kd: f64,
+    pub(super) ki: f64,
 }
 
 impl LinePreviewLaw {
@@ -47,7 +52,14 @@ impl LinePreviewLaw {
     pub(crate) fn new(params: &PlantParams, gains: &LinePreviewGains, dt: f64) -> Self {
         let rt = params.R * params.T_s;
         let c0 = initial_cov(gains);
+        let (kp, kd, ki) = match gains.design_bandwidth > 0.0 {
+            true => super::gains::designed_feedback(params, gains),
+            false => (gains.kp, gains.kd, gains.ki),
+        };
         Self {
+            kp,
+            kd,
+            ki,
             valve: Valve::new(params),
             rt,
             z_c: (GAMMA_AIR * rt).sqrt() / params.A_l,
@@ -112,6 +124,12 @@ impl LinePreviewLaw {
     /// The gains.
     pub(crate) fn gains(&self) -> &LinePreviewGains {
         &self.gains
+    }
+
+    /// The position feedback `(kp, kd, ki)` the law runs (designed from the model with
+    /// `design_bandwidth > 0`).
+    pub(crate) fn feedback(&self) -> (f64, f64, f64) {
+        (self.kp, self.kd, self.ki)
     }
 
     /// One healthy step: start or restart, the estimator on the measured `p_v`, then the
@@ -188,8 +206,8 @@ impl LinePreviewLaw {
         // Part 3's feedback, in force units.
         let e = x - x_d;
         st.e = e;
-        let f_pd = -(g.kp * e + g.kd * (v - dx_d));
-        st.force_i -= g.ki * e * dt;
+        let f_pd = -(self.kp * e + self.kd * (v - dx_d));
+        st.force_i -= self.ki * e * dt;
         st.f_fb = f_pd + st.force_i;
         p_src += f_pd / p.A_a;
         st.p_src = p_src;
