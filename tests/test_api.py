@@ -1078,10 +1078,11 @@ def test_controller_state_and_reset():
     # The line-preview law's state is visible too: its own fields, arrays as lists.
     lp = Controller().state
     assert set(lp) - frame_keys == {
-        "b_hat", "F_f_hat", "d_f_hat", "p_a_rec", "e", "history", "head", "cov", "lp1",
-        "lp2", "force_i", "a_prev", "p_star", "p_src", "f_fb", "p_v_filtered",
+        "b_hat", "F_f_hat", "d_f_hat", "p_a_rec", "e", "history", "head", "info",
+        "info_vec", "prior", "lp1", "lp2", "force_i", "a_prev", "p_star", "p_src", "f_fb",
+        "p_v_filtered",
     }  # fmt: skip
-    assert len(lp["history"]) == 64 and len(lp["cov"]) == 6 and lp["head"] == 0
+    assert len(lp["history"]) == 64 and len(lp["info"]) == 6 and lp["head"] == 0
     g = DscGains()
     assert (fresh["b_hat"], fresh["F_f_hat"], fresh["d_f_hat"]) == (
         g.b_hat0,

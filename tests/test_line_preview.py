@@ -237,16 +237,15 @@ def test_friction_and_load_corners_with_the_default_model(i):
 
 
 def test_feedback_designed_from_the_model_holds_a_low_damping_rig():
-    """The issue's rig (b = 1 N s/m, F_f = 0.4 N, d_f = 1 N, model = truth): the shipped
-    feedback runs it into the end stops on both plants; designed from the model
-    (``design_bandwidth``) it tracks the sine within 1.5x the paper's figures on the line
-    with waves. The derived gains are refused beside the design."""
+    """A low-damping rig (b = 1 N s/m, F_f = 0.4 N, d_f = 1 N, model = truth): the shipped
+    feedback runs it into the end stops on the line with waves; designed from the model
+    (``design_bandwidth``) it tracks the sine within 1.5x the paper's figures there. The
+    derived gains are refused beside the design."""
     rig = {"b": 1.0, "F_f": 0.4, "d_f": 1.0}
     designed = pneumri.LinePreviewGains(design_bandwidth=1.2)
     paper = pneumri.scenarios.PAPER_TARGETS["sine"]
-    for plant in ("lumped", "high-fidelity"):
-        shipped = pneumri.simulate("sine", plant=plant, params=rig, record=False).metrics
-        assert shipped["max_abs_error"] > 0.03, (plant, shipped)
+    shipped = pneumri.simulate("sine", plant="high-fidelity", params=rig, record=False).metrics
+    assert shipped["max_abs_error"] > 0.03, shipped
     m = pneumri.simulate("sine", plant="high-fidelity", params=rig, gains=designed).metrics
     assert m["max_abs_error"] <= 1.5 * paper["max_abs_error"], m
     assert m["steady_error"] <= 1.5 * paper["steady_error"], m

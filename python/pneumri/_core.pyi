@@ -176,6 +176,7 @@ class LinePreviewGains:
     est_bandwidth: float
     est_memory: float
     est_v_min: float
+    est_prior: float
     b_spread: float
     F_f_spread: float
     d_f_spread: float

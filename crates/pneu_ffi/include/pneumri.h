@@ -35,9 +35,9 @@
 /**
  * Length of the longest controller checkpoint, bytes: a buffer this long holds any
  * kind's (`pneu_controller_state_size` gives a controller's own: 264 bytes for the DSC and
- * the comparison law, 872 for line-preview).
+ * the comparison law, 920 for line-preview).
  */
-#define PNEU_CONTROLLER_STATE_BYTES 872
+#define PNEU_CONTROLLER_STATE_BYTES 920
 
 /**
  * Fault flag: the position measurement was not finite.

@@ -13,8 +13,8 @@ use crate::error::{
 
 /// Length of the longest controller checkpoint, bytes: a buffer this long holds any
 /// kind's (`pneu_controller_state_size` gives a controller's own: 264 bytes for the DSC and
-/// the comparison law, 872 for line-preview).
-pub const PNEU_CONTROLLER_STATE_BYTES: usize = 872;
+/// the comparison law, 920 for line-preview).
+pub const PNEU_CONTROLLER_STATE_BYTES: usize = 920;
 
 /// Fault flag: the position measurement was not finite.
 pub const PNEU_FAULT_X_NON_FINITE: u32 = 1;

@@ -6,6 +6,33 @@ use super::law::LinePreviewLaw;
 use super::state::{LinePreviewState, LINE_HISTORY};
 use crate::params::coulomb_shape;
 
+/// The solution of `A x = b` for a symmetric positive definite 3x3 `A` (upper triangle
+/// `(00, 01, 02, 11, 12, 22)`) by Cholesky; `None` when `A` is not positive definite or
+/// the result is not finite.
+#[inline(always)]
+fn solve3(a: &[f64; 6], b: &[f64; 3]) -> Option<[f64; 3]> {
+    let l00 = a[0].sqrt();
+    let l10 = a[1] / l00;
+    let l20 = a[2] / l00;
+    let d1 = a[3] - l10 * l10;
+    let l11 = d1.sqrt();
+    let l21 = (a[4] - l20 * l10) / l11;
+    let d2 = a[5] - l20 * l20 - l21 * l21;
+    let l22 = d2.sqrt();
+    if !(a[0] > 0.0 && d1 > 0.0 && d2 > 0.0) {
+        return None;
+    }
+    // L z = b, then L^T x = z.
+    let z0 = b[0] / l00;
+    let z1 = (b[1] - l10 * z0) / l11;
+    let z2 = (b[2] - l20 * z0 - l21 * z1) / l22;
+    let x2 = z2 / l22;
+    let x1 = (z1 - l21 * x2) / l11;
+    let x0 = (z0 - l10 * x1 - l20 * x2) / l00;
+    let x = [x0, x1, x2];
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
 impl LinePreviewLaw {
     /// The estimator's step (part 3): reconstructs the chamber pressure `est_delay` ago
     /// from the measured `p_v` and the valve flow of the command held over the last
@@ -39,36 +66,34 @@ impl LinePreviewLaw {
         }
         let y = force - p.m * accel;
         let phi = [v_f, s_f, 1.0];
-        let c = &st.cov;
-        // P phi with P symmetric (upper triangle).
-        let pphi = [
-            c[0] * phi[0] + c[1] * phi[1] + c[2] * phi[2],
-            c[1] * phi[0] + c[3] * phi[1] + c[4] * phi[2],
-            c[2] * phi[0] + c[4] * phi[1] + c[5] * phi[2],
+        // Least squares with exponential forgetting in information form, the prior's
+        // information topped up by the share it loses to the forgetting (stabilized
+        // forgetting, `est_prior`): a direction the motion does not excite (b against F_f
+        // on a monotonic stroke) keeps the prior instead of drifting, and the
+        // information never decays below the prior's (no covariance wind-up).
+        let (lam, w) = (self.forget, self.prior_share);
+        let (r0, i, iv) = (&self.prior_info, &mut st.info, &mut st.info_vec);
+        let outer = [
+            phi[0] * phi[0],
+            phi[0] * phi[1],
+            phi[0] * phi[2],
+            phi[1] * phi[1],
+            phi[1] * phi[2],
+            phi[2] * phi[2],
         ];
-        let denom = self.forget + phi[0] * pphi[0] + phi[1] * pphi[1] + phi[2] * pphi[2];
-        let gain = [pphi[0] / denom, pphi[1] / denom, pphi[2] / denom];
-        let resid = y - (st.b_hat * phi[0] + st.F_f_hat * phi[1] + st.d_f_hat);
-        let inv = self.inv_forget;
-        let mut n = [
-            (c[0] - gain[0] * pphi[0]) * inv,
-            (c[1] - gain[0] * pphi[1]) * inv,
-            (c[2] - gain[0] * pphi[2]) * inv,
-            (c[3] - gain[1] * pphi[1]) * inv,
-            (c[4] - gain[1] * pphi[2]) * inv,
-            (c[5] - gain[2] * pphi[2]) * inv,
-        ];
-        let trace = n[0] + n[3] + n[5];
-        if trace > self.cov_trace {
-            let s = self.cov_trace / trace;
-            for v in n.iter_mut() {
-                *v *= s;
-            }
+        for ((a, o), r) in i.iter_mut().zip(outer).zip(r0) {
+            *a = lam * *a + o + w * r;
         }
-        st.cov = n;
-        st.b_hat = (st.b_hat + gain[0] * resid).clamp(g.b_min, g.b_max);
-        st.F_f_hat = (st.F_f_hat + gain[1] * resid).clamp(g.F_f_min, g.F_f_max);
-        st.d_f_hat = (st.d_f_hat + gain[2] * resid).clamp(g.d_f_min, g.d_f_max);
+        let pull = super::law::sym_mul(r0, &st.prior);
+        for ((b, ph), q) in iv.iter_mut().zip(phi).zip(pull) {
+            *b = lam * *b + ph * y + w * q;
+        }
+        let Some(theta) = solve3(i, iv) else {
+            return;
+        };
+        st.b_hat = theta[0].clamp(g.b_min, g.b_max);
+        st.F_f_hat = theta[1].clamp(g.F_f_min, g.F_f_max);
+        st.d_f_hat = theta[2].clamp(g.d_f_min, g.d_f_max);
     }
 }
 
@@ -102,9 +127,10 @@ mod tests {
         };
         let mut st = LinePreviewState::new(&gains);
         law.start(&mut st, p_a(0), vel(0));
-        st.b_hat = 12.0;
-        st.F_f_hat = 0.5;
-        st.d_f_hat = 3.0;
+        // A prior far off the truth.
+        st.prior = [12.0, 0.5, 3.0];
+        st.info_vec = super::super::law::sym_mul(&st.info, &st.prior);
+        (st.b_hat, st.F_f_hat, st.d_f_hat) = (12.0, 0.5, 3.0);
         for k in 1..20_000i64 {
             // With the valve closed (`a_u = 0`) the reconstruction is
             // p_v + Z_c Q_a(t - tau): choose p_v so it equals p_a(t - tau).

@@ -66,8 +66,13 @@ named_fields! {
         /// The estimator learns only while the filtered velocity exceeds this, m/s (no drift
         /// at rest).
         est_v_min = 0.002421;
-        /// Initial standard deviation of the `b` estimate, N s/m (start of the estimator's
-        /// covariance; also bounds its growth).
+        /// Weight of the prior in the estimator (stabilized forgetting): the share of the
+        /// prior's information the forgetting removes is added back times this (1: the
+        /// prior's information is kept, a direction the motion does not excite stays at
+        /// its prior; 0: plain exponential forgetting).
+        est_prior = 1.0;
+        /// Initial standard deviation of the `b` estimate, N s/m (the prior's spread: its
+        /// information is `1/b_spread^2`).
         b_spread = 10.0;
         /// Initial standard deviation of the `F_f` estimate, N.
         F_f_spread = 5.0;
@@ -146,6 +151,7 @@ impl LinePreviewGains {
             ("kd", self.kd),
             ("ki", self.ki),
             ("est_v_min", self.est_v_min),
+            ("est_prior", self.est_prior),
             ("pv_filter", self.pv_filter),
         ] {
             non_negative(name, value)?;

@@ -1,13 +1,23 @@
 //! The line-preview law's model and its step: parts 1-2 (preview, matched valve) and the
 //! position feedback of part 3 (module doc of `line_preview`).
 
-use super::state::{initial_cov, LinePreviewState, LINE_HISTORY};
+use super::state::{prior_info, LinePreviewState, LINE_HISTORY};
 use super::LinePreviewGains;
 use crate::controller::frame::{LawStep, Sample};
 use crate::controller::ControllerInput;
 use crate::error::ParameterError;
 use crate::params::{coulomb_shape, PlantParams};
 use crate::valve::{Valve, ValveCommand};
+
+/// `A x` for a symmetric 3x3 `A` given by its upper triangle `(00, 01, 02, 11, 12, 22)`.
+#[inline(always)]
+pub(super) fn sym_mul(a: &[f64; 6], x: &[f64; 3]) -> [f64; 3] {
+    [
+        a[0] * x[0] + a[1] * x[1] + a[2] * x[2],
+        a[1] * x[0] + a[3] * x[1] + a[4] * x[2],
+        a[2] * x[0] + a[4] * x[1] + a[5] * x[2],
+    ]
+}
 
 /// Heat capacity ratio of air, for the line's (adiabatic) wave speed.
 const GAMMA_AIR: f64 = 1.4;
@@ -33,10 +43,11 @@ pub(crate) struct LinePreviewLaw {
     pub(super) lp_factor: f64,
     /// Forgetting factor `exp(-T / est_memory)`.
     pub(super) forget: f64,
-    /// Its inverse `1 / forget` (the covariance update's divisor).
-    pub(super) inv_forget: f64,
-    /// Bound on the covariance's trace (its start).
-    pub(super) cov_trace: f64,
+    /// The prior's information `diag(1/b_spread^2, ...)`, its share `(1 - forget)
+    /// est_prior` added at each update (stabilized forgetting).
+    pub(super) prior_info: [f64; 6],
+    /// `(1 - forget) est_prior`.
+    pub(super) prior_share: f64,
     /// Factor of the valve loop's low-pass on `p_v`, `1 - exp(-2 pi f T)` (1: off).
     pub(super) pv_factor: f64,
     /// Position feedback `kp`, `kd`, `ki`: the gains', or designed from the model
@@ -51,7 +62,6 @@ impl LinePreviewLaw {
     /// `check` below) and the period `dt`, s.
     pub(crate) fn new(params: &PlantParams, gains: &LinePreviewGains, dt: f64) -> Self {
         let rt = params.R * params.T_s;
-        let c0 = initial_cov(gains);
         let (kp, kd, ki) = match gains.design_bandwidth > 0.0 {
             true => super::gains::designed_feedback(params, gains),
             false => (gains.kp, gains.kd, gains.ki),
@@ -68,8 +78,8 @@ impl LinePreviewLaw {
             delay: ((gains.est_delay / dt).round() as usize).clamp(1, LINE_HISTORY),
             lp_factor: -(-dt * gains.est_bandwidth).exp_m1(),
             forget: (-dt / gains.est_memory).exp(),
-            inv_forget: 1.0 / (-dt / gains.est_memory).exp(),
-            cov_trace: c0[0] + c0[3] + c0[5],
+            prior_info: prior_info(gains),
+            prior_share: -(-dt / gains.est_memory).exp_m1() * gains.est_prior,
             pv_factor: if gains.pv_filter > 0.0 {
                 -(-std::f64::consts::TAU * gains.pv_filter * dt).exp_m1()
             } else {
@@ -108,6 +118,9 @@ impl LinePreviewLaw {
         st.b_hat = self.params.b.clamp(g.b_min, g.b_max);
         st.F_f_hat = self.params.F_f.clamp(g.F_f_min, g.F_f_max);
         st.d_f_hat = (self.params.A_a * p_v - self.load).clamp(g.d_f_min, g.d_f_max);
+        // The prior: the start estimates, with the information of the start spreads.
+        st.prior = [st.b_hat, st.F_f_hat, st.d_f_hat];
+        st.info_vec = sym_mul(&st.info, &st.prior);
         self.restart(st, p_v, v);
     }
 

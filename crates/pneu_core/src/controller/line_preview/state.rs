@@ -26,8 +26,14 @@ pub struct LinePreviewState {
     pub history: [f64; LINE_HISTORY],
     /// Index of the oldest sample in `history`.
     pub head: usize,
-    /// Estimator covariance, upper triangle `(bb, bF, bd, FF, Fd, dd)`.
-    pub cov: [f64; 6],
+    /// The estimator's information matrix (the inverse of its covariance), upper triangle
+    /// `(bb, bF, bd, FF, Fd, dd)`.
+    pub info: [f64; 6],
+    /// The estimator's information vector: `info * [b, F_f, d_f]` of its least-squares
+    /// solution.
+    pub info_vec: [f64; 3],
+    /// The prior `[b, F_f, d_f]` the estimates start from and are regularized toward.
+    pub prior: [f64; 3],
     /// First stage of the estimator's low-pass: force, velocity, friction shape.
     pub lp1: [f64; 3],
     /// Second stage (the filtered signals).
@@ -48,7 +54,7 @@ pub struct LinePreviewState {
 
 impl LinePreviewState {
     /// Words of the state in a checkpoint.
-    pub const WORDS: usize = LINE_HISTORY + 24;
+    pub const WORDS: usize = LINE_HISTORY + 30;
 
     /// The state before the first step (the estimates are set from the model and the
     /// measured pressure at the first valid step).
@@ -61,7 +67,9 @@ impl LinePreviewState {
             e: 0.0,
             history: [0.0; LINE_HISTORY],
             head: 0,
-            cov: initial_cov(gains),
+            info: prior_info(gains),
+            info_vec: [0.0; 3],
+            prior: [0.0; 3],
             lp1: [0.0; 3],
             lp2: [0.0; 3],
             force_i: 0.0,
@@ -74,7 +82,7 @@ impl LinePreviewState {
     }
 
     /// The one list of the state's fields, by name, in checkpoint order.
-    pub(crate) fn slots(&mut self) -> [(&'static str, Slot<'_>); 16] {
+    pub(crate) fn slots(&mut self) -> [(&'static str, Slot<'_>); 18] {
         [
             ("b_hat", Slot::F64(&mut self.b_hat)),
             ("F_f_hat", Slot::F64(&mut self.F_f_hat)),
@@ -83,7 +91,9 @@ impl LinePreviewState {
             ("e", Slot::F64(&mut self.e)),
             ("history", Slot::Array(&mut self.history)),
             ("head", Slot::Index(&mut self.head, LINE_HISTORY)),
-            ("cov", Slot::Array(&mut self.cov)),
+            ("info", Slot::Array(&mut self.info)),
+            ("info_vec", Slot::Array(&mut self.info_vec)),
+            ("prior", Slot::Array(&mut self.prior)),
             ("lp1", Slot::Array(&mut self.lp1)),
             ("lp2", Slot::Array(&mut self.lp2)),
             ("force_i", Slot::F64(&mut self.force_i)),
@@ -100,8 +110,9 @@ impl LinePreviewState {
     /// are made.
     #[inline(always)]
     pub(crate) fn finite(&self) -> bool {
-        self.cov
+        self.info
             .iter()
+            .chain(&self.info_vec)
             .chain(&self.lp1)
             .chain(&self.lp2)
             .all(|v| v.is_finite())
@@ -118,15 +129,15 @@ impl LinePreviewState {
     }
 }
 
-/// The estimator's covariance at the start: `diag(b_spread^2, F_f_spread^2,
-/// d_f_spread^2)` (upper triangle).
-pub(super) fn initial_cov(g: &LinePreviewGains) -> [f64; 6] {
+/// The prior's information: the inverse of the start covariance `diag(b_spread^2,
+/// F_f_spread^2, d_f_spread^2)` (upper triangle).
+pub(super) fn prior_info(g: &LinePreviewGains) -> [f64; 6] {
     [
-        g.b_spread * g.b_spread,
+        1.0 / (g.b_spread * g.b_spread),
         0.0,
         0.0,
-        g.F_f_spread * g.F_f_spread,
+        1.0 / (g.F_f_spread * g.F_f_spread),
         0.0,
-        g.d_f_spread * g.d_f_spread,
+        1.0 / (g.d_f_spread * g.d_f_spread),
     ]
 }
