@@ -14,6 +14,7 @@ nav:
   - Controllers and extensions: controllers.md
   - Identification: identification.md
   - Embedding (C API): embedding.md
+  - Gymnasium environment: gym.md
   - API reference:
       - pneumri: api/pneumri.md
       - pneumri.scenarios: api/scenarios.md

@@ -108,3 +108,20 @@ __all__ += [
     "sweep",
     "tune",
 ]
+
+
+def __getattr__(name: str):
+    """``pneumri.gym`` on first use: the Gymnasium environment needs the ``gym`` extra
+    (``pip install 'pneumri[gym]'``), so a plain ``import pneumri`` does not import it."""
+    if name == "gym":
+        import importlib
+
+        try:
+            return importlib.import_module(".gym", __name__)
+        except ModuleNotFoundError as exc:
+            if exc.name != "gymnasium":
+                raise
+            raise ModuleNotFoundError(
+                "pneumri.gym needs gymnasium: pip install 'pneumri[gym]'", name="gymnasium"
+            ) from exc
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
