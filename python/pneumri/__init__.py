@@ -91,16 +91,19 @@ from .identification import (
     load_params,
     simulate_log,
 )
+from .linear import LinearModel, linearize
 from .sweep import MonteCarlo, SweepInterrupted
 
 __all__ += [
     "Excitation",
     "IdentificationResult",
+    "LinearModel",
     "MonteCarlo",
     "SweepInterrupted",
     "excitation",
     "identification",
     "identify",
+    "linearize",
     "load_params",
     "reproduce",
     "scenarios",

@@ -9,6 +9,7 @@ __all__ = [
     "CONTROLLER_NAMES",
     "DEFAULT_CONTROLLER",
     "DEFAULT_INTEGRATORS",
+    "DEFAULT_REL_STEP",
     "FAULT_FLAGS",
     "HIFI_DEFAULTS",
     "HIFI_FIELDS",
@@ -35,6 +36,7 @@ __all__ = [
     "_restore_plant",
     "frequency_response",
     "gains_for",
+    "linearize",
     "open_loop",
     "open_loop_windows",
     "reference_samples",
@@ -61,6 +63,8 @@ PLANT_NAMES: list[str]
 FAULT_FLAGS: dict[str, int]
 #: Plant name -> its default integrator ``(kind, h_lambda, n_min, n_max)``.
 DEFAULT_INTEGRATORS: dict[str, tuple[str, float, int, int]]
+#: Default relative step of the high-fidelity plant's central differences (``linearize``).
+DEFAULT_REL_STEP: float
 #: Most control steps a run may take.
 MAX_STEPS: int
 HIFI_FIELDS: list[str]
@@ -308,6 +312,7 @@ def frequency_response(
     params: PlantParams | None = None,
     amplitude_u: float = 0.3,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
+def linearize(plant: Plant, u: float, rel_step: float = ...) -> dict[str, Any]: ...
 def reference_samples(
     name: str, n: int, dt: float
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...

@@ -6,7 +6,7 @@ use crate::error::{ParameterError, PneuError, SimulationError};
 use crate::integrator::Integrator;
 use crate::params::PlantParams;
 use crate::plant::hifi::{HiFiParams, HiFiPlant};
-use crate::plant::{LumpedPlant, Plant};
+use crate::plant::{AnyPlant, AnyState, LumpedPlant, Plant};
 use crate::valve::{Valve, U_MAX, U_MIN, U_NEUTRAL};
 use nalgebra::{Matrix4, Vector4};
 
@@ -220,4 +220,208 @@ pub fn lumped_frequency_response(
     amplitude_u: f64,
 ) -> Result<Vec<FrequencyPoint>, PneuError> {
     plant_frequency_response(&LumpedPlant::new(params, integrator)?, freqs, amplitude_u)
+}
+
+/// How a [`Linearization`]'s Jacobians were computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JacobianMethod {
+    /// Analytic derivatives of the right-hand side (the lumped plant's Eq. 6).
+    Exact,
+    /// Central differences of the right-hand side (the high-fidelity plant; not of a
+    /// simulation), with the relative step given.
+    CentralDifference,
+}
+
+impl JacobianMethod {
+    /// Its name: `"exact"` or `"central-difference"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Exact => "exact",
+            Self::CentralDifference => "central-difference",
+        }
+    }
+}
+
+/// Default relative step of the high-fidelity plant's central differences.
+pub const DEFAULT_REL_STEP: f64 = 1e-6;
+
+/// The output signals a [`Linearization`] has a row of `C` for.
+pub const LINEAR_OUTPUTS: [&str; 5] = ["x", "v", "p_a", "p_l", "p_v"];
+
+/// A plant's right-hand side linearized about a state with the valve voltage held:
+/// `dz/dt = f + A (z - z0) + B (u - u0)`, and the outputs `y = C z` (all of
+/// [`LINEAR_OUTPUTS`], linear in the state on both plants).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linearization {
+    /// The state's names, in order.
+    pub states: Vec<String>,
+    /// The operating point `z0`.
+    pub z0: Vec<f64>,
+    /// `A = df/dz`, row-major `n x n`.
+    pub a: Vec<f64>,
+    /// `B = df/du`, length `n` (per volt).
+    pub b: Vec<f64>,
+    /// The derivative `f(z0, u0)` (zero at an equilibrium).
+    pub f: Vec<f64>,
+    /// `C`, one row of length `n` per name of [`LINEAR_OUTPUTS`], in that order.
+    pub c: Vec<Vec<f64>>,
+    /// How `A` and `B` were computed.
+    pub method: JacobianMethod,
+}
+
+/// Linearizes `plant` about `state` with the voltage `u` held (see [`Linearization`]): the
+/// lumped plant by its exact analytic Jacobians ([`LumpedPlant::linearization`];
+/// `rel_step` is then not used and must be the default), the high-fidelity plant by central
+/// differences of its right-hand side with the relative step `rel_step`
+/// ([`HiFiPlant::linearization`]).
+pub fn linearize(
+    plant: &AnyPlant,
+    state: &AnyState,
+    u: f64,
+    rel_step: f64,
+) -> Result<Linearization, ParameterError> {
+    if !(u.is_finite() && (U_MIN..=U_MAX).contains(&u)) {
+        return Err(ParameterError::new("u", u, "a valve voltage in [0, 10] V"));
+    }
+    match (plant, state) {
+        (AnyPlant::Lumped(p), AnyState::Lumped(s)) => {
+            if rel_step != DEFAULT_REL_STEP {
+                return Err(ParameterError::new(
+                    "rel_step",
+                    rel_step,
+                    format!(
+                        "the default {DEFAULT_REL_STEP} (the lumped plant's Jacobians are exact)"
+                    ),
+                ));
+            }
+            p.validate_state(s)?;
+            let (a, b, f) = p.linearization(s, u);
+            let row =
+                |i: usize| -> Vec<f64> { (0..4).map(|j| f64::from(u8::from(i == j))).collect() };
+            Ok(Linearization {
+                states: ["x", "v", "p_a", "p_l"]
+                    .iter()
+                    .map(|n| n.to_string())
+                    .collect(),
+                z0: vec![s.x, s.v, s.p_a, s.p_l],
+                // nalgebra is column-major: transpose to rows.
+                a: a.transpose().iter().copied().collect(),
+                b: b.iter().copied().collect(),
+                f: f.iter().copied().collect(),
+                c: vec![row(0), row(1), row(2), row(3), row(3)],
+                method: JacobianMethod::Exact,
+            })
+        }
+        (AnyPlant::HighFidelity(p), AnyState::HighFidelity(s)) => {
+            let (n, a, b, f) = p.linearization(s, u, rel_step)?;
+            let nodes = p.n_segments();
+            let dim = s.y_len();
+            let mut states: Vec<String> = ["x", "v", "p_a"].iter().map(|n| n.to_string()).collect();
+            states.extend((1..=nodes).map(|k| format!("p_{k}")));
+            states.extend((1..=dim.saturating_sub(3 + nodes)).map(|k| format!("line_{k}")));
+            if n > dim {
+                states.push("spool".to_string());
+            }
+            let mut z0: Vec<f64> = s.y_values().to_vec();
+            if n > dim {
+                z0.push(s.spool_position());
+            }
+            let unit =
+                |i: usize| -> Vec<f64> { (0..n).map(|j| f64::from(u8::from(i == j))).collect() };
+            let mean: Vec<f64> = (0..n)
+                .map(|j| {
+                    if j >= 3 && j < 3 + nodes {
+                        1.0 / nodes as f64
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            Ok(Linearization {
+                states,
+                z0,
+                a,
+                b,
+                f,
+                c: vec![unit(0), unit(1), unit(2), mean, unit(3)],
+                method: JacobianMethod::CentralDifference,
+            })
+        }
+        _ => Err(ParameterError::other(
+            "state",
+            "a state of the other plant kind",
+            "a state of this plant",
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::PlantKind;
+    use crate::PlantState;
+
+    fn plant(kind: PlantKind) -> (AnyPlant, AnyState) {
+        let p = AnyPlant::new(kind, PlantParams::default(), None, None).unwrap();
+        let s = p.start_state(None, 0.0).unwrap();
+        (p, s)
+    }
+
+    /// B of the lumped plant against a central difference of its derivative in `u` (off
+    /// the kinks), and the rest point is an equilibrium of both plants.
+    #[test]
+    fn lumped_input_column_matches_a_difference_and_rest_is_an_equilibrium() {
+        let (p, _) = plant(PlantKind::Lumped);
+        let AnyPlant::Lumped(lp) = &p else {
+            unreachable!()
+        };
+        let s = PlantState {
+            t: 0.0,
+            x: 0.01,
+            v: 0.02,
+            p_a: 2.9e5,
+            p_l: 3.1e5,
+        };
+        for u in [6.5, 3.5] {
+            let lin = linearize(&p, &AnyState::Lumped(s), u, DEFAULT_REL_STEP).unwrap();
+            let y = Vector4::new(s.x, s.v, s.p_a, s.p_l);
+            let h = 1e-6;
+            let fd = (lp.derivative(&y, lp.valve().area_from_voltage(u + h))
+                - lp.derivative(&y, lp.valve().area_from_voltage(u - h)))
+                / (2.0 * h);
+            assert!(
+                (lin.b[3] - fd[3]).abs() <= 1e-7 * fd[3].abs(),
+                "{} {}",
+                lin.b[3],
+                fd[3]
+            );
+        }
+        for kind in [PlantKind::Lumped, PlantKind::HighFidelity] {
+            let (p, s) = plant(kind);
+            let lin = linearize(&p, &s, 5.0, DEFAULT_REL_STEP).unwrap();
+            assert_eq!(lin.states.len(), lin.b.len());
+            assert_eq!(lin.a.len(), lin.b.len() * lin.b.len());
+            assert!(
+                lin.f.iter().take(3).all(|v| v.abs() < 1e-6),
+                "{:?}",
+                &lin.f[..3]
+            );
+        }
+    }
+
+    #[test]
+    fn bad_arguments_are_refused() {
+        let (p, s) = plant(PlantKind::Lumped);
+        assert_eq!(
+            linearize(&p, &s, 11.0, DEFAULT_REL_STEP).unwrap_err().field,
+            "u"
+        );
+        assert_eq!(linearize(&p, &s, 5.0, 1e-5).unwrap_err().field, "rel_step");
+        let (h, hs) = plant(PlantKind::HighFidelity);
+        assert_eq!(linearize(&h, &hs, 5.0, 0.5).unwrap_err().field, "rel_step");
+        assert_eq!(
+            linearize(&h, &s, 5.0, DEFAULT_REL_STEP).unwrap_err().field,
+            "state"
+        );
+    }
 }

@@ -69,7 +69,8 @@ pub mod valve;
 pub use plant::hifi;
 
 pub use analysis::{
-    frequency_response, lumped_frequency_response, plant_frequency_response, FrequencyPoint,
+    frequency_response, linearize, lumped_frequency_response, plant_frequency_response,
+    FrequencyPoint, JacobianMethod, Linearization, DEFAULT_REL_STEP, LINEAR_OUTPUTS,
 };
 pub use controller::dsc::observer::{Observer, ObserverInput, ObserverState};
 pub use controller::dsc::{DscGains, DscState};

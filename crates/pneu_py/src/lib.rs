@@ -12,6 +12,7 @@
 mod args;
 mod controller;
 mod errors;
+mod linear;
 mod params;
 mod plant;
 mod run;
@@ -107,6 +108,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run::open_loop_windows, m)?)?;
     m.add_function(wrap_pyfunction!(run::reference_samples, m)?)?;
     m.add_function(wrap_pyfunction!(run::frequency_response, m)?)?;
+    m.add_function(wrap_pyfunction!(linear::linearize, m)?)?;
+    m.add("DEFAULT_REL_STEP", core::DEFAULT_REL_STEP)?;
     m.add_function(wrap_pyfunction!(gains_for, m)?)?;
     Ok(())
 }

@@ -21,6 +21,16 @@ pub struct PyPlant {
 }
 
 impl PyPlant {
+    /// The plant (for `linearize`).
+    pub(crate) fn core_plant(&self) -> &core::AnyPlant {
+        &self.plant
+    }
+
+    /// Its current state (for `linearize`).
+    pub(crate) fn core_state(&self) -> &core::AnyState {
+        &self.state
+    }
+
     fn hifi_dict<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         match self.plant.hifi() {
             None => Ok(None),

@@ -186,7 +186,8 @@ impl LumpedPlant {
         (v, acc, dp_a, dp_l)
     }
 
-    /// Jacobian of `derivative_with` (for the Rosenbrock scheme), end-stop logic ignored.
+    /// Jacobian of `derivative_with` (for the Rosenbrock scheme and [`Self::linearization`]),
+    /// end-stop logic ignored.
     fn jacobian_with(&self, valve: &Valve, y: &Vector4<f64>, a_u: f64) -> Matrix4<f64> {
         let p = &self.params;
         let (x, v, p_a, p_l) = (y[0], y[1], y[2], y[3]);
@@ -214,6 +215,48 @@ impl LumpedPlant {
             0.0,
             -self.rt_vl * dma_dpa,
             self.rt_vl * (g - dma_dpl),
+        )
+    }
+
+    /// The exact linearization of the right-hand side (Eq. 6) at the state `s` with the
+    /// valve voltage `u` held: `(A, B, f)` with `A = df/dy` (the analytic
+    /// Jacobian, the end stops' switching ignored), `B = df/du` and `f` the derivative
+    /// itself (zero at an equilibrium). `A_u(u)` and the valve flow are piecewise linear
+    /// in `u`, with kinks at 0, 5 (closed valve: charging against exhausting slope) and 10 V;
+    /// at a kink `B` is the mean of the two one-sided derivatives.
+    pub fn linearization(
+        &self,
+        s: &PlantState,
+        u: f64,
+    ) -> (Matrix4<f64>, Vector4<f64>, Vector4<f64>) {
+        let y = s.vector();
+        let valve = &self.valve;
+        let a_u = valve.area_from_voltage(u);
+        let p_l = s.p_l;
+        // The valve flow is linear in A_u on each side of 0: mdot_v = A_u K(side, p_l).
+        let charge = valve.flow(1.0, p_l);
+        let exhaust = -valve.flow(-1.0, p_l);
+        let dflow_da = if a_u > 0.0 {
+            charge
+        } else if a_u < 0.0 {
+            exhaust
+        } else {
+            0.5 * (charge + exhaust)
+        };
+        let span = crate::valve::U_MAX - crate::valve::U_NEUTRAL;
+        let slope = valve.a_max / span;
+        let da_du = if u > crate::valve::U_MIN && u < crate::valve::U_MAX {
+            slope
+        } else if u == crate::valve::U_MIN || u == crate::valve::U_MAX {
+            0.5 * slope
+        } else {
+            0.0
+        };
+        let b = Vector4::new(0.0, 0.0, 0.0, self.rt_vl * dflow_da * da_du);
+        (
+            self.jacobian_with(valve, &y, a_u),
+            b,
+            self.derivative_with(valve, &y, a_u),
         )
     }
 

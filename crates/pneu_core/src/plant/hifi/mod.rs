@@ -131,6 +131,13 @@ pub const DEFAULT_INTEGRATOR: Integrator = Integrator::Rk4Adaptive {
     n_max: 100_000,
 };
 
+/// `(n, A, B, f)` of [`HiFiPlant::linearization`]: the state's length, `A` row-major
+/// `n x n`, `B` and `f` of length `n`.
+pub type RhsLinearization = (usize, Vec<f64>, Vec<f64>, Vec<f64>);
+
+/// Most states [`HiFiPlant::linearization`] linearizes (its `A` is dense).
+pub const MAX_LINEAR_STATES: usize = 4000;
+
 /// Checks that the plant can run `integrator`: RK4 with the substep rule or with a fixed
 /// count (the exponential and Rosenbrock schemes are built for the lumped plant's 4-state
 /// chamber and are refused here).
@@ -414,6 +421,118 @@ impl HiFiPlant {
             p_a * p.A_a - self.load - p.b * v - p.F_f * coulomb_shape(v) - self.needle_force(x, v);
         *dx = v;
         *dv = end_stop(x, v, force * self.inv_m, 0.5 * p.L_c);
+    }
+
+    /// The linearization of the right-hand side at the state `s` with the valve voltage
+    /// `u` held, by central differences of the right-hand side itself (not of a
+    /// simulation): `(n, A, B, f)` for the state `[y, spool]` (`y` the layout of
+    /// [`HiFiState`], the spool position last when the spool has a lag, `spool_tau > 0`),
+    /// `A` row-major `n x n`, `B` and `f` (the derivative at the point) of length `n`.
+    /// Component `j` is perturbed by `rel_step max(|z_j|, scale_j)` with the scales `L_c`
+    /// (position), 1 m/s, `p_s` (pressures and thermal modes), 1e-3 kg/s (modal flows)
+    /// and 1 (spool). At a kink of the right-hand side (the closed valve's charging and
+    /// exhausting slopes, the chamber's `alpha_in`/`alpha_out` at zero flow) a central
+    /// difference is the mean of the two one-sided derivatives. At most
+    /// [`MAX_LINEAR_STATES`] states.
+    pub fn linearization(
+        &self,
+        s: &HiFiState,
+        u: f64,
+        rel_step: f64,
+    ) -> Result<RhsLinearization, ParameterError> {
+        if !(rel_step.is_finite() && rel_step > 0.0 && rel_step <= 1e-2) {
+            return Err(ParameterError::new(
+                "rel_step",
+                rel_step,
+                "a relative step in (0, 0.01]",
+            ));
+        }
+        finite("u", u)?;
+        let dim = self.dim();
+        if s.y.len() != dim || s.n != self.line.n {
+            return Err(ParameterError::other(
+                "state",
+                format!("{} values", s.y.len()),
+                format!("a state of this plant's layout ({dim} values)"),
+            ));
+        }
+        let lag = self.spool.tau > 0.0;
+        let n = dim + usize::from(lag);
+        if n > MAX_LINEAR_STATES {
+            return Err(ParameterError::other(
+                "n_segments",
+                format!("{} segments ({n} states)", self.line.n),
+                format!("a line of at most {MAX_LINEAR_STATES} states to linearize"),
+            ));
+        }
+        let p = &self.params;
+        let n_nodes = self.line.n;
+        let scale = |j: usize| -> f64 {
+            match j {
+                0 => p.L_c,
+                1 => 1.0,
+                j if j < 3 + n_nodes => p.p_s,
+                j if j < dim => 1e-3,
+                _ => 1.0,
+            }
+        };
+        let spool0 = if lag { s.spool } else { self.spool.target(u) };
+        // The augmented right-hand side at (y, spool) with the voltage w.
+        let eval = |y: &[f64], spool: f64, w: f64, out: &mut [f64]| {
+            let (dy, dspool) = out.split_at_mut(dim.min(out.len()));
+            let spool = if lag { spool } else { self.spool.target(w) };
+            self.derivative(&self.valve, self.spool.area(spool), y, dy);
+            if let Some(d) = dspool.first_mut() {
+                *d = (self.spool.target(w) - spool) / self.spool.tau;
+            }
+        };
+        let mut f = vec![0.0; n];
+        eval(&s.y, spool0, u, &mut f);
+        let mut a = vec![0.0; n * n];
+        let (mut plus, mut minus) = (vec![0.0; n], vec![0.0; n]);
+        let mut y = s.y.clone();
+        for j in 0..n {
+            let z = if j < dim {
+                y.get(j).copied().unwrap_or(0.0)
+            } else {
+                spool0
+            };
+            let h = rel_step * z.abs().max(scale(j));
+            if j < dim {
+                if let Some(v) = y.get_mut(j) {
+                    *v = z + h;
+                }
+                eval(&y, spool0, u, &mut plus);
+                if let Some(v) = y.get_mut(j) {
+                    *v = z - h;
+                }
+                eval(&y, spool0, u, &mut minus);
+                if let Some(v) = y.get_mut(j) {
+                    *v = z;
+                }
+            } else {
+                eval(&y, z + h, u, &mut plus);
+                eval(&y, z - h, u, &mut minus);
+            }
+            for (dst, (fp, fm)) in a
+                .iter_mut()
+                .skip(j)
+                .step_by(n)
+                .zip(plus.iter().zip(minus.iter()))
+            {
+                *dst = (fp - fm) / (2.0 * h);
+            }
+        }
+        // The voltage enters through the spool's target (scale 5 V).
+        let h_u = rel_step * u.abs().max(5.0);
+        eval(&y, spool0, u + h_u, &mut plus);
+        eval(&y, spool0, u - h_u, &mut minus);
+        let b = plus
+            .iter()
+            .zip(minus.iter())
+            .map(|(fp, fm)| (fp - fm) / (2.0 * h_u))
+            .collect();
+        Ok((n, a, b, f))
     }
 
     /// Largest rate of the state that RK4 must resolve, 1/s (see the module docs), with the

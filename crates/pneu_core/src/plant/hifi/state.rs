@@ -82,6 +82,18 @@ impl HiFiState {
         p.iter().sum::<f64>() / p.len() as f64
     }
 
+    /// The state vector `[x, v, p_a, p_1..p_N, line states]` (the layout of `y`).
+    #[inline]
+    pub fn y_values(&self) -> &[f64] {
+        &self.y
+    }
+
+    /// Length of the state vector.
+    #[inline]
+    pub fn y_len(&self) -> usize {
+        self.y.len()
+    }
+
     /// Normalized valve spool position in [-1, 1] (-1: fully to exhaust, +1: to supply).
     #[inline]
     pub fn spool_position(&self) -> f64 {
