@@ -15,6 +15,7 @@ nav:
   - Identification: identification.md
   - Embedding (C API): embedding.md
   - Gymnasium environment: gym.md
+  - Linear models (python-control): linearize.md
   - API reference:
       - pneumri: api/pneumri.md
       - pneumri.scenarios: api/scenarios.md
