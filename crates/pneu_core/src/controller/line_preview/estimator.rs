@@ -7,30 +7,51 @@ use super::state::{LinePreviewState, LINE_HISTORY};
 use crate::params::coulomb_shape;
 
 /// The solution of `A x = b` for a symmetric positive definite 3x3 `A` (upper triangle
-/// `(00, 01, 02, 11, 12, 22)`) by Cholesky; `None` when `A` is not positive definite or
-/// the result is not finite.
+/// `(00, 01, 02, 11, 12, 22)`) by an `L D L^T` factorization (no square roots); `None`
+/// when `A` is not positive definite or the result is not finite.
 #[inline(always)]
 fn solve3(a: &[f64; 6], b: &[f64; 3]) -> Option<[f64; 3]> {
-    let l00 = a[0].sqrt();
-    let l10 = a[1] / l00;
-    let l20 = a[2] / l00;
-    let d1 = a[3] - l10 * l10;
-    let l11 = d1.sqrt();
-    let l21 = (a[4] - l20 * l10) / l11;
-    let d2 = a[5] - l20 * l20 - l21 * l21;
-    let l22 = d2.sqrt();
-    if !(a[0] > 0.0 && d1 > 0.0 && d2 > 0.0) {
+    let d0 = a[0];
+    let i0 = 1.0 / d0;
+    let (l10, l20) = (a[1] * i0, a[2] * i0);
+    let d1 = a[3] - l10 * a[1];
+    let i1 = 1.0 / d1;
+    let l21 = (a[4] - l20 * a[1]) * i1;
+    let d2 = a[5] - l20 * a[2] - l21 * l21 * d1;
+    if !(d0 > 0.0 && d1 > 0.0 && d2 > 0.0) {
         return None;
     }
-    // L z = b, then L^T x = z.
-    let z0 = b[0] / l00;
-    let z1 = (b[1] - l10 * z0) / l11;
-    let z2 = (b[2] - l20 * z0 - l21 * z1) / l22;
-    let x2 = z2 / l22;
-    let x1 = (z1 - l21 * x2) / l11;
-    let x0 = (z0 - l10 * x1 - l20 * x2) / l00;
+    // L z = b, D y = z, L^T x = y.
+    let z1 = b[1] - l10 * b[0];
+    let z2 = b[2] - l20 * b[0] - l21 * z1;
+    let x2 = z2 / d2;
+    let x1 = z1 * i1 - l21 * x2;
+    let x0 = b[0] * i0 - l10 * x1 - l20 * x2;
     let x = [x0, x1, x2];
     x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+#[cfg(test)]
+mod solve_tests {
+    use super::solve3;
+
+    /// The factorization solves a symmetric positive definite system (checked by the
+    /// residual `A x - b`), and refuses an indefinite one.
+    #[test]
+    fn solve3_solves_and_refuses() {
+        let a = [4.0, 1.0, 0.5, 3.0, -0.2, 2.0];
+        let b = [1.0, -2.0, 0.5];
+        let x = solve3(&a, &b).unwrap();
+        let ax = [
+            a[0] * x[0] + a[1] * x[1] + a[2] * x[2],
+            a[1] * x[0] + a[3] * x[1] + a[4] * x[2],
+            a[2] * x[0] + a[4] * x[1] + a[5] * x[2],
+        ];
+        for (l, r) in ax.iter().zip(b) {
+            assert!((l - r).abs() < 1e-14, "{ax:?}");
+        }
+        assert!(solve3(&[1.0, 2.0, 0.0, 1.0, 0.0, 1.0], &b).is_none());
+    }
 }
 
 impl LinePreviewLaw {
