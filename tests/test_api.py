@@ -165,6 +165,8 @@ def test_module_name_lists():
         "b_hat",
         "F_f_hat",
         "d_f_hat",
+        "x_meas",
+        "p_v",
     ]
 
 

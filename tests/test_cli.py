@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -290,6 +292,8 @@ def test_text_output_labels_every_unit():
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_out_writes_the_trace(tmp_path, suffix):
+    """``--out`` writes a log first (``t, u, x, p_v``: the sensor readings the controller
+    was given), then the true states under their own names and the other signals."""
     pd = pytest.importorskip("pandas")
     if suffix == ".parquet":
         pytest.importorskip("pyarrow")
@@ -300,14 +304,87 @@ def test_out_writes_the_trace(tmp_path, suffix):
     expected = pneumri.simulate("sine", duration=0.5).to_pandas()
     got = pd.read_csv(path, index_col="t") if suffix == ".csv" else pd.read_parquet(path)
     assert got.index.name == "t"
-    assert list(got.columns) == list(expected.columns)
+    assert list(got.columns[:3]) == ["u", "x", "p_v"]
+    renamed = {"x": "x_true", "v": "v_true", "p_a": "p_a_true", "p_l": "p_l_true",
+               "x_meas": "x"}  # fmt: skip
+    assert sorted(got.columns) == sorted(renamed.get(c, c) for c in expected.columns)
     np.testing.assert_array_equal(got.index.to_numpy(), expected.index.to_numpy())
-    np.testing.assert_array_equal(got.to_numpy(), expected.to_numpy())
+    for c in expected.columns:
+        np.testing.assert_array_equal(got[renamed.get(c, c)].to_numpy(), expected[c].to_numpy())
+    # The lumped plant's sensors are exact and no fault is injected: the logged readings
+    # are the true position and line pressure.
+    np.testing.assert_array_equal(got["x"].to_numpy(), got["x_true"].to_numpy())
+    np.testing.assert_array_equal(got["p_v"].to_numpy(), got["p_l_true"].to_numpy())
     if suffix == ".parquet":  # pandas keeps attrs in Parquet metadata
-        assert got.attrs["units"] == expected.attrs["units"]
+        assert got.attrs["units"]["x"] == "m" and got.attrs["units"]["p_a_true"] == "Pa"
     # --json and --out together: the metrics, and the file named.
     data = sim_json("sine", "--duration", "0.5", "--out", str(path))
     assert data["out"] == str(path)
+
+
+def test_out_logs_the_sensor_readings_the_controller_saw(tmp_path):
+    """On the high-fidelity plant the logged x and p_v carry its sensor noise (not the true
+    states), and a sensor step shows in x but not in x_true."""
+    pd = pytest.importorskip("pandas")
+    path = tmp_path / "hf.csv"
+    args = ["--plant", "high-fidelity", "--duration", "0.3", "--out", str(path)]
+    assert run_module("simulate", "sine", *args).returncode == 0
+    got = pd.read_csv(path, index_col="t")
+    noise = got["x"] - got["x_true"]
+    assert 0 < noise.abs().max() < 1e-4  # the 5 um position noise, quantised to 1 um
+    # p_v is the valve-end sensor (with noise), not the line state recorded as p_l_true.
+    assert (got["p_v"] - got["p_l_true"]).abs().max() > 0
+    path = tmp_path / "step.csv"
+    fault = ["--faults", "sensor_step=0.1,0.2,0.004", "--duration", "0.3", "--out", str(path)]
+    assert run_module("simulate", "sine", *fault).returncode == 0
+    got = pd.read_csv(path, index_col="t")
+    offset = (got["x"] - got["x_true"]).to_numpy()
+    t = got.index.to_numpy()
+    inside = (t >= 0.1 - 1e-9) & (t < 0.2 - 1e-9)
+    np.testing.assert_allclose(offset[inside], 0.004, atol=1e-12)
+    assert np.all(offset[~inside] == 0.0)
+
+
+def test_shell_chain_rehearse_identify_tune_simulate(tmp_path):
+    """From a shell: excitation -> rehearse -> identify -> tune -> simulate, and a run of
+    simulate --out read back by identify; every file is the next command's input."""
+    sh = shutil.which("sh")
+    if sh is None:
+        pytest.skip("no POSIX shell")
+    py = sys.executable
+    script = f"""
+set -e
+pneumri() {{ "{py}" -m pneumri.cli "$@"; }}
+pneumri excitation closed-loop --duration 15 --seed 2 --dither 0.1 --out ex.csv
+pneumri rehearse ex.csv --param b=13 --param F_f=2.6 --seed 4 --out log.csv
+pneumri identify log.csv --fields b,F_f --out rig.json --workers 2
+pneumri tune --params rig.json --nominal-only --budget 4 --population 3 --out gains.json \
+    --workers 2
+pneumri simulate sine --params rig.json --gains gains.json --duration 2 --json > sim.json
+pneumri simulate sine --params rig.json --gains gains.json --duration 8 --out run.csv
+pneumri identify run.csv --fields b --out rig2.json --workers 2
+"""
+    # The pneumri under test, also when it is found through a relative PYTHONPATH.
+    here = str(Path(pneumri.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([here, os.environ.get("PYTHONPATH", "")])}
+    r = subprocess.run([sh, "-c", script], check=False, cwd=tmp_path, capture_output=True,
+                       text=True, timeout=600, env=env)  # fmt: skip
+    assert r.returncode == 0, r.stdout + r.stderr
+    fitted = json.loads((tmp_path / "rig.json").read_text())["params"]
+    assert abs(fitted["b"] - 13.0) < 1.3 and abs(fitted["F_f"] - 2.6) < 0.26
+    doc = json.loads((tmp_path / "gains.json").read_text())
+    assert doc["controller"] == "line-preview"  # the default controller's gains
+    assert doc["score"] <= doc["start_score"]
+    sim = json.loads((tmp_path / "sim.json").read_text())
+    assert sim["controller"] == "line-preview" and sim["gains"] == "gains.json"
+    # The same run from Python with the same files.
+    params = pneumri.load_params(tmp_path / "rig.json")
+    lf = pneumri.load_gains(tmp_path / "gains.json")
+    api = pneumri.simulate("sine", params=params, gains=lf.gains, controller=lf.controller,
+                           duration=2.0, record=False).metrics  # fmt: skip
+    assert sim["max_abs_error"] == api["max_abs_error"]
+    refit = json.loads((tmp_path / "rig2.json").read_text())["params"]
+    assert abs(refit["b"] - fitted["b"]) < 0.2 * fitted["b"]
 
 
 @pytest.mark.parametrize(
@@ -417,7 +494,9 @@ def test_identify_then_simulate_and_tune_with_params(rig_log_csv, tmp_path):
         "--nominal-only", "--out", str(gains),
     )  # fmt: skip
     assert tuned.returncode == 0, tuned.stderr
-    assert pneumri.DscGains(**json.loads(gains.read_text()))
+    doc = json.loads(gains.read_text())
+    assert doc["controller"] == pneumri.DEFAULT_CONTROLLER
+    assert pneumri.LinePreviewGains(**doc["gains"])
 
 
 def test_params_file_with_an_unknown_field_is_refused(tmp_path):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 import pneumri
@@ -39,6 +41,7 @@ def test_tune_is_deterministic_and_never_worse_than_its_start():
         "workers": 2,
         "progress": False,
         "duration": 2.0,
+        "controller": "dsc",
     }
     a = tune.tune(**kw)
     b = tune.tune(**kw)
@@ -96,8 +99,11 @@ def test_cli_writes_gains(tmp_path):
     assert rc == 0
     import json
 
-    g = DscGains(**json.loads(out.read_text()))
-    assert isinstance(g, DscGains)
+    doc = json.loads(out.read_text())
+    # The default controller's gains, by default, in a file that names its law.
+    assert doc["controller"] == pneumri.DEFAULT_CONTROLLER == "line-preview"
+    g = pneumri.LinePreviewGains(**doc["gains"])
+    assert pneumri.load_gains(out) == ("line-preview", g)
 
 
 def test_plant_cases_carry_their_own_run_options_and_factor():
@@ -126,7 +132,7 @@ def test_cli_tunes_on_both_plants(tmp_path, capsys):
     out = tmp_path / "g.json"
     rc = tune.main(
         ["--budget", "3", "--nominal-only", "--hifi-factor", "2", "--line-extensions"]
-        + ["--seed", "2", "--out", str(out), "--workers", "2"]
+        + ["--controller", "dsc", "--seed", "2", "--out", str(out), "--workers", "2"]
     )
     assert rc == 0
     text = capsys.readouterr().out
@@ -134,8 +140,9 @@ def test_cli_tunes_on_both_plants(tmp_path, capsys):
     import json
 
     written = json.loads(out.read_text())
-    assert {"ref_lead", "obs_injection"} <= set(written)
-    DscGains(**written)  # valid gains
+    assert written["controller"] == "dsc"
+    assert {"ref_lead", "obs_injection"} <= set(written["gains"])
+    DscGains(**written["gains"])  # valid gains
 
 
 KW = {
@@ -147,6 +154,7 @@ KW = {
     "workers": 2,
     "progress": False,
     "duration": 1.0,
+    "controller": "dsc",
 }
 
 
@@ -261,3 +269,105 @@ def test_tuner_compare_bench_quick():
     methods = [r[1] for r in rows if len(r) > 4 and r[0] == "0"]
     assert methods == ["es", "cma"]
     assert "tuned-paper-law" in run.stdout
+
+
+# --- never worse than the start; the default law; the gains file ----------------------
+
+
+def test_the_default_law_is_tuned_by_default_and_the_start_is_reported():
+    """Without a controller, tune() tunes the default controller's gains in its own space;
+    the start's score, recomputed here by evaluate() on the same cases, is reported beside
+    the result's, and the result is never worse."""
+    plants = tune.training_plants()[:3]
+    kw = {"references": ("sine",), "duration": 1.0, "workers": 2}
+    r = tune.tune(plants=plants, budget=7, population=3, seed=1, robust_factor=10.0,
+                  progress=False, **kw)  # fmt: skip
+    assert r.controller == pneumri.DEFAULT_CONTROLLER
+    assert isinstance(r.gains, pneumri.LinePreviewGains)
+    start, rows = tune.evaluate(pneumri.LinePreviewGains(), plants=plants, robust_factor=10.0,
+                                **kw)  # fmt: skip
+    assert r.start_score == start
+    assert [c["max_abs_error"] for c in r.start_cases] == [c["max_abs_error"] for c in rows]
+    assert r.score <= r.start_score
+    d = r.dominant(start=True)
+    assert d["weighted"] == pytest.approx(start)
+    assert d["label"] == ("nominal" if d["plant"] == 0 else r.plant_labels[d["plant"]])
+    # Another law's start is refused by name.
+    with pytest.raises(pneumri.ParameterError, match="line-preview"):
+        tune.tune(base=DscGains(), controller="line-preview", budget=1, progress=False)
+
+
+def test_a_start_that_cannot_be_beaten_is_returned(monkeypatch):
+    """Every candidate scores worse than the start (the simulations are faked: the start
+    wins): the result is the start, reported as not improved."""
+    real = tune.search.simulate_many
+    base = DscGains()
+
+    def rigged(runs, workers=None):
+        out = real(runs, workers=workers)
+        for run, res in zip(runs, out):
+            if run["gains"] != base:
+                res.metrics["max_abs_error"] = 1.0  # a metre: far worse than any start
+        return out
+
+    monkeypatch.setattr(tune.search, "simulate_many", rigged)
+    r = tune.tune(**{**KW, "budget": 9})
+    assert r.gains == base and r.score == r.start_score and not r.improved
+
+
+def test_cli_names_a_dominating_corner_and_drops_it(tmp_path, capsys):
+    """A rig whose corner 1 (the lowest friction) cannot be held: the CLI names it as the
+    case that sets the score; --drop-corner leaves it out and --corner-factor reweights."""
+    out = tmp_path / "g.json"
+    common = ["--budget", "1", "--workers", "2", "--out", str(out), "--controller", "dsc",
+              "--param", "b=3", "--param", "F_f=0.5"]  # fmt: skip
+    assert tune.main(common) == 0
+    text = capsys.readouterr().out
+    assert "the start scores" in text and "score set by" in text
+    doc = json.loads(out.read_text())
+    first = doc["set_by"]
+    assert first.startswith(("corner", "nominal"))
+    if first.startswith("corner"):
+        n = first.split()[1]
+        assert tune.main(common + ["--drop-corner", n]) == 0
+        assert not json.loads(out.read_text())["set_by"].startswith(f"corner {n} ")
+        assert tune.main(common + ["--corner-factor", f"{n}=1000"]) == 0
+        assert not json.loads(out.read_text())["set_by"].startswith(f"corner {n} ")
+    assert tune.main(common + ["--drop-corner", "10"]) == 2
+    assert "--corner" in capsys.readouterr().err
+
+
+def test_tuned_file_runs_in_simulate_controller_and_the_api(tmp_path):
+    """The file of tune --out is accepted by simulate --gains FILE (its law chosen from the
+    file), by Controller(gains=...) and by simulate(); another law is refused by name."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "g.json"
+    assert tune.main(["--budget", "2", "--population", "2", "--nominal-only", "--workers",
+                      "2", "--out", str(out), "--controller", "dsc"]) == 0  # fmt: skip
+    lf = pneumri.load_gains(out)
+    assert lf.controller == "dsc" and isinstance(lf.gains, DscGains)
+    cli = subprocess.run([sys.executable, "-m", "pneumri.cli", "simulate", "sine", "--gains",
+                          str(out), "--duration", "1", "--json"], capture_output=True,
+                         text=True, check=False)  # fmt: skip
+    assert cli.returncode == 0, cli.stderr
+    data = json.loads(cli.stdout)
+    api = pneumri.simulate("sine", gains=lf.gains, controller="dsc", duration=1.0)
+    assert data["controller"] == "dsc" and data["max_abs_error"] == api.metrics["max_abs_error"]
+    ctl = pneumri.Controller(gains=lf.gains, controller=lf.controller)
+    assert ctl.gains == lf.gains
+    bad = subprocess.run([sys.executable, "-m", "pneumri.cli", "simulate", "sine", "--gains",
+                          str(out), "--controller", "line-preview"], capture_output=True,
+                         text=True, check=False)  # fmt: skip
+    assert bad.returncode == 2 and "controller" in bad.stderr and "dsc" in bad.stderr
+    with pytest.raises(pneumri.ParameterError, match="dsc"):
+        pneumri.load_gains(out, "line-preview")
+    plain = tmp_path / "plain.json"
+    plain.write_text(json.dumps({"kp": 120.0}))
+    assert pneumri.load_gains(plain, "line-preview").gains.kp == 120.0
+    with pytest.raises(pneumri.ParameterError, match="controller"):
+        pneumri.load_gains(plain)
+    with pytest.raises(pneumri.ParameterError, match="k1"):
+        pneumri.load_gains(plain.write_text('{"controller": "line-preview", "gains": '
+                                            '{"k1": 3}}') and plain)  # fmt: skip

@@ -83,6 +83,7 @@ __version__ = "0.1.0"
 # The submodules, available after ``import pneumri``. ``pneumri.sweep`` is the sweep
 # package and is callable: ``pneumri.sweep(space, ...)`` is ``pneumri.sweep.sweep(space, ...)``.
 from . import identification, reproduce, scenarios, sweep, tune
+from .gains_file import GainsFile, load_gains, save_gains
 from .identification import (
     Excitation,
     IdentificationResult,
@@ -95,14 +96,17 @@ from .sweep import MonteCarlo, SweepInterrupted
 
 __all__ += [
     "Excitation",
+    "GainsFile",
     "IdentificationResult",
     "MonteCarlo",
     "SweepInterrupted",
     "excitation",
     "identification",
     "identify",
+    "load_gains",
     "load_params",
     "reproduce",
+    "save_gains",
     "scenarios",
     "simulate_log",
     "sweep",

@@ -1,4 +1,5 @@
-"""Command line: ``pneumri simulate | reproduce | sweep | tune | identify`` (see ``pneumri
+"""Command line: ``pneumri simulate | reproduce | sweep | tune | identify | excitation |
+rehearse`` (see ``pneumri
 COMMAND --help``). The one entry (:func:`main`, the ``pneumri`` console script and
 ``python -m pneumri.cli``): it builds the parser of every sub-command from the registry
 :data:`COMMANDS` (each package registers its own: ``pneumri.reproduce.cli``,
@@ -59,12 +60,31 @@ def _pairs(flag: str, items: list[str], what: str) -> dict[str, float]:
     return out
 
 
+def _is_gains_file(item: str) -> bool:
+    return "=" not in item and (item.lower().endswith(".json") or os.path.isfile(item))
+
+
 def _gains(args: argparse.Namespace) -> tuple[DscGains | LinePreviewGains, str]:
     """The gains of ``--preset`` and ``--gains`` for ``--controller`` (overrides on top of
-    the preset; a bare preset name given to ``--gains`` is the same as ``--preset``; the
-    presets are the DSC's), and their description."""
-    presets = [g for g in args.gains if "=" not in g]
+    the preset or of a gains file; a bare preset name given to ``--gains`` is the same as
+    ``--preset``; the presets are the DSC's), and their description. A gains file
+    (``pneumri tune --out``) sets ``--controller`` to its law when it is not given, and is
+    refused for another law. Sets ``args.controller``."""
+    files = [g for g in args.gains if _is_gains_file(g)]
+    presets = [g for g in args.gains if "=" not in g and g not in files]
     overrides = [g for g in args.gains if "=" in g]
+    if len(files) > 1:
+        raise error("--gains", files[1], f"one gains file (given: {files[0]})")
+    base = None
+    if files:
+        from .gains_file import load_gains
+
+        if args.preset is not None or presets:
+            raise error("--gains", files[0], "a gains file or a preset, not both")
+        loaded = load_gains(files[0], args.controller)
+        args.controller, base = loaded.controller, loaded.gains
+    if args.controller is None:
+        args.controller = _core.DEFAULT_CONTROLLER
     preset = args.preset
     for name in presets:
         if preset is not None and name != preset:
@@ -80,13 +100,41 @@ def _gains(args: argparse.Namespace) -> tuple[DscGains | LinePreviewGains, str]:
     values = _pairs("--gains", overrides, f"a gain of controller {args.controller}")
     # The names are checked against the law by the core (another law's gain is named).
     _core.gains_for(args.controller, values)
-    if line_preview:
+    if base is not None:
+        gains, preset = base.replace(**values), files[0]
+    elif line_preview:
         gains, preset = LinePreviewGains(**values), "line-preview defaults"
     else:
         preset = preset or "default"
         gains = DscGains.preset(preset, **values)
     label = preset + "".join(f" {k}={v:g}" for k, v in values.items())
     return gains, label
+
+
+#: ``simulate --out``'s columns first (a log's, the sensor readings the controller was
+#: given, as ``pneumri identify`` reads them), and the trace's signals written under
+#: another name (the true states); the other signals keep their names.
+LOG_FIRST = ("u", "x", "p_v")
+TRUE_STATE_COLUMNS = {"x": "x_true", "v": "v_true", "p_a": "p_a_true", "p_l": "p_l_true"}
+
+
+def trace_frame(res):
+    """The trace of ``res`` as ``simulate --out`` writes it: indexed by ``t``, columns
+    ``u, x, p_v`` (the command and the sensor readings the controller was given, a log
+    ``pneumri identify`` reads), then the true states ``x_true, v_true, p_a_true,
+    p_l_true``, the reference ``x_d`` and the controller's signals (SI units)."""
+    df = res.to_pandas()
+    df = df.rename(columns=TRUE_STATE_COLUMNS)
+    df = df.rename(columns={"x_meas": "x"})
+    rest = [c for c in df.columns if c not in LOG_FIRST]
+    units = df.attrs.get("units", {})
+    out = df[[*LOG_FIRST, *rest]].copy()
+    out.attrs = dict(df.attrs)
+    out.attrs["units"] = {
+        **{TRUE_STATE_COLUMNS.get(k, k): v for k, v in units.items() if k != "x_meas"},
+        "x": "m",
+    }
+    return out
 
 
 def _faults(items: list[str]) -> dict[str, tuple[float, ...] | None] | None:
@@ -169,7 +217,7 @@ def _simulate(args: argparse.Namespace) -> int:
     )
     elapsed = time.perf_counter() - t0
     if args.out is not None:
-        df = res.to_pandas()
+        df = trace_frame(res)
         if args.out.lower().endswith(".parquet"):
             df.to_parquet(args.out)
         else:
@@ -207,7 +255,7 @@ def _simulate(args: argparse.Namespace) -> int:
     print(f"  valve_saturation    {m['valve_saturation'] * 100:8.2f} %")
     cv = m.get("command_variation")
     print(f"  command_variation   {'     n/a' if cv is None else f'{cv:8.1f} V/s'}")
-    if m.get("reconstruction_error") is not None:
+    if args.controller == "line-preview":
         # line-preview has no observer: the error of its p_a reconstruction, est_delay late
         print(f"  reconstruction p_a  {kpa(m['reconstruction_error'])}")
     else:
@@ -216,7 +264,11 @@ def _simulate(args: argparse.Namespace) -> int:
     if res.warnings.get("substep_cap"):
         print(f"  warning: {res.warnings['substep_cap']} periods hit the substep cap")
     if args.out is not None:
-        print(f"  trace               {args.out} ({m['steps']} rows, SI units: s, m, m/s, Pa, V)")
+        print(
+            f"  trace               {args.out} ({m['steps']} rows, SI units: s, m, m/s, Pa, V;"
+            " t, u, x, p_v as a rig logs them, true states in x_true, v_true, p_a_true, "
+            "p_l_true)"
+        )
     return 0
 
 
@@ -263,13 +315,16 @@ COMMANDS: dict[str, str] = {
     "sweep": "pneumri.sweep.cli:register",
     "tune": "pneumri.tune.cli:register",
     "identify": "pneumri.identification.cli:register",
+    "excitation": "pneumri.identification.cli:register_excitation",
+    "rehearse": "pneumri.identification.cli:register_rehearse",
 }
 
 DESCRIPTION = (
     "Simulation and control of pneumatic actuators with long transmission "
     "lines. Commands: simulate (one closed loop), reproduce (the paper's Fig. 4-9 and a "
     "report), sweep (grids and Monte Carlo from a TOML file), tune (DSC gains for a "
-    "plant), identify (PlantParams from a rig's log). See pneumri COMMAND --help."
+    "plant), identify (PlantParams from a rig's log), excitation (a signal for a rig), "
+    "rehearse (a simulated rig log of it). See pneumri COMMAND --help."
 )
 
 
@@ -287,10 +342,11 @@ def register_simulate(sub) -> argparse.ArgumentParser:
     )
     sim.add_argument("reference", choices=Reference.NAMES, metavar="REFERENCE",
                      help=_reference_help())  # fmt: skip
-    sim.add_argument("--controller", default=_core.DEFAULT_CONTROLLER,
+    sim.add_argument("--controller", default=None,
                      choices=_core.CONTROLLER_NAMES,
                      help="line-preview (default; an extension built for a line with waves), "
-                     "the paper's DSC, or the comparison controller of Fig. 4")  # fmt: skip
+                     "the paper's DSC, or the comparison controller of Fig. 4 (default with "
+                     "--gains FILE.json: the file's law)")  # fmt: skip
     sim.add_argument("--plant", default="lumped", choices=_core.PLANT_NAMES,
                      help="the paper's lumped plant (default) or the high-fidelity one")  # fmt: skip
     sim.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -310,7 +366,8 @@ def register_simulate(sub) -> argparse.ArgumentParser:
     sim.add_argument("--gains", action="append", default=[], metavar="NAME=VALUE",
                      help="a gain of the chosen controller on top of the preset, e.g. k1=20 "
                      "for the DSC or kp=150 for line-preview (repeatable; a bare preset name "
-                     "is the same as --preset)")  # fmt: skip
+                     "is the same as --preset), or a gains file of pneumri tune --out "
+                     "(FILE.json, its law's gains; NAME=VALUE on top)")  # fmt: skip
     sim.add_argument("--faults", action="append", default=[], metavar="NAME=a,b[,c]",
                      help="a rig fault: " + ", ".join(FAULTS) + " (repeatable; see below)")  # fmt: skip
     sim.add_argument("--integrator", default=None, metavar="KIND[,N...]",
@@ -321,7 +378,9 @@ def register_simulate(sub) -> argparse.ArgumentParser:
     sim.add_argument("--observer-init", type=float, default=OBSERVER_INIT,
                      help=f"observer start, Pa (default {OBSERVER_INIT:g})")  # fmt: skip
     sim.add_argument("--out", default=None, metavar="RUN.csv|RUN.parquet",
-                     help="also write the recorded trace (SI units, indexed by t)")  # fmt: skip
+                     help="also write the recorded trace (SI units, indexed by t): u, x, p_v "
+                     "as a rig logs them (pneumri identify reads it), then the true states "
+                     "x_true, v_true, p_a_true, p_l_true and the other signals")  # fmt: skip
     sim.add_argument("--json", action="store_true", help="print the metrics as JSON (SI)")
     sim.set_defaults(run=run_simulate)
     return sim

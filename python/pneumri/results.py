@@ -15,7 +15,9 @@ from . import _core
 #: ``u`` opens, ``b_hat``, ``F_f_hat``, ``d_f_hat`` the controller's estimates of the viscous
 #: friction coefficient, the Coulomb friction and the offset force; ``p_a_hat``, ``p_l_hat``
 #: the DSC observer's estimates, ``p_a_rec`` the line-preview law's reconstruction of the
-#: chamber pressure ``est_delay`` ago.
+#: chamber pressure ``est_delay`` ago; ``x_meas`` and ``p_v`` the sensor readings the
+#: controller was given (position with any injected sensor fault, valve-side pressure;
+#: with the high-fidelity plant's sensor noise).
 SIGNAL_UNITS = {
     "t": "s",
     "x": "m",
@@ -31,6 +33,8 @@ SIGNAL_UNITS = {
     "b_hat": "N s/m",
     "F_f_hat": "N",
     "d_f_hat": "N",
+    "x_meas": "m",
+    "p_v": "Pa",
 }
 
 #: Units of the :func:`simulate` metrics (``valve_saturation`` is a fraction of the steps).

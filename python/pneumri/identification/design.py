@@ -379,7 +379,7 @@ def simulate_log(
         kw["hifi"] = dict(hifi)
     hf = plant == "high-fidelity"
     if ex.closed_loop:
-        assert ex.x_d is not None and ex.dx_d is not None
+        assert ex.x_d is not None and ex.dx_d is not None and ex.ddx_d is not None
         # At rest in force balance at x_d(0): the rest pressures do not depend on x.
         rest = _core.Plant(params, None, **kw).state
         pl = _core.Plant(params, (float(ex.x_d[0]), 0.0, rest[2], rest[3]), **kw)
@@ -404,7 +404,7 @@ def simulate_log(
     for k in range(n):
         pa_log[k] = pl.state[2]
         if ex.closed_loop:
-            u = ctl.step(xm, pm, float(ex.x_d[k]), float(ex.dx_d[k]))
+            u = ctl.step(xm, pm, float(ex.x_d[k]), float(ex.dx_d[k]), float(ex.ddx_d[k]))
             if ex.dither is not None:
                 u = min(10.0, max(0.0, u + float(ex.dither[k])))
         else:

@@ -7,9 +7,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from .. import scenarios
+from .. import _core, scenarios
 from .._api import simulate_many
-from .._core import DscGains, PlantParams
+from .._core import DscGains, LinePreviewGains, PlantParams
 from ..validation import error, real
 
 #: The paper's experimental figures (:data:`pneumri.scenarios.PAPER_TARGETS`): reference ->
@@ -43,14 +43,46 @@ def _cases(plants, references: Sequence[str]):
     return out
 
 
+def controller_of(gains, simulate_kwargs: Mapping[str, Any]) -> str:
+    """The law the gains are run with: ``simulate_kwargs["controller"]`` when given, else
+    the law of the gains object (a ``DscGains`` runs the DSC, a ``LinePreviewGains`` or
+    None the default controller, line-preview)."""
+    if "controller" in simulate_kwargs:
+        return simulate_kwargs["controller"]
+    return "dsc" if isinstance(gains, DscGains) else _core.DEFAULT_CONTROLLER
+
+
 def _runs(gains, cases, simulate_kwargs):
-    # The tuner's spaces are a controller's gains: the DSC's unless the caller says
-    # otherwise (``controller="line-preview"`` with ``space=LINE_PREVIEW_SPACE``).
+    controller = controller_of(gains, simulate_kwargs)
     return [
-        {"reference": r, "params": p, "gains": gains, "record": False, "controller": "dsc",
-         **simulate_kwargs, **extra}
+        {"reference": r, "params": p, "gains": gains, "record": False,
+         **simulate_kwargs, "controller": controller, **extra}
         for _, p, r, extra, _ in cases
     ]  # fmt: skip
+
+
+def case_label(plants, index: int) -> str:
+    """A plant of the cases in words: ``nominal``, a ``PlantCase``'s name, or its index
+    and the values that make it a robustness corner (``b``, ``F_f``, ``d_f``, ``p_b``)."""
+    plants = list(plants) if plants else [PlantParams()]
+    p = plants[index]
+    if isinstance(p, PlantCase):
+        if p.name:
+            return p.name
+        p = p.params
+    if index == 0:
+        return "nominal"
+    return f"corner {index} (b {p.b:.3g}, F_f {p.F_f:.3g}, d_f {p.d_f:.3g}, p_b {p.p_b:.4g})"
+
+
+def dominant_case(rows: Sequence[Mapping[str, Any]]):
+    """The case (a row of :func:`score_runs`) that sets the score, its weighted score
+    (its figure over its plant's factor), and the worst weighted score over the other
+    plants' cases (0 when there is one plant)."""
+    weighted = [(r["score"] / r["factor"], r) for r in rows]
+    worst, row = max(weighted, key=lambda w: w[0])
+    rest = [w for w, r in weighted if r["plant"] != row["plant"]]
+    return row, worst, (max(rest) if rest else 0.0)
 
 
 def score_runs(
@@ -80,13 +112,14 @@ def score_runs(
                 "steady_error": m["steady_error"],
                 "valve_saturation": m["valve_saturation"],
                 "score": s,
+                "factor": factor,
             }
         )
     return worst, rows
 
 
 def evaluate(
-    gains: DscGains,
+    gains: DscGains | LinePreviewGains,
     *,
     plants: Sequence[PlantParams | PlantCase] | None = None,
     references: Sequence[str] = tuple(PAPER_TARGETS),

@@ -16,8 +16,18 @@ from .. import _core, scenarios
 from .._api import simulate_many
 from .._core import DscGains, LinePreviewGains, PlantParams
 from ..validation import error, integer, real, worker_count
-from .scoring import PAPER_TARGETS, PlantCase, _cases, _check_targets, _runs, score_runs
-from .spaces import PAPER_LAW_SPACE
+from .scoring import (
+    PAPER_TARGETS,
+    PlantCase,
+    _cases,
+    _check_targets,
+    _runs,
+    case_label,
+    controller_of,
+    dominant_case,
+    score_runs,
+)
+from .spaces import LINE_PREVIEW_SPACE, PAPER_LAW_SPACE
 
 #: Search methods of :func:`tune`: CMA-ES (the ``cma`` package) and the earlier (mu, lambda)
 #: evolution strategy.
@@ -47,6 +57,28 @@ class TuneResult:
     seconds: float = 0.0
     #: The search method (:data:`METHODS`).
     method: str = "cma"
+    #: The law the gains are for (a name of ``pneumri.CONTROLLER_NAMES``).
+    controller: str = _core.DEFAULT_CONTROLLER
+    #: The score of the start (``base``) on the same cases: ``score <= start_score``
+    #: always, the start being the first gain set evaluated.
+    start_score: float = math.nan
+    #: The start's figures per case (as ``cases``).
+    start_cases: list[dict[str, Any]] = field(default_factory=list)
+    #: The plant names of the cases (``case_label``), by plant index.
+    plant_labels: list[str] = field(default_factory=list)
+
+    @property
+    def improved(self) -> bool:
+        """True when a gain set scored better than the start (else ``gains`` is the
+        start)."""
+        return self.score < self.start_score
+
+    def dominant(self, start: bool = False) -> dict[str, Any]:
+        """The case that sets the score (of the start with ``start=True``): its row with
+        ``label`` (the plant in words), ``weighted`` (its score over the plant's factor)
+        and ``rest`` (the worst weighted score over the other plants)."""
+        row, worst, rest = dominant_case(self.start_cases if start else self.cases)
+        return {**row, "label": self.plant_labels[row["plant"]], "weighted": worst, "rest": rest}
 
 
 def _encode(value: float, lo: float) -> float:
@@ -61,7 +93,7 @@ def _decode(z: float, lo: float, hi: float) -> float:
 def tune(
     *,
     base: DscGains | LinePreviewGains | None = None,
-    space: Mapping[str, tuple[float, float]] = PAPER_LAW_SPACE,
+    space: Mapping[str, tuple[float, float]] | None = None,
     plants: Sequence[PlantParams | PlantCase] | None = None,
     references: Sequence[str] = tuple(PAPER_TARGETS),
     targets: Mapping[str, tuple[float, float]] = PAPER_TARGETS,
@@ -82,10 +114,18 @@ def tune(
     ``plants[0]`` is the nominal plant, which must meet ``targets``; the other plants
     (robustness cases) may miss them by ``robust_factor``. ``budget`` is the number of
     gain sets evaluated (each costs ``len(plants) *
-    len(references)`` closed-loop runs); ``base`` (default: the default gains of the
-    ``controller`` in the keyword arguments, the DSC's without one) gives the
-    fields not searched and the starting point. Extra keyword arguments go to
-    ``simulate`` for every run (e.g. ``observer_init``, ``duration``).
+    len(references)`` closed-loop runs); ``base`` gives the fields not searched and the
+    starting point. The law tuned is the ``controller`` in the keyword arguments, else
+    the law of ``base`` (a ``DscGains``: the DSC), else the default controller
+    (line-preview); ``base`` defaults to that law's default gains and ``space`` to its
+    space (:data:`LINE_PREVIEW_SPACE` for line-preview, :data:`PAPER_LAW_SPACE` for the
+    DSC's laws). Extra keyword arguments go to ``simulate`` for every run (e.g.
+    ``observer_init``, ``duration``).
+
+    The start is the first gain set evaluated and the result is the best one seen, so
+    the result never scores worse than the start on the training cases:
+    ``result.score <= result.start_score`` (``result.improved`` says whether it is
+    better); ``result.dominant()`` names the case that sets the score.
 
     ``method`` is ``"cma"`` (CMA-ES, the default; needs the ``cma`` package) or ``"es"``
     (the earlier (mu, lambda) evolution strategy). Both start with the base gains (the
@@ -94,13 +134,16 @@ def tune(
     coordinate's first samples have a standard deviation of ``sigma0 / 4`` of its encoded
     range in both methods. ``parents`` is the number of parents of ``"es"``; CMA-ES
     recombines the best half of each generation with its own weights."""
-    controller = simulate_kwargs.get("controller", "dsc")
-    if base is None:
-        base = _core.gains_for(controller)
-    elif not isinstance(base, (DscGains, LinePreviewGains)):
+    if base is not None and not isinstance(base, (DscGains, LinePreviewGains)):
         raise error(
             "base", type(base).__name__, "a pneumri.DscGains, a pneumri.LinePreviewGains or None"
         )
+    controller = controller_of(base, simulate_kwargs)
+    # The start is the law's gains: another law's base is refused by name (core rule).
+    base = _core.gains_for(controller, base)
+    simulate_kwargs = {**simulate_kwargs, "controller": controller}
+    if space is None:
+        space = LINE_PREVIEW_SPACE if controller == "line-preview" else PAPER_LAW_SPACE
     base_d = base.to_dict()
     references, targets = _check_targets(targets, references, saturation_limit, robust_factor)
     if not isinstance(method, str) or method not in METHODS:
@@ -142,7 +185,9 @@ def tune(
         return base.replace(**d)
 
     def score_many(zs: list[np.ndarray]) -> list[tuple[float, list, Any]]:
-        gains = [to_gains(z) for z in zs]
+        return score_gains([to_gains(z) for z in zs])
+
+    def score_gains(gains: list) -> list[tuple[float, list, Any]]:
         runs = [run for g in gains for run in _runs(g, cases, simulate_kwargs)]
         results = simulate_many(runs, workers=workers)
         out = []
@@ -158,8 +203,10 @@ def tune(
     zlo = np.array([_encode(a, a) if a > 0 else a for a in lo])
     zhi = np.array([_encode(b, a) for a, b in zip(lo, hi)])
     scale = zhi - zlo
-    best = score_many([z0])[0]
-    state = {"best": best, "best_z": z0, "evaluations": 1, "history": [best[0]]}
+    # The start itself (not its image through the encoding, which may differ in the last
+    # bit): the result is the start unless a gain set scores strictly better.
+    best = score_gains([base])[0]
+    state = {"best": best, "best_z": z0, "evaluations": 1, "history": [best[0]], "start": best}
 
     def generation(zs: list[np.ndarray], step: float) -> list[float]:
         """Scores one generation (one simulate_many batch), keeps the best, reports."""
@@ -184,6 +231,7 @@ def tune(
     else:
         _search_cma(cma, generation, state, rng, z0, zlo, scale, budget, population, sigma0)
     best, history, evaluations = state["best"], state["history"], state["evaluations"]
+    start = state["start"]
     return TuneResult(
         gains=best[2],
         score=best[0],
@@ -192,6 +240,10 @@ def tune(
         evaluations=evaluations,
         seconds=time.perf_counter() - t0,
         method=method,
+        controller=controller,
+        start_score=start[0],
+        start_cases=start[1],
+        plant_labels=[case_label(plants, i) for i in range(len(plants) if plants else 1)],
     )
 
 

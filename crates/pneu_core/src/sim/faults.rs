@@ -51,8 +51,8 @@ impl Faults {
             } else {
                 Err(ParameterError::other(
                     name,
-                    format!("{w:?}"),
-                    "a window with finite start <= end, s",
+                    format!("start {} s, end {} s", w.start, w.end),
+                    "a window with finite start <= end, s (the start first)",
                 ))
             }
         };

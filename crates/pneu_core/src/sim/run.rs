@@ -165,6 +165,7 @@ pub fn run_loop_cancellable<P: Plant>(
                 if let Some(tr) = trace.as_mut() {
                     let row = [
                         t, x, v, r.x, p_a, p_l, p_a_hat, p_l_hat, u, a_u, b_hat, f_f_hat, d_f_hat,
+                        x_meas, p_v_sensor,
                     ];
                     tr.put(k, &row);
                 }
@@ -190,6 +191,7 @@ pub fn run_loop_cancellable<P: Plant>(
                 if let Some(tr) = trace.as_mut() {
                     let row = [
                         t, x, v, r.x, p_a, p_l, p_a_rec, u, a_u, b_hat, f_f_hat, d_f_hat,
+                        x_meas, p_v_sensor,
                     ];
                     tr.put(k, &row);
                 }

@@ -7,10 +7,13 @@ use crate::controller::ControllerKind;
 /// Names of the signals a run of the DSC or the comparison law records, in the row order
 /// of `Trace::data`: time, true position, velocity, reference, true pressures, the
 /// controller's pressure estimates (the observer's; the comparison law's is its measured
-/// `p_a`), command, commanded area, the adaptive estimates.
+/// `p_a`), command, commanded area, the adaptive estimates, and the sensor readings the
+/// controller was given (`x_meas`: the position sensor with any sensor-step offset or
+/// dropout hold; `p_v`: the valve-side pressure sensor; both with the high-fidelity
+/// plant's sensor noise), the columns a rig's log holds.
 pub const SIGNALS: &[&str] = &[
     "t", "x", "v", "x_d", "p_a", "p_l", "p_a_hat", "p_l_hat", "u", "A_u", "b_hat", "F_f_hat",
-    "d_f_hat",
+    "d_f_hat", "x_meas", "p_v",
 ];
 
 /// Names of the signals a run of the line-preview law records: as [`SIGNALS`], but for
@@ -18,6 +21,7 @@ pub const SIGNALS: &[&str] = &[
 /// ago (it has no observer of the present pressures).
 pub const LINE_PREVIEW_SIGNALS: &[&str] = &[
     "t", "x", "v", "x_d", "p_a", "p_l", "p_a_rec", "u", "A_u", "b_hat", "F_f_hat", "d_f_hat",
+    "x_meas", "p_v",
 ];
 
 /// The signals a run of `kind` records.

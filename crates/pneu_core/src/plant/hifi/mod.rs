@@ -139,7 +139,10 @@ pub fn check_integrator(integrator: &Integrator) -> Result<(), ParameterError> {
         Integrator::Rk4Adaptive { .. } | Integrator::Rk4Fixed { .. } => integrator.validate(),
         Integrator::Etd4Adaptive { .. } | Integrator::Ros2 { .. } => Err(ParameterError::other(
             "integrator",
-            format!("{integrator:?}"),
+            match integrator {
+                Integrator::Etd4Adaptive { .. } => "etd4-adaptive",
+                _ => "ros2",
+            },
             "rk4-adaptive or rk4-fixed on the high-fidelity plant (etd4-adaptive and ros2 are \
              schemes for the lumped plant)",
         )),
