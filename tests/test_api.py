@@ -1260,3 +1260,15 @@ def test_a_sampled_reference_whose_differences_overflow_is_refused():
     with pytest.raises(ParameterError) as e:
         pneumri.Reference.from_arrays(np.array([0.0, 1e-3]), [0.0, 1.797693134862316e305])
     assert e.value.field.startswith("dx_d")
+
+
+def test_refusals_carry_no_rust_debug_text():
+    """A reversed fault window and a scheme the plant cannot run are named in words (no
+    ``Window { start: ... }`` or ``Ros2 { n: ... }`` debug text)."""
+    with pytest.raises(pneumri.ParameterError) as exc:
+        pneumri.simulate("disturbance", faults={"dropout": (5.7, 5.5)}, duration=0.1)
+    text = str(exc.value)
+    assert "start 5.7 s, end 5.5 s" in text and "{" not in text
+    with pytest.raises(pneumri.ParameterError) as exc:
+        pneumri.simulate("sine", plant="high-fidelity", integrator=("ros2", 4), duration=0.1)
+    assert "ros2" in str(exc.value) and "{" not in str(exc.value)

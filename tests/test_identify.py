@@ -305,3 +305,29 @@ def test_lumped_fit_of_a_high_fidelity_log(hifi_log):
     assert res.rms["p_v"] > 5e3  # 25x the sensor noise: unexplained
     assert res.rms["x"] < 1e-3
     assert any("p_v" in w for w in res.warnings)
+
+
+def test_unit_mistakes_are_named_with_their_likely_cause(log_up):
+    """A log in other units than SI is refused at load, with the probable mistake named:
+    a position in mm, pressures in bar or kPa, gauge pressures, times in ms; a missing
+    column lists the columns found."""
+    atm = 101325.0
+    cases = [
+        ({"x": log_up["x"] * 1e3}, "log.x", "mm"),
+        ({"p_v": log_up["p_v"] / 1e5}, "log.p_v", "bar"),
+        ({"p_v": log_up["p_v"] / 1e3}, "log.p_v", "kPa"),
+        ({"p_v": log_up["p_v"] - 3 * atm}, "log.p_v", "gauge"),
+        ({"p_v": log_up["p_v"] - atm}, "log.p_v", "gauge"),  # above MIN_P: identify() sees it
+        ({"t": log_up["t"] * 1e3}, "log.t", "ms"),
+    ]
+    for change, field, hint in cases:
+        with pytest.raises(pneumri.ParameterError) as exc:
+            pneumri.identify({**log_up, **change}, fields=("b",))
+        assert exc.value.field.startswith(field), (hint, exc.value.field)
+        assert hint in str(exc.value), str(exc.value)
+    renamed = {("pos" if k == "x" else k): v for k, v in log_up.items()}
+    with pytest.raises(pneumri.ParameterError) as exc:
+        ident.load_log(renamed)
+    assert exc.value.field == "log.x" and "found: t, u, pos, p_v" in str(exc.value)
+    # The log itself, in SI units, loads.
+    assert set(ident.load_log(log_up)) >= {"t", "u", "x", "p_v"}

@@ -302,3 +302,27 @@ def test_command_variation_is_in_the_lumped_table(report):
         row = rows[ref, "command_variation"]
         for ctrl in CONTROLLERS:
             assert row[ctrl] == report["runs"][ref][ctrl]["command_variation"]
+
+
+def test_missing_matplotlib_fails_before_any_run(tmp_path):
+    """Without matplotlib, ``pneumri reproduce`` stops at once with the extra to install,
+    runs no simulation and writes nothing."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    code = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "import pneumri._api as api\n"
+        "def boom(*a, **k): raise SystemExit('a simulation ran')\n"
+        "api.simulate_many = boom\n"
+        "import pneumri.reproduce.job as job; job.simulate_many = boom\n"
+        "from pneumri.cli import main\n"
+        f"sys.exit(main(['reproduce', '--quick', '--out', {str(out)!r}]))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       check=False, timeout=120)  # fmt: skip
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "matplotlib" in r.stderr and "pneumri[plot]" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists()

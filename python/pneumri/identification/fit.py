@@ -161,6 +161,8 @@ def identify(
     data = load_log(log)
     fields = _fields(fields)
     params = plant_params_arg("params", params) or PlantParams()
+    if check:
+        _check_gauge(data, params)
     if not isinstance(plant, str) or plant not in _core.PLANT_NAMES:
         raise error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
     w = _weights(weights)
@@ -411,3 +413,25 @@ def _check_motion(fields, sh: _Shooter) -> None:
                 "a field the log determines: Coulomb friction needs motion in both "
                 "directions, and the log moves one way only",
             )
+
+
+def _check_gauge(data, params: PlantParams) -> None:
+    """Refuses a closed-loop log whose pressures look gauge, not absolute: the piston
+    moves inside the stroke (so the chamber holds the load, its mean pressure near the
+    static force balance of ``params``), but the median ``p_v`` sits one atmosphere
+    (``p_0``) below that balance rather than at or above it (the valve side of a moving
+    piston's line sits above the balance, not half an atmosphere below it)."""
+    x, p = data["x"], data["p_v"]
+    half = params.L_c / 2
+    inside = float(np.max(np.abs(x))) < 0.9 * half and float(np.ptp(x)) > 0.05 * half
+    if not inside:
+        return
+    rest, atm, med = params.rest_pressure(), params.p_0, float(np.median(p))
+    if med < rest - 0.5 * atm and abs(med + atm - rest) < 0.6 * atm:
+        raise error(
+            "log.p_v",
+            f"median {med:.4g} Pa",
+            f"absolute pressures near the force balance of the plant, {rest:.4g} Pa "
+            f"(gauge pressures? add the atmospheric pressure, p_0 = {atm:g} Pa; or give "
+            "the rig's p_b, d_f, areas with --params, or fit with --no-check)",
+        )

@@ -51,11 +51,16 @@ def load_log(log: Any) -> dict[str, np.ndarray]:
             "log", type(log).__name__, "a DataFrame, a dict of arrays or a CSV/Parquet path"
         )
     out: dict[str, np.ndarray] = {}
+    found = ", ".join(str(k) for k in log) or "none"
     for c in (*LOG_COLUMNS, "p_a"):
         if c not in log:
             if c == "p_a":
                 continue
-            raise error(f"log.{c}", None, f"a column {c} (the log needs {', '.join(LOG_COLUMNS)})")
+            raise error(
+                f"log.{c}",
+                None,
+                f"a column {c} (the log needs {', '.join(LOG_COLUMNS)}; found: {found})",
+            )
         try:
             arr = np.asarray(log[c], dtype=float)
         except (TypeError, ValueError):
@@ -82,15 +87,57 @@ def load_log(log: Any) -> dict[str, np.ndarray]:
             f"log.t[{worst + 1}]", float(out["t"][worst + 1]), f"evenly spaced samples ({dt} s)"
         )
     if not 0 < dt <= 0.01:
-        raise error("log.t", f"step {dt}", "a sample period in (0, 0.01] s")
+        hint = " (times in ms? divide them by 1000)" if 0.1 <= dt <= 10 else ""
+        raise error("log.t", f"step {dt}", f"a sample period in (0, 0.01] s{hint}")
     bad = np.flatnonzero((out["u"] < 0) | (out["u"] > 10))
     if bad.size:
-        raise error(f"log.u[{bad[0]}]", float(out["u"][bad[0]]), "valve voltages in [0, 10] V")
-    for c in ("p_v", "p_a"):
-        if c in out and np.any(out[c] <= 0):
-            i = int(np.flatnonzero(out[c] <= 0)[0])
-            raise error(f"log.{c}[{i}]", float(out[c][i]), "absolute pressures > 0 Pa")
+        top = float(np.max(np.abs(out["u"])))
+        hint = " (in mV? divide by 1000)" if 100 < top <= 10_000 else ""
+        raise error(
+            f"log.u[{bad[0]}]", float(out["u"][bad[0]]), f"valve voltages in [0, 10] V{hint}"
+        )
+    _check_units(out)
     return out
+
+
+#: Plausible ranges of a log's columns in SI units (what :func:`load_log` accepts): the
+#: position within +-MAX_X m (a stroke of a metre or two), absolute pressures between
+#: MIN_P and MAX_P Pa (an exhausting chamber does not fall far below the atmosphere; a
+#: rig's supply is a few bar).
+MAX_X = 2.0
+MIN_P = 5.0e4
+MAX_P = 5.0e6
+
+
+def _check_units(out: Mapping[str, np.ndarray]) -> None:
+    """Refuses columns outside their plausible SI ranges, naming the likely unit mistake:
+    a position in mm, pressures in bar or kPa, gauge instead of absolute pressures."""
+    x = out["x"]
+    top = float(np.max(np.abs(x)))
+    if top > MAX_X:
+        i = int(np.argmax(np.abs(x)))
+        hint = " (a position in mm? divide it by 1000)" if top <= 2000 else ""
+        raise error(f"log.x[{i}]", float(x[i]), f"positions in m, |x| <= {MAX_X:g}{hint}")
+    for c in ("p_v", "p_a"):
+        if c not in out:
+            continue
+        p = out[c]
+        lo, hi = float(np.min(p)), float(np.max(p))
+        i_lo, i_hi = int(np.argmin(p)), int(np.argmax(p))
+        allowed = f"absolute pressures in Pa, {MIN_P:g} to {MAX_P:g}"
+        if hi < 100:
+            hint = " (pressures in bar? multiply by 1e5; absolute, not gauge)"
+            raise error(f"log.{c}[{i_hi}]", hi, allowed + hint)
+        if hi < 1e4:
+            hint = " (pressures in kPa? multiply by 1000; absolute, not gauge)"
+            raise error(f"log.{c}[{i_hi}]", hi, allowed + hint)
+        if lo < MIN_P:
+            hint = (
+                " (gauge pressures? add the atmospheric pressure, 101325 Pa)" if lo > -1.2e5 else ""
+            )
+            raise error(f"log.{c}[{i_lo}]", lo, allowed + hint)
+        if hi > MAX_P:
+            raise error(f"log.{c}[{i_hi}]", hi, allowed)
 
 
 def load_params(path: str | os.PathLike, base: PlantParams | None = None) -> PlantParams:

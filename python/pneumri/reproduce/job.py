@@ -31,6 +31,18 @@ def _finite_or_none(v: Any) -> Any:
     return v
 
 
+def _require_matplotlib() -> None:
+    """The figures need matplotlib: checked before any simulation runs, so that a missing
+    extra fails at once and not after the runs."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(
+            f"pneumri reproduce draws its figures with matplotlib ({exc}): "
+            "pip install 'pneumri[plot]' (nothing was run or written)"
+        ) from None
+
+
 def run(
     out_dir: str | Path,
     *,
@@ -49,6 +61,7 @@ def run(
     gains on ``robustness_plants`` random plants (default 24, or 4 when shortened) with
     the tuned-on and held-out references of ``pneumri.tune``."""
     t_start = time.perf_counter()
+    _require_matplotlib()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     gains = experiments.resolve_gains(gains)
