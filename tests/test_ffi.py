@@ -117,3 +117,59 @@ def test_c_loop_equals_the_python_step_api(
     # Save, free, new, restore at 5 s: the resumed run is the same run.
     resumed = _c_trace(closed_loop, tmp_path, "--controller", controller, "--checkpoint", "5000")
     _assert_same(resumed, py_rows)
+
+
+def test_c_and_python_run_the_same_loop_from_the_same_files(
+    closed_loop: Path, tmp_path: Path
+) -> None:
+    """A rig's parameter file (with A_l, V_l consistent with D_l, L_l, in file order) and
+    a gains file of pneumri tune: the C host (pneu_config_load_params / _load_gains) and
+    Python (pneumri.load_params / load_gains) run the same loop, bit for bit."""
+    import json
+
+    rig = {"L_l": 5.0, "D_l": 0.004, "A_l": 1.2566370614359172e-05,
+           "V_l": 6.283185307179586e-05, "b": 7.5, "F_f": 1.6, "A_max": 2.2e-6}  # fmt: skip
+    params_file = tmp_path / "rig.json"
+    params_file.write_text(json.dumps({"params": rig, "identified": {"b": {"se": 0.1}}}))
+    gains = pneumri.LinePreviewGains(kp=180.0, ki=40.5, preview=0.031)
+    gains_file = tmp_path / "gains.json"
+    pneumri.save_gains(gains_file, "line-preview", gains, score=1.0, set_by="nominal sine")
+    args = ("--params", str(params_file), "--gains", str(gains_file), "--steps", str(STEPS))
+    c_rows = _c_trace(closed_loop, tmp_path, *args)
+    params = pneumri.load_params(params_file)
+    lf = pneumri.load_gains(gains_file)
+    assert params.L_l == 5.0 and lf.gains == gains
+    ctrl = pneumri.Controller(model=params, gains=lf.gains, controller=lf.controller)
+    plant = pneumri.Plant(params, state0=(-0.0625, 0.0, 2.807e5, 2.807e5))
+    x, p_v = plant.measure()
+    py_rows = []
+    for k in range(STEPS):
+        t = k * DT
+        s, c = math.sin(math.pi * t), math.cos(math.pi * t)
+        u = ctrl.step(x, p_v, -0.0625 * c, 0.0625 * math.pi * s, 0.0625 * math.pi * math.pi * c)
+        x, p_v = plant.step(u)
+        py_rows.append((k, u, x, p_v))
+    _assert_same(c_rows, py_rows)
+    # The same files without the rig: another loop (the files took effect).
+    assert c_rows != _python_trace("line-preview")
+
+
+def test_c_refuses_an_inconsistent_line_and_a_foreign_gain(closed_loop: Path, tmp_path: Path):
+    """An explicit V_l that is not A_l L_l is refused by the C loader as by Python, naming
+    V_l; a DSC gain in a line-preview gains file is refused naming it."""
+    import json
+
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"L_l": 5.0, "V_l": 1.257e-4}))
+    r = subprocess.run([str(closed_loop), "--params", str(bad), "--steps", "1"],
+                       capture_output=True, text=True, check=False)  # fmt: skip
+    assert r.returncode != 0 and "V_l" in r.stderr
+    with pytest.raises(pneumri.ParameterError, match="V_l"):
+        pneumri.load_params(bad)
+    foreign = tmp_path / "g.json"
+    foreign.write_text(json.dumps({"controller": "line-preview", "gains": {"k1": 20.0}}))
+    r = subprocess.run([str(closed_loop), "--gains", str(foreign), "--steps", "1"],
+                       capture_output=True, text=True, check=False)  # fmt: skip
+    assert r.returncode != 0 and "k1" in r.stderr
+    with pytest.raises(pneumri.ParameterError, match="k1"):
+        pneumri.load_gains(foreign)

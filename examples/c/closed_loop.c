@@ -10,8 +10,15 @@
  *
  * Usage:
  *
- *   closed_loop [--controller NAME] [--steps N] [--trace FILE] [--checkpoint K]
+ *   closed_loop [--controller NAME] [--params FILE] [--gains FILE] [--steps N]
+ *               [--trace FILE] [--checkpoint K]
  *   closed_loop --bench free|paced|spin [--steps N] [--rate HZ]
+ *
+ * The controller is the config's default (line-preview) unless --controller or a gains
+ * file names another. --params loads the plant (and the controller's model) from a JSON
+ * parameter file (pneu_config_load_params: `pneumri identify --out`'s file), --gains the
+ * controller and its gains from a gains file (pneu_config_load_gains: `pneumri tune
+ * --out`'s file); --controller, given too, must be the file's law.
  *
  * --trace writes one line per step: k, u (V), x (m), p_v (Pa), each double with 17
  * significant digits (exact). --checkpoint K saves the controller's state before step K,
@@ -57,13 +64,27 @@ static int check(int rc, const char *what) {
     return rc;
 }
 
+static const char *params_path = NULL, *gains_path = NULL;
+
 static PneuConfig *make_config(const char *controller) {
     PneuConfig *cfg = pneu_config_new();
     if (cfg == NULL) {
         fprintf(stderr, "pneu_config_new: %s\n", pneu_last_error());
         exit(1);
     }
-    check(pneu_config_controller(cfg, controller), "pneu_config_controller");
+    if (params_path != NULL) check(pneu_config_load_params(cfg, params_path), "pneu_config_load_params");
+    if (gains_path != NULL) check(pneu_config_load_gains(cfg, gains_path), "pneu_config_load_gains");
+    if (controller != NULL) {
+        double before = 0.0, after = 0.0;
+        check(pneu_config_get(cfg, "controller", &before), "pneu_config_get");
+        check(pneu_config_controller(cfg, controller), "pneu_config_controller");
+        check(pneu_config_get(cfg, "controller", &after), "pneu_config_get");
+        if (gains_path != NULL && before != after) {
+            fprintf(stderr, "--controller %s is not allowed: the gains file %s is for another law\n",
+                    controller, gains_path);
+            exit(1);
+        }
+    }
     return cfg;
 }
 
@@ -125,19 +146,22 @@ static void sleep_until_ns(uint64_t t) {
 
 static int usage(void) {
     fprintf(stderr,
-            "usage: closed_loop [--controller NAME] [--steps N] [--trace FILE] [--checkpoint K]\n"
+            "usage: closed_loop [--controller NAME] [--params FILE] [--gains FILE] [--steps N]\n"
+            "                   [--trace FILE] [--checkpoint K]\n"
             "       closed_loop --bench free|paced|spin [--steps N] [--rate HZ]\n");
     return 2;
 }
 
 int main(int argc, char **argv) {
-    const char *controller = "dsc", *trace_path = NULL, *bench = NULL;
+    const char *controller = NULL, *trace_path = NULL, *bench = NULL;
     long steps = -1, checkpoint = -1;
     double rate = 1000.0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (v == NULL) return usage();
         if (strcmp(a, "--controller") == 0) controller = v;
+        else if (strcmp(a, "--params") == 0) params_path = v;
+        else if (strcmp(a, "--gains") == 0) gains_path = v;
         else if (strcmp(a, "--steps") == 0) steps = atol(v);
         else if (strcmp(a, "--trace") == 0) trace_path = v;
         else if (strcmp(a, "--checkpoint") == 0) checkpoint = atol(v);
@@ -219,7 +243,8 @@ int main(int argc, char **argv) {
     uint32_t fault = pneu_controller_fault(ctrl);
     if (bench != NULL) {
         printf("closed_loop (C API): %ld steps, %s, controller = %s\n", steps,
-               strcmp(bench, "free") == 0 ? "free run" : bench, controller);
+               strcmp(bench, "free") == 0 ? "free run" : bench,
+               controller != NULL ? controller : "the default (line-preview)");
         hist_print("pneu_controller_step", &ctrl_hist);
         hist_print("pneu_plant_step (simulated rig)", &plant_hist);
         if (strcmp(bench, "free") != 0)

@@ -222,6 +222,53 @@ int pneu_config_controller(PneuConfig *c,
 void pneu_config_free(PneuConfig *c);
 
 /**
+ * Loads the plant model from the JSON parameter file `path`: `pneumri identify --out`'s
+ * file (its `"params"` object) or a plain object of `PlantParams` fields by name. The
+ * plant becomes the defaults with the file's fields applied together, exactly as
+ * Python's `pneumri.load_params` reads the file (so C and Python run the same model): an
+ * unknown field is `PNEU_ERR_FIELD`; a value out of range, or an explicit `A_l` / `V_l`
+ * inconsistent with `D_l` / `L_l`, is `PNEU_ERR_RANGE` naming it (never silently
+ * recomputed); an unreadable file or bad JSON is `PNEU_ERR_ARGUMENT`. The configuration
+ * is unchanged on failure. Gains, controller and `observer_init` are not touched.
+ *
+ * # Safety
+ * `c` is NULL or a live config not used by another thread during the call; `path` is
+ * NULL or a NUL-terminated string.
+ */
+int pneu_config_load_params(PneuConfig *c, const char *path);
+
+/**
+ * As `pneu_config_load_params`, from the JSON text `json` instead of a file.
+ *
+ * # Safety
+ * As `pneu_config_load_params`, `json` in place of `path`.
+ */
+int pneu_config_load_params_json(PneuConfig *c, const char *json);
+
+/**
+ * Loads the controller and its gains from the JSON gains file `path`, the file
+ * `pneumri tune --out` writes (`{"controller": "line-preview", "gains": {...}}`, other
+ * members ignored), exactly as Python's `pneumri.load_gains` reads it: the controller
+ * becomes the file's law, its gains that law's defaults with the file's fields, the other
+ * law's gains their defaults. A plain object of fields is read as gains of the configured
+ * controller. A field the law does not have is `PNEU_ERR_FIELD` (named, as the other
+ * law's gain when it is one), a value out of range `PNEU_ERR_RANGE`, an unreadable file
+ * or bad JSON `PNEU_ERR_ARGUMENT`. The configuration is unchanged on failure.
+ *
+ * # Safety
+ * As `pneu_config_load_params`.
+ */
+int pneu_config_load_gains(PneuConfig *c, const char *path);
+
+/**
+ * As `pneu_config_load_gains`, from the JSON text `json` instead of a file.
+ *
+ * # Safety
+ * As `pneu_config_load_params`, `json` in place of `path`.
+ */
+int pneu_config_load_gains_json(PneuConfig *c, const char *json);
+
+/**
  * A controller built from `c` (the plant fields are the model the controller believes
  * in; it adapts its own `b`, `F_f`, `d_f` estimates) with control period `dt` (s, in
  * (0, 0.01]). Starts from the initial state: a-priori estimates, observer at

@@ -326,3 +326,214 @@ pub unsafe extern "C" fn pneu_config_free(c: *mut PneuConfig) {
         Ok(())
     })
 }
+
+// ------------------------------------------------------------------------ files
+
+use crate::json::{parse, Json};
+
+/// The numbers of a JSON object of fields, named `what.NAME` in refusals; every member
+/// must be a number (a name is checked by the caller).
+fn number_pairs<'a>(obj: &'a Json, what: &str) -> Result<Vec<(&'a str, f64)>, Failure> {
+    let Json::Object(members) = obj else {
+        return Err(fail(
+            PNEU_ERR_ARGUMENT,
+            format_args!(
+                "{what} = {} is not allowed: a JSON object of fields",
+                obj.kind()
+            ),
+        ));
+    };
+    let mut out = Vec::with_capacity(members.len());
+    for (name, v) in members {
+        match v {
+            Json::Number(x) => out.push((name.as_str(), *x)),
+            other => {
+                return Err(fail(
+                    PNEU_ERR_ARGUMENT,
+                    format_args!("{what}.{name} = {} is not allowed: a number", other.kind()),
+                ))
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn parsed(text: &str, source: &str) -> Result<Json, Failure> {
+    parse(text).map_err(|e| {
+        fail(
+            PNEU_ERR_ARGUMENT,
+            format_args!("{source} is not allowed: a JSON text ({e})"),
+        )
+    })
+}
+
+impl PneuConfig {
+    /// The plant of a parameter file's text (`pneumri identify --out`'s, whose `"params"`
+    /// object is read, or a plain object of `PlantParams` fields): the defaults with the
+    /// file's fields applied at once, as Python's `pneumri.load_params` does (an unknown
+    /// field or an inconsistent line geometry is refused, naming it; explicit `A_l`, `V_l`
+    /// must agree with `D_l`, `L_l`: `PlantParams::replaced`). Nothing changes on failure.
+    pub(crate) fn load_params_text(&mut self, text: &str, source: &str) -> Result<(), Failure> {
+        let doc = parsed(text, source)?;
+        let obj = match doc.member("params") {
+            Some(p @ Json::Object(_)) => p,
+            _ => &doc,
+        };
+        let pairs = number_pairs(obj, "params")?;
+        for (name, v) in &pairs {
+            if !PlantParams::FIELDS.contains(name) {
+                return Err(fail(
+                    PNEU_ERR_FIELD,
+                    format_args!(
+                        "params.{name} = {v:e} is not allowed: a PlantParams field ({})",
+                        PlantParams::FIELDS.join(" ")
+                    ),
+                ));
+            }
+        }
+        self.params = PlantParams::default()
+            .replaced(pairs)
+            .map_err(|e| parameter(PNEU_ERR_RANGE, &e))?;
+        Ok(())
+    }
+
+    /// The law and gains of a gains file's text (`pneumri tune --out`: `{"controller":
+    /// NAME, "gains": {...}}`; other members are ignored), as Python's
+    /// `pneumri.load_gains` reads it: the controller becomes the file's law and its gains
+    /// that law's defaults with the file's fields (a field the law does not have is
+    /// refused, naming it); the other law's gains go back to their defaults. A plain object
+    /// of fields is read as gains of the configured controller. Nothing changes on failure.
+    pub(crate) fn load_gains_text(&mut self, text: &str, source: &str) -> Result<(), Failure> {
+        let doc = parsed(text, source)?;
+        let named = doc.member("controller").is_some() || doc.member("gains").is_some();
+        let (kind, fields) = if named {
+            let kind = match doc.member("controller") {
+                Some(Json::Text(name)) => {
+                    ControllerKind::from_name(name).map_err(|e| parameter(PNEU_ERR_FIELD, &e))?
+                }
+                other => {
+                    return Err(fail(
+                        PNEU_ERR_ARGUMENT,
+                        format_args!(
+                            "gains.controller = {} is not allowed: a controller name ({})",
+                            other.map_or("missing", Json::kind),
+                            pneu_core::ControllerKind::NAMES.join(", ")
+                        ),
+                    ))
+                }
+            };
+            let fields = doc.member("gains").ok_or_else(|| {
+                fail(
+                    PNEU_ERR_ARGUMENT,
+                    format_args!(
+                        "gains.gains = missing is not allowed: a JSON object of {} gain fields",
+                        kind.name()
+                    ),
+                )
+            })?;
+            (kind, fields)
+        } else {
+            (self.kind, &doc)
+        };
+        let pairs = number_pairs(fields, "gains")?;
+        let gains = Gains::default_for(kind)
+            .with_overrides(kind, pairs)
+            .map_err(|e| parameter(PNEU_ERR_FIELD, &e))?;
+        gains
+            .check_for(kind)
+            .map_err(|e| parameter(PNEU_ERR_RANGE, &e))?;
+        let (dsc, line_preview) = match gains {
+            Gains::Dsc(g) => (g, LinePreviewGains::default()),
+            Gains::LinePreview(g) => (DscGains::default(), g),
+        };
+        self.kind = kind;
+        self.dsc = dsc;
+        self.line_preview = line_preview;
+        Ok(())
+    }
+}
+
+/// The text of the file `path` (UTF-8), refused naming the path.
+fn read_file(path: &str, what: &str) -> Result<String, Failure> {
+    std::fs::read_to_string(path).map_err(|e| {
+        fail(
+            PNEU_ERR_ARGUMENT,
+            format_args!("{what} = \"{path}\" is not allowed: a readable UTF-8 JSON file ({e})"),
+        )
+    })
+}
+
+/// Loads the plant model from the JSON parameter file `path`: `pneumri identify --out`'s
+/// file (its `"params"` object) or a plain object of `PlantParams` fields by name. The
+/// plant becomes the defaults with the file's fields applied together, exactly as
+/// Python's `pneumri.load_params` reads the file (so C and Python run the same model): an
+/// unknown field is `PNEU_ERR_FIELD`; a value out of range, or an explicit `A_l` / `V_l`
+/// inconsistent with `D_l` / `L_l`, is `PNEU_ERR_RANGE` naming it (never silently
+/// recomputed); an unreadable file or bad JSON is `PNEU_ERR_ARGUMENT`. The configuration
+/// is unchanged on failure. Gains, controller and `observer_init` are not touched.
+///
+/// # Safety
+/// `c` is NULL or a live config not used by another thread during the call; `path` is
+/// NULL or a NUL-terminated string.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_load_params(c: *mut PneuConfig, path: *const c_char) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let (c, path) = unsafe { (config_mut(c)?, text(path, "path")?) };
+        let body = read_file(path, "path")?;
+        c.load_params_text(&body, path)
+    })
+}
+
+/// As `pneu_config_load_params`, from the JSON text `json` instead of a file.
+///
+/// # Safety
+/// As `pneu_config_load_params`, `json` in place of `path`.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_load_params_json(
+    c: *mut PneuConfig,
+    json: *const c_char,
+) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let (c, json) = unsafe { (config_mut(c)?, text(json, "json")?) };
+        c.load_params_text(json, "json")
+    })
+}
+
+/// Loads the controller and its gains from the JSON gains file `path`, the file
+/// `pneumri tune --out` writes (`{"controller": "line-preview", "gains": {...}}`, other
+/// members ignored), exactly as Python's `pneumri.load_gains` reads it: the controller
+/// becomes the file's law, its gains that law's defaults with the file's fields, the other
+/// law's gains their defaults. A plain object of fields is read as gains of the configured
+/// controller. A field the law does not have is `PNEU_ERR_FIELD` (named, as the other
+/// law's gain when it is one), a value out of range `PNEU_ERR_RANGE`, an unreadable file
+/// or bad JSON `PNEU_ERR_ARGUMENT`. The configuration is unchanged on failure.
+///
+/// # Safety
+/// As `pneu_config_load_params`.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_load_gains(c: *mut PneuConfig, path: *const c_char) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let (c, path) = unsafe { (config_mut(c)?, text(path, "path")?) };
+        let body = read_file(path, "path")?;
+        c.load_gains_text(&body, path)
+    })
+}
+
+/// As `pneu_config_load_gains`, from the JSON text `json` instead of a file.
+///
+/// # Safety
+/// As `pneu_config_load_params`, `json` in place of `path`.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_config_load_gains_json(
+    c: *mut PneuConfig,
+    json: *const c_char,
+) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let (c, json) = unsafe { (config_mut(c)?, text(json, "json")?) };
+        c.load_gains_text(json, "json")
+    })
+}

@@ -22,12 +22,14 @@
 mod config;
 mod controller;
 mod error;
+mod json;
 mod plant;
 
 pub use config::{
-    pneu_config_controller, pneu_config_copy, pneu_config_free, pneu_config_get, pneu_config_new,
-    pneu_config_preset, pneu_config_set, PneuConfig, PNEU_CONTROLLER_DSC,
-    PNEU_CONTROLLER_LINE_PREVIEW, PNEU_CONTROLLER_NO_LINE_COMPENSATION,
+    pneu_config_controller, pneu_config_copy, pneu_config_free, pneu_config_get,
+    pneu_config_load_gains, pneu_config_load_gains_json, pneu_config_load_params,
+    pneu_config_load_params_json, pneu_config_new, pneu_config_preset, pneu_config_set, PneuConfig,
+    PNEU_CONTROLLER_DSC, PNEU_CONTROLLER_LINE_PREVIEW, PNEU_CONTROLLER_NO_LINE_COMPENSATION,
 };
 pub use controller::{
     pneu_controller_fault, pneu_controller_free, pneu_controller_measures, pneu_controller_new,

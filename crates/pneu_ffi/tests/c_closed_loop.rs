@@ -139,10 +139,19 @@ fn assert_same(c: &[[u64; 4]], rust: &[[u64; 4]], what: &str) {
 #[test]
 fn c_loop_equals_the_core_bit_for_bit() {
     let rust = rust_trace(ControllerKind::Dsc);
-    assert_same(&c_trace(&[], "dsc.txt"), &rust, "dsc");
+    assert_same(&c_trace(&["--controller", "dsc"], "dsc.txt"), &rust, "dsc");
     // Save, free, new (from a new config), restore at the halfway point.
-    let resumed = c_trace(&["--checkpoint", "5000"], "dsc_checkpoint.txt");
+    let args = ["--controller", "dsc", "--checkpoint", "5000"];
+    let resumed = c_trace(&args, "dsc_checkpoint.txt");
     assert_same(&resumed, &rust, "dsc resumed from a checkpoint at 5 s");
+}
+
+#[test]
+fn the_c_host_runs_the_default_controller_by_default() {
+    // No --controller: the config's default, the core's default kind (line-preview).
+    assert_eq!(ControllerKind::DEFAULT, ControllerKind::LinePreview);
+    let rust = rust_trace(ControllerKind::DEFAULT);
+    assert_same(&c_trace(&[], "default.txt"), &rust, "default controller");
 }
 
 #[test]

@@ -190,8 +190,8 @@ pub fn run_loop_cancellable<P: Plant>(
                 acc.add(t, x - r.x, cmd.saturated, pressure, step, eps);
                 if let Some(tr) = trace.as_mut() {
                     let row = [
-                        t, x, v, r.x, p_a, p_l, p_a_rec, u, a_u, b_hat, f_f_hat, d_f_hat,
-                        x_meas, p_v_sensor,
+                        t, x, v, r.x, p_a, p_l, p_a_rec, u, a_u, b_hat, f_f_hat, d_f_hat, x_meas,
+                        p_v_sensor,
                     ];
                     tr.put(k, &row);
                 }
