@@ -2,7 +2,6 @@ site_name: pneumri
 site_description: >-
   Pneumatic servo actuators with long transmission lines: plant, pressure observer and
   adaptive dynamic surface control (Rust core, Python API).
-repo_url: https://example.invalid/pneumri
 edit_uri: ""
 strict: true
 docs_dir: docs

@@ -10,7 +10,11 @@ than 2 N s/m and ``F^`` less than 0.5 N: a controller that leans on its friction
 cannot afford more), no drift of the pressure estimate (its error does not grow), memory
 flat (RSS growth < 5 MB after the first window). Exit status 1 if a check fails.
 
-    python benches/soak.py [--minutes 60] [--controller line-preview] [--plant high-fidelity]
+    python benches/soak.py [--minutes 60] [--controller dsc] [--plant high-fidelity]
+
+The default controller is the default everywhere (line-preview); its pressure figure is
+the error of its reconstruction ``p_a_rec`` against the chamber pressure ``est_delay``
+earlier.
 """
 
 from __future__ import annotations
@@ -33,15 +37,21 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--window", type=float, default=300.0, help="report window, s")
-    ap.add_argument("--controller", default="dsc", choices=pneumri.CONTROLLER_NAMES)
+    ap.add_argument("--controller", default=pneumri.DEFAULT_CONTROLLER,
+                    choices=pneumri.CONTROLLER_NAMES)  # fmt: skip
     ap.add_argument("--plant", default="lumped", choices=pneumri.PLANT_NAMES)
     args = ap.parse_args()
     print(f"soak: controller {args.controller}, {args.plant} plant, {args.minutes:g} min")
     dt = 1e-3
-    g = pneumri.DscGains()
     p_eq = pneumri.PlantParams().rest_pressure()
     amp, w = 0.0625, math.pi
     ctrl = pneumri.Controller(controller=args.controller)
+    g = ctrl.gains  # the law's bounds of its estimates
+    # The DSC's observer estimates the present p_a; line-preview reconstructs p_a as it was
+    # est_delay ago (p_a_rec): its error is taken against the plant's p_a of then.
+    line_preview = args.controller == "line-preview"
+    lag = round(g.est_delay / dt) if line_preview else 0
+    past = [p_eq] * (lag + 1)
     plant = pneumri.Plant(state0=(-amp, 0.0, p_eq, p_eq), plant=args.plant)
     x, p_v = plant.measure()
     steps = round(args.minutes * 60 / dt)
@@ -53,13 +63,19 @@ def main() -> int:
         t = k * dt
         c, s = math.cos(w * t), math.sin(w * t)
         x_d = -amp * c
-        u = ctrl.step(x, p_v, x_d, amp * w * s, amp * w * w * c)
+        p = plant.state[2] if ctrl.measures == "p_a" else p_v
+        past[k % len(past)] = plant.state[2]
+        u = ctrl.step(x, p, x_d, amp * w * s, amp * w * w * c)
+        if (k + 1) % 50 == 0:
+            if line_preview:
+                if k >= lag:
+                    obs_a = max(obs_a, abs(past[(k - lag) % len(past)] - ctrl.p_a_rec))
+            else:
+                obs_a = max(obs_a, abs(plant.state[2] - ctrl.p_a_hat))
         x, p_v = plant.step(u)
         # Error against the reference at the plant's new time.
         e = abs(x + amp * math.cos(w * (t + dt)))
         wmax = max(wmax, e)
-        if (k + 1) % 50 == 0:
-            obs_a = max(obs_a, abs(plant.state[2] - ctrl.p_a_hat))
         if (k + 1) % per_window == 0:
             st = ctrl.state
             rows.append((t + dt, wmax, obs_a, st["b_hat"], st["F_f_hat"], st["d_f_hat"], rss_mb()))

@@ -404,7 +404,10 @@ def report_errors(prog: str, body, args: argparse.Namespace) -> int:
 def build_parser() -> tuple[OneLineParser, dict[str, tuple[argparse.ArgumentParser, Any]]]:
     """``pneumri``'s parser, with every sub-command of :data:`COMMANDS` registered; and per
     sub-command, its parser and its module."""
+    from . import __version__
+
     parser = OneLineParser(prog="pneumri", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"pneumri {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     commands = {}
     for name, target in COMMANDS.items():
