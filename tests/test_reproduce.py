@@ -316,3 +316,27 @@ def test_report_has_the_benchmark_of_rigs_per_plant_and_controller(report, resul
         assert r["median"] <= r["p90"] <= r["worst"]
     md = Path(result[1]["report_md"]).read_text(encoding="utf-8")
     assert "## The benchmark of rigs and references (held-out set)" in md
+
+
+def test_missing_matplotlib_fails_before_any_run(tmp_path):
+    """Without matplotlib, ``pneumri reproduce`` stops at once with the extra to install,
+    runs no simulation and writes nothing."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    code = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "import pneumri._api as api\n"
+        "def boom(*a, **k): raise SystemExit('a simulation ran')\n"
+        "api.simulate_many = boom\n"
+        "import pneumri.reproduce.job as job; job.simulate_many = boom\n"
+        "from pneumri.cli import main\n"
+        f"sys.exit(main(['reproduce', '--quick', '--out', {str(out)!r}]))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       check=False, timeout=120)  # fmt: skip
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "matplotlib" in r.stderr and "pneumri[plot]" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists()

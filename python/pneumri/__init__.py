@@ -83,6 +83,7 @@ __version__ = "0.1.0"
 # The submodules, available after ``import pneumri``. ``pneumri.sweep`` is the sweep
 # package and is callable: ``pneumri.sweep(space, ...)`` is ``pneumri.sweep.sweep(space, ...)``.
 from . import benchmark, identification, reproduce, scenarios, sweep, tune
+from .gains_file import GainsFile, load_gains, save_gains
 from .identification import (
     Excitation,
     IdentificationResult,
@@ -96,6 +97,7 @@ from .sweep import MonteCarlo, SweepInterrupted
 
 __all__ += [
     "Excitation",
+    "GainsFile",
     "IdentificationResult",
     "LinearModel",
     "MonteCarlo",
@@ -105,8 +107,10 @@ __all__ += [
     "identification",
     "identify",
     "linearize",
+    "load_gains",
     "load_params",
     "reproduce",
+    "save_gains",
     "scenarios",
     "simulate_log",
     "sweep",
