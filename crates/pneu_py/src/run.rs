@@ -327,25 +327,10 @@ pub(crate) fn frequency_response<'py>(
     params: Option<PyPlantParams>,
     amplitude_u: f64,
 ) -> PyResult<Arrays2<'py>> {
-    let pe = |e: core::ParameterError| parameter_error(py, &e);
     let freqs = freqs.as_slice()?.to_vec();
-    let params = params.map(|p| p.inner).unwrap_or_default();
-    let kind = core::PlantKind::from_name(plant).map_err(pe)?;
-    let hifi = parse_hifi(py, hifi)?;
-    kind.check_options(hifi.as_ref()).map_err(pe)?;
-    let hifi = hifi.unwrap_or_default();
+    let pl = any_plant(py, plant, params, hifi, None)?;
     let points = py
-        .detach(move || match kind {
-            core::PlantKind::HighFidelity => {
-                core::frequency_response(params, hifi, &freqs, amplitude_u)
-            }
-            core::PlantKind::Lumped => core::lumped_frequency_response(
-                params,
-                core::Integrator::default(),
-                &freqs,
-                amplitude_u,
-            ),
-        })
+        .detach(move || core::plant_frequency_response(&pl, &freqs, amplitude_u))
         .map_err(|e| to_py(py, &e, None))?;
     let gain: Vec<f64> = points.iter().map(|p| p.gain).collect();
     let phase: Vec<f64> = points.iter().map(|p| p.phase).collect();
