@@ -24,7 +24,7 @@ def main(argv=None) -> int:
     ap.add_argument("--controllers", default=",".join(pneumri.CONTROLLER_NAMES))
     ap.add_argument("--lp-gain", action="append", default=[], metavar="NAME=VALUE",
                     help="a LinePreviewGains field for the line-preview runs, e.g. "
-                    "design_bandwidth=1.2 (repeatable)")  # fmt: skip
+                    "model_scaling=0 (repeatable)")  # fmt: skip
     args = ap.parse_args(argv)
     lp = {k: float(v) for k, v in (item.split("=", 1) for item in args.lp_gain)}
     tables = []

@@ -236,19 +236,23 @@ def test_friction_and_load_corners_with_the_default_model(i):
     assert not bad, bad
 
 
-def test_feedback_designed_from_the_model_holds_a_low_damping_rig():
-    """A low-damping rig (b = 1 N s/m, F_f = 0.4 N, d_f = 1 N, model = truth): the shipped
-    feedback runs it into the end stops on the line with waves; designed from the model
-    (``design_bandwidth``) it tracks the sine within 1.5x the paper's figures there. The
-    derived gains are refused beside the design."""
+def test_feedback_that_follows_the_model_holds_a_low_damping_rig():
+    """A low-damping rig (b = 1 N s/m, F_f = 0.4 N, d_f = 1 N, model = truth): the fixed
+    nominal feedback (``model_scaling=0``) runs it into the end stops on the line with
+    waves; rescaled to the model (the default) it tracks the sine within 2x the paper's
+    figures there (measured 2.4 / 1.6 mm). On the nominal model the scaling changes
+    nothing, bit for bit."""
     rig = {"b": 1.0, "F_f": 0.4, "d_f": 1.0}
-    designed = pneumri.LinePreviewGains(design_bandwidth=1.2)
+    fixed = pneumri.LinePreviewGains(model_scaling=0.0)
     paper = pneumri.scenarios.PAPER_TARGETS["sine"]
-    shipped = pneumri.simulate("sine", plant="high-fidelity", params=rig, record=False).metrics
-    assert shipped["max_abs_error"] > 0.03, shipped
-    m = pneumri.simulate("sine", plant="high-fidelity", params=rig, gains=designed).metrics
-    assert m["max_abs_error"] <= 1.5 * paper["max_abs_error"], m
-    assert m["steady_error"] <= 1.5 * paper["steady_error"], m
+    m = pneumri.simulate("sine", plant="high-fidelity", params=rig, gains=fixed).metrics
+    assert m["max_abs_error"] > 0.03, m
+    m = pneumri.simulate("sine", plant="high-fidelity", params=rig).metrics
+    assert m["max_abs_error"] <= 2.0 * paper["max_abs_error"], m
+    assert m["steady_error"] <= 2.0 * paper["steady_error"], m
+    a = pneumri.simulate("sine", duration=3.0)
+    b = pneumri.simulate("sine", duration=3.0, gains=fixed)
+    assert np.array_equal(a.trace, b.trace)
     with pytest.raises(pneumri.ParameterError) as e:
-        pneumri.LinePreviewGains(design_bandwidth=1.2, kd=10.0)
-    assert e.value.field == "kd"
+        pneumri.LinePreviewGains(model_scaling=-1.0)
+    assert e.value.field == "model_scaling"

@@ -171,10 +171,8 @@ class LinePreviewGains:
     kp: float
     kd: float
     ki: float
-    design_bandwidth: float
-    design_lead: float
-    design_integral: float
-    design_lag: float
+    model_scaling: float
+    model_lag: float
     omega_v: float
     est_delay: float
     est_bandwidth: float

@@ -374,9 +374,8 @@ impl Controller {
         }
     }
 
-    /// The line-preview law's position feedback `(kp, kd, ki)` as it runs: its gains', or
-    /// designed from the model (`LinePreviewGains::design_bandwidth > 0`); `None` for the
-    /// other laws.
+    /// The line-preview law's position feedback `(kp, kd, ki)` as it runs: its gains,
+    /// rescaled to its model (`LinePreviewGains::model_scaling`); `None` for the other laws.
     pub fn line_preview_feedback(&self) -> Option<(f64, f64, f64)> {
         match &self.law {
             Law::LinePreview(l) => Some(l.feedback()),

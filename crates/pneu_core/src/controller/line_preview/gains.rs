@@ -38,21 +38,16 @@ named_fields! {
         kd = 27.04;
         /// Integral feedback, N/(m s).
         ki = 42.79;
-        /// Feedback designed from the model (extension; 0, the default, is off: `kp`, `kd`,
-        /// `ki` as given): the loop's crossover `w_c` times the delay `tau` of the model's
-        /// line and valve, `w_c = design_bandwidth / tau`, `tau = L_l / c + design_lag`
-        /// (`c = sqrt(1.4 R T_s)`). Then `kp`, `kd`, `ki` are derived from the model's mass
-        /// and damping (docs/controllers.md, "Feedback designed from the model") and may
-        /// not be set.
-        design_bandwidth = 0.0;
-        /// The designed loop's PD corner below the crossover, `w_c / (kp/kd)` (its phase
-        /// lead at the crossover is `atan(design_lead)`).
-        design_lead = 2.0;
-        /// The designed integral's corner below the crossover, `w_c / (ki/kp)`.
-        design_integral = 10.0;
-        /// The lag the design adds to the line's transit time, s: the valve's spool, the
+        /// The feedback follows the model (0: off, `kp`, `kd`, `ki` as given): `kp`, `kd`,
+        /// `ki` are the nominal plant's feedback, rescaled to the model's mechanical
+        /// impedance at the crossover `w_c = model_scaling / tau` its line's delay `tau =
+        /// L_l / c + model_lag` allows, and moved with `w_c` (docs/controllers.md,
+        /// "Feedback that follows the model"). On the nominal model the gains are `kp`,
+        /// `kd`, `ki` exactly.
+        model_scaling = 0.6;
+        /// The lag the scaling adds to the line's transit time, s: the valve's spool, the
         /// sampling and the `p_v` filter.
-        design_lag = 0.01;
+        model_lag = 0.01;
         /// Bandwidth of the velocity estimator, rad/s (both poles of the alpha-beta filter
         /// at `exp(-omega_v T)`).
         omega_v = 615.4;
@@ -157,10 +152,8 @@ impl LinePreviewGains {
             non_negative(name, value)?;
         }
         for (name, value, lo, hi) in [
-            ("design_bandwidth", self.design_bandwidth, 0.0, 3.0),
-            ("design_lead", self.design_lead, 0.1, 20.0),
-            ("design_integral", self.design_integral, 1.0, 1e3),
-            ("design_lag", self.design_lag, 0.0, 0.1),
+            ("model_scaling", self.model_scaling, 0.0, 3.0),
+            ("model_lag", self.model_lag, 0.0, 0.1),
         ] {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
                 return Err(ParameterError::new(
@@ -168,25 +161,6 @@ impl LinePreviewGains {
                     value,
                     format!("a value in [{lo}, {hi}]"),
                 ));
-            }
-        }
-        if self.design_bandwidth > 0.0 {
-            let d = Self::default();
-            for (name, value, default) in [
-                ("kp", self.kp, d.kp),
-                ("kd", self.kd, d.kd),
-                ("ki", self.ki, d.ki),
-            ] {
-                if value.to_bits() != default.to_bits() {
-                    return Err(ParameterError::new(
-                        name,
-                        value,
-                        format!(
-                            "its default {default} with design_bandwidth > 0 (the feedback is \
-                             then designed from the model)"
-                        ),
-                    ));
-                }
             }
         }
         crate::controller::check_notch(self.notch_freq, self.notch_q)?;
@@ -198,24 +172,31 @@ impl LinePreviewGains {
     }
 }
 
-/// The feedback of the line-preview law designed from the model (extension,
-/// `design_bandwidth > 0`): the position loop `L(s) = (kp + kd s + ki/s) e^{-s tau} / (m s^2 +
-/// b s)` crosses over at `w_c = design_bandwidth / tau`, `tau = L_l / c + design_lag`, with
-/// the PD corner `kp/kd = w_c / design_lead` (phase lead `atan(design_lead)` there), the
-/// integral corner `ki/kp = w_c / design_integral`, and `|kp + j w_c kd| = |m (j w_c)^2 + j
-/// w_c b|` (unit gain at the crossover). Returns `(kp, kd, ki)` in N/m, N s/m, N/(m s).
-pub fn designed_feedback(
+/// The line-preview law's position feedback `(kp, kd, ki)` for the model `params`
+/// (`model_scaling > 0`; else the gains as given). The position loop is, through the matched
+/// line, `L(s) = (kp + kd s + ki/s) e^{-s tau} / (m s^2 + b s)` with the line's delay `tau =
+/// L_l / c + model_lag`, `c = sqrt(1.4 R T_s)`. The gains `kp`, `kd`, `ki` make the nominal
+/// plant's loop (`PlantParams::default()`); for another model its crossover region moves to
+/// `w_c = model_scaling / tau` (from the nominal `w_0`) and the gains are rescaled so that
+/// the loop has the same shape in `w / w_c`: with `k = |P^-1(j w_c)| / |P_0^-1(j w_0)|` (the
+/// ratio of the mechanical impedances `|m (j w)^2 + j w b|`) and `q = w_c / w_0`,
+/// `kp' = k kp`, `kd' = k kd / q`, `ki' = k ki q`. Returns N/m, N s/m, N/(m s).
+pub fn model_feedback(
     params: &crate::params::PlantParams,
     g: &LinePreviewGains,
 ) -> (f64, f64, f64) {
-    let c = (1.4 * params.R * params.T_s).sqrt();
-    let tau = params.L_l / c + g.design_lag;
-    let wc = g.design_bandwidth / tau;
-    let plant = wc * (params.m * wc).hypot(params.b);
-    let kd = plant / (wc * (1.0 + 1.0 / (g.design_lead * g.design_lead)).sqrt());
-    let kp = kd * wc / g.design_lead;
-    let ki = kp * wc / g.design_integral;
-    (kp, kd, ki)
+    if g.model_scaling <= 0.0 {
+        return (g.kp, g.kd, g.ki);
+    }
+    let crossover = |p: &crate::params::PlantParams| {
+        let c = (1.4 * p.R * p.T_s).sqrt();
+        let wc = g.model_scaling / (p.L_l / c + g.model_lag);
+        (wc, wc * (p.m * wc).hypot(p.b))
+    };
+    let (w0, z0) = crossover(&crate::params::PlantParams::default());
+    let (wc, z) = crossover(params);
+    let (k, q) = (z / z0, wc / w0);
+    (g.kp * k, g.kd * k / q, g.ki * k * q)
 }
 
 #[cfg(test)]
@@ -224,48 +205,47 @@ mod tests {
     use crate::controller::{Controller, ControllerKind};
     use crate::params::PlantParams;
 
-    /// The designed loop has unit gain at its crossover `w_c = design_bandwidth / tau` and
-    /// the stated corners, checked on the loop itself (a complex evaluation of `L(j w_c)`
-    /// without the delay), for a nominal and a low-damping, long-line model; the law runs
-    /// the designed gains.
+    /// On the nominal model the feedback is the gains' exactly; on another model the
+    /// controller's response is the nominal one's scaled by `k` in magnitude and `q` in
+    /// frequency (`C(j q w) = k C_0(j w)`), so the loop gain `|L|` at the model's crossover
+    /// is the nominal loop's at its own (checked on the loop itself by complex
+    /// arithmetic), and the law runs the rescaled gains.
     #[test]
-    fn the_designed_feedback_crosses_over_where_it_says() {
-        let g = LinePreviewGains {
-            design_bandwidth: 1.2,
-            ..LinePreviewGains::default()
+    fn the_feedback_follows_the_model() {
+        let g = LinePreviewGains::default();
+        let nominal = PlantParams::default();
+        assert_eq!(model_feedback(&nominal, &g), (g.kp, g.kd, g.ki));
+        let tau = |p: &PlantParams| p.L_l / (1.4 * p.R * p.T_s).sqrt() + g.model_lag;
+        // C(j w) = kp + j w kd + ki/(j w) as (re, im), and |L(j w)| without the delay.
+        let ctrl = |(kp, kd, ki): (f64, f64, f64), w: f64| (kp, w * kd - ki / w);
+        let z = |q: &PlantParams, w: f64| (q.m * w * w).hypot(w * q.b);
+        let gain = |p: &PlantParams, fb, w: f64| {
+            let (cr, ci) = ctrl(fb, w);
+            cr.hypot(ci) / z(p, w)
         };
+        let w0 = g.model_scaling / tau(&nominal);
+        let nominal_fb = (g.kp, g.kd, g.ki);
+        let (c0, l0) = (ctrl(nominal_fb, w0), gain(&nominal, nominal_fb, w0));
         for p in [
-            PlantParams::default(),
             PlantParams::with_overrides([("b", 0.6), ("L_l", 14.0)]).unwrap(),
+            PlantParams::with_overrides([("b", 14.0), ("L_l", 5.0)]).unwrap(),
         ] {
-            let (kp, kd, ki) = designed_feedback(&p, &g);
-            let tau = p.L_l / (1.4 * p.R * p.T_s).sqrt() + g.design_lag;
-            let wc = 1.2 / tau;
-            // |kp + j wc kd| / |-m wc^2 + j wc b| = 1.
-            let num = kp.hypot(wc * kd);
-            let den = (p.m * wc * wc).hypot(wc * p.b);
-            assert!((num / den - 1.0).abs() < 1e-12, "{num} {den}");
-            assert!((wc / (kp / kd) - g.design_lead).abs() < 1e-12);
-            assert!((wc / (ki / kp) - g.design_integral).abs() < 1e-9);
+            let fb = model_feedback(&p, &g);
+            let wc = g.model_scaling / tau(&p);
+            let k = z(&p, wc) / z(&nominal, w0);
+            let c = ctrl(fb, wc);
+            assert!((c.0 / (k * c0.0) - 1.0).abs() < 1e-12, "{c:?} {c0:?}");
+            assert!((c.1 / (k * c0.1) - 1.0).abs() < 1e-12, "{c:?} {c0:?}");
+            assert!((gain(&p, fb, wc) / l0 - 1.0).abs() < 1e-12);
             let c = Controller::new(p, g, ControllerKind::LinePreview, 1e-3).unwrap();
-            assert_eq!(c.line_preview_feedback(), Some((kp, kd, ki)));
+            assert_eq!(c.line_preview_feedback(), Some(fb));
         }
-        // Less damping in the model: the same crossover takes less gain (a lighter-damped
-        // piston has a lower mechanical impedance there).
+        // Off: the gains as given on any model.
+        let off = LinePreviewGains {
+            model_scaling: 0.0,
+            ..g
+        };
         let low = PlantParams::with_overrides([("b", 0.6)]).unwrap();
-        assert!(designed_feedback(&low, &g).1 < designed_feedback(&PlantParams::default(), &g).1);
-        // Off (the default): the gains as given.
-        let c = Controller::new(
-            PlantParams::default(),
-            LinePreviewGains::default(),
-            ControllerKind::LinePreview,
-            1e-3,
-        )
-        .unwrap();
-        let d = LinePreviewGains::default();
-        assert_eq!(c.line_preview_feedback(), Some((d.kp, d.kd, d.ki)));
-        // A feedback gain given beside the design is refused, naming it.
-        let e = LinePreviewGains { kp: 100.0, ..g }.validate().unwrap_err();
-        assert_eq!(e.field, "kp");
+        assert_eq!(model_feedback(&low, &off), (g.kp, g.kd, g.ki));
     }
 }

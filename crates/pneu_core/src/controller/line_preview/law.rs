@@ -50,8 +50,8 @@ pub(crate) struct LinePreviewLaw {
     pub(super) prior_share: f64,
     /// Factor of the valve loop's low-pass on `p_v`, `1 - exp(-2 pi f T)` (1: off).
     pub(super) pv_factor: f64,
-    /// Position feedback `kp`, `kd`, `ki`: the gains', or designed from the model
-    /// (`design_bandwidth > 0`, `gains::designed_feedback`).
+    /// Position feedback `kp`, `kd`, `ki`: the gains' rescaled to the model
+    /// (`gains::model_feedback`).
     pub(super) kp: f64,
     pub(super) kd: f64,
     pub(super) ki: f64,
@@ -62,10 +62,7 @@ impl LinePreviewLaw {
     /// `check` below) and the period `dt`, s.
     pub(crate) fn new(params: &PlantParams, gains: &LinePreviewGains, dt: f64) -> Self {
         let rt = params.R * params.T_s;
-        let (kp, kd, ki) = match gains.design_bandwidth > 0.0 {
-            true => super::gains::designed_feedback(params, gains),
-            false => (gains.kp, gains.kd, gains.ki),
-        };
+        let (kp, kd, ki) = super::gains::model_feedback(params, gains);
         Self {
             kp,
             kd,
@@ -139,8 +136,7 @@ impl LinePreviewLaw {
         &self.gains
     }
 
-    /// The position feedback `(kp, kd, ki)` the law runs (designed from the model with
-    /// `design_bandwidth > 0`).
+    /// The position feedback `(kp, kd, ki)` the law runs (rescaled to the model).
     pub(crate) fn feedback(&self) -> (f64, f64, f64) {
         (self.kp, self.kd, self.ki)
     }

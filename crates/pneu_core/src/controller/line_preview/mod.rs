@@ -46,6 +46,6 @@ pub mod gains;
 mod law;
 mod state;
 
-pub use self::gains::{designed_feedback, LinePreviewGains};
+pub use self::gains::{model_feedback, LinePreviewGains};
 pub(crate) use self::law::LinePreviewLaw;
 pub use self::state::{LinePreviewState, LINE_HISTORY};
