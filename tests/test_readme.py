@@ -19,7 +19,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-BLOCK = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
+BLOCK = re.compile(r"^```python\n(.*?)^```", re.DOTALL | re.MULTILINE)
 MISSING = re.compile(r"No module named '([A-Za-z0-9_]+)")
 
 # The import names of the optional extras of pyproject.toml (the only modules whose absence
@@ -58,6 +58,7 @@ def test_readme_block_runs_as_written(line, code, tmp_path):
     env["MPLBACKEND"] = "Agg"
     proc = subprocess.run(
         [sys.executable, "-c", code],
+        check=False,
         cwd=tmp_path,
         env=env,
         capture_output=True,
