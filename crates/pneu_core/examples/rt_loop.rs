@@ -63,6 +63,14 @@ impl Histogram {
     }
 }
 
+const USAGE: &str = "usage: rt_loop [--steps N] [--rate HZ] [--free | --spin] [--warm] [--rt]
+  --steps N   control steps (default 1000000: 1000 s at 1 kHz)
+  --rate HZ   control rate (default 1000)
+  --free      back to back, no pacing (the quickest way to many samples)
+  --spin      pace by busy-waiting the whole period (one CPU at 100% for the whole run)
+  --warm      one discarded step on a scratch state 20 us before each deadline
+  --rt        mlockall, pin to the last CPU, SCHED_FIFO 80 (Linux; says what was granted)";
+
 fn main() -> Result<(), PneuError> {
     let mut steps: u64 = 1_000_000;
     let mut rate = 1000.0;
@@ -79,10 +87,12 @@ fn main() -> Result<(), PneuError> {
             "--rate" => rate = args.next().and_then(|v| v.parse().ok()).unwrap_or(rate),
             "--free" => free = true,
             "--spin" => spin = true,
+            "--help" | "-h" => {
+                println!("{USAGE}");
+                return Ok(());
+            }
             _ => {
-                eprintln!(
-                    "usage: rt_loop [--steps N] [--rate HZ] [--free | --spin] [--warm] [--rt]"
-                );
+                eprintln!("{USAGE}");
                 std::process::exit(2);
             }
         }
@@ -110,6 +120,22 @@ fn main() -> Result<(), PneuError> {
         dx_d: 0.0,
         ddx_d: 0.0,
     };
+    // Say what is about to happen and for how long before the loop starts (a paced run of
+    // the default 10^6 steps takes 1000 s, and --spin keeps a CPU busy all that time).
+    let seconds = steps as f64 / rate;
+    if free {
+        println!("rt_loop: {steps} steps back to back (--free, no pacing)");
+    } else if spin {
+        println!(
+            "rt_loop --spin: {steps} steps at {rate} Hz, busy-waiting each whole period: \
+             one CPU at 100% for {seconds:.1} s (--steps N for a shorter run)"
+        );
+    } else {
+        println!(
+            "rt_loop: {steps} steps at {rate} Hz (sleep, then spin the last 60 us of each \
+             period): {seconds:.1} s (--steps N for a shorter run)"
+        );
+    }
     let start = Instant::now();
     for k in 0..steps {
         let deadline = start + period.mul_f64(k as f64);
