@@ -14,6 +14,7 @@ nav:
   - Identification: identification.md
   - Benchmark of rigs and references: benchmark.md
   - Embedding (C API): embedding.md
+  - Speed (measured figures): benchmarks.md
   - Gymnasium environment: gym.md
   - Linear models (python-control): linearize.md
   - API reference:
