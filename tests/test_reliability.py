@@ -349,8 +349,11 @@ def test_workers_are_bounded_by_the_work():
         assert _field(e) == "workers"
 
 
+# The child restores Python's SIGINT handler first: a test runner started in the background
+# (`pytest &` in a script) ignores SIGINT and its children inherit that.
 _SIGINT_SCRIPT = """
-import sys, time, pneumri
+import signal, sys, time, pneumri
+signal.signal(signal.SIGINT, signal.default_int_handler)
 print("ready", flush=True)
 t0 = time.perf_counter()
 try:
