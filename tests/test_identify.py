@@ -13,6 +13,7 @@ number copied from this code's own output.
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -331,3 +332,31 @@ def test_unit_mistakes_are_named_with_their_likely_cause(log_up):
     assert exc.value.field == "log.x" and "found: t, u, pos, p_v" in str(exc.value)
     # The log itself, in SI units, loads.
     assert set(ident.load_log(log_up)) >= {"t", "u", "x", "p_v"}
+
+
+def test_a_lumped_fit_of_a_long_line_log_is_refused_for_the_model_not_the_excitation(hifi_log):
+    """The lumped fit of a high-fidelity (long-line) log leaves p_v errors far above the
+    noise, and its large standard errors come from that: the refusal says the model does
+    not explain the log and names the channels, instead of asking for more excitation."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ident.ModelInadequacyWarning)
+        with pytest.raises(pneumri.ParameterError) as exc:
+            pneumri.identify(hifi_log, fields=("b", "F_f"))
+    text = str(exc.value)
+    assert "the lumped model does not explain this log" in text, text
+    assert "p_v errors of" in text and "waves" in text, text
+    assert "excite it more" not in text, text
+    res = exc.value.result
+    assert res.warnings, "the refusal and the ModelInadequacyWarning go together"
+
+
+def test_why_asks_for_excitation_only_when_the_model_explains_the_log():
+    """``_why`` on an uncorrelated, weak column: "excite it more" when the model explains
+    the log, the model named as the cause when a channel is unexplained."""
+    from pneumri.identification.covariance import _why
+
+    JtJ = np.diag([1e-6, 1.0])
+    assert "excite it more" in _why("b", JtJ, 0, ["b", "F_f"])
+    text = _why("b", JtJ, 0, ["b", "F_f"], ["p_v errors of 46 kPa RMS, over 5x 1 kPa"])
+    assert "does not explain this log" in text and "p_v errors" in text
+    assert "excite it more" not in text

@@ -5,6 +5,7 @@ Jacobian column, or a correlation beyond ``max_corr`` with another field)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -43,9 +44,19 @@ def _pct(rel: float) -> str:
     return "unbounded" if not math.isfinite(rel) else f"{rel * 100:.3g} %"
 
 
-def _why(f: str, JtJ: np.ndarray, i: int, names: list[str]) -> str:
-    """Why a field is not determined: a weak column or a column nearly parallel to
-    another field's (the largest cosine between the Jacobian's columns)."""
+def _why(
+    f: str,
+    JtJ: np.ndarray,
+    i: int,
+    names: list[str],
+    inadequate: Sequence[str] = (),
+    plant: str = "lumped",
+) -> str:
+    """Why a field is not determined: a column nearly parallel to another field's (the
+    largest cosine between the Jacobian's columns), a model that does not explain the log
+    (``inadequate``: the channels of the fit's :class:`ModelInadequacyWarning`, their
+    errors far above their noise, which inflate every standard error whatever the
+    excitation), or a weak column (then more excitation helps)."""
     diag = np.diag(JtJ)
     best, other = 0.0, None
     for j in range(len(names)):
@@ -57,6 +68,19 @@ def _why(f: str, JtJ: np.ndarray, i: int, names: list[str]) -> str:
         return (
             f"its effect on the log is {best:.4f} correlated with {other}'s (fit one of "
             "them, or log what tells them apart)"
+        )
+    if inadequate:
+        cure = (
+            "a long line has pressure waves and a delay the lumped model lacks: identify "
+            "the friction on a short line or with a pressure sensor at the cylinder port "
+            "(docs/identification.md)"
+            if plant == "lumped"
+            else "check the log's units, the fixed fields and the plant's options"
+        )
+        return (
+            f"the {plant} model does not explain this log (it leaves "
+            f"{', '.join(inadequate)}: see the ModelInadequacyWarning), so its errors, not "
+            f"the excitation, set this standard error; {cure}"
         )
     if f in ("V_a0", "L_l", "m", "A_a"):
         return (

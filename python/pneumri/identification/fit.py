@@ -328,6 +328,7 @@ def identify(
     rel_se = {f: se[f] / max(abs(values[f]), typical[f]) for f in fields}
     pred = _prediction(sh, current, offsets)
     notes = []
+    unexplained = []  # the same, short, for the refusals below
     for c, v in pred.rms.items():
         if c not in stages[-1]["channels"]:
             continue
@@ -335,6 +336,7 @@ def identify(
         if v > ADEQUACY_FACTOR * scale_c:
             unit = f"{v * 1e3:.3g} mm" if c == "x" else f"{v / 1e3:.3g} kPa"
             ref = f"{scale_c * 1e3:.3g} mm" if c == "x" else f"{scale_c / 1e3:.3g} kPa"
+            unexplained.append(f"{c} errors of {unit} RMS, over {ADEQUACY_FACTOR:g}x {ref}")
             notes.append(
                 f"the fitted model leaves {c} errors of {unit} RMS, more than "
                 f"{ADEQUACY_FACTOR:g}x its residual scale ({ref}, 1/weight): it does not "
@@ -369,7 +371,13 @@ def identify(
                     "a field the log determines: the fit ran to its bound (a factor 10 "
                     "from the start, or 0), so the log or the other fields' values do "
                     "not explain it; fit the fields that set the same force or flow "
-                    "together, or give a better start",
+                    "together, or give a better start"
+                    + (
+                        f" (the {plant} model does not explain this log: it leaves "
+                        f"{', '.join(unexplained)})"
+                        if unexplained
+                        else ""
+                    ),
                 )
                 err.result = result
                 raise err
@@ -383,7 +391,7 @@ def identify(
                     values[f],
                     "a field the log determines: its fitted relative standard error is "
                     f"{_pct(rel_se[f])} (limit {max_rel_se * 100:g} %): "
-                    + _why(f, JtJ, i, list(fields)),
+                    + _why(f, JtJ, i, list(fields), unexplained, plant),
                 )
                 err.result = result
                 raise err
