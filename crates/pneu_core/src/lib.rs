@@ -10,8 +10,8 @@
 //! the paper's pressure observer and adaptive DSC with the comparison law, and
 //! [`controller::line_preview`], the default controller, an extension), [`sim`] (runs,
 //! faults, metrics), [`scenario`] (the paper's experiments as data), [`analysis`]
-//! (frequency responses), [`reference`], [`valve`], [`integrator`], [`noise`],
-//! [`checkpoint`].
+//! (frequency responses), [`reference`](mod@reference), [`valve`], [`integrator`],
+//! [`noise`], [`checkpoint`].
 //!
 //! The shape follows model/data/step: immutable, validated models ([`LumpedPlant`],
 //! [`Controller`] with its law, [`Observer`], [`VelocityEstimator`], [`Notch`]) built once

@@ -98,8 +98,8 @@
 //! allocated once by [`HiFiPlant::rest_state`] / [`HiFiPlant::initial_state`].
 
 //!
-//! The parts live in their own modules: [`line`] (the ladder), [`chamber`] (polytropic
-//! chamber A), [`spool`] (the valve spool), [`params`] (the options); the piston and the
+//! The parts live in their own modules: [`line`](mod@line) (the ladder), [`chamber`]
+//! (polytropic chamber A), [`spool`] (the valve spool), [`params`] (the options); the piston and the
 //! end stops are shared with the lumped plant ([`crate::plant`]), the sensors' noise is
 //! [`crate::noise`].
 
@@ -386,8 +386,8 @@ impl HiFiPlant {
             .link_flows(s.pressures(), s.line_states(), s.p_a(), out);
     }
 
-    /// Gas mass in the line and chamber A, kg: the line's (see [`line`]) plus `p_a V_a/(R
-    /// T_s)` (the chamber's mass when it is isothermal, all alphas 1). With the valve closed
+    /// Gas mass in the line and chamber A, kg: the line's (see [`line`](mod@line)) plus
+    /// `p_a V_a/(R T_s)` (the chamber's mass when it is isothermal, all alphas 1). With the valve closed
     /// and no leakage an isothermal chamber keeps it constant.
     pub fn gas_mass(&self, s: &HiFiState) -> f64 {
         let p = &self.params;

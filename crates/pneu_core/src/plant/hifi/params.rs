@@ -11,9 +11,9 @@ const MAX_WALL_MODES: f64 = 20.0;
 
 named_fields! {
     /// Options of the high-fidelity plant (docs/model.md section 10), SI units. The physical
-    /// cylinder, line and valve values come from [`PlantParams`]; these add the line's
-    /// discretization, the chamber's thermodynamics, the valve's imperfections, the
-    /// sensors and the needle. Integer-valued and switch fields are `f64` so that every
+    /// cylinder, line and valve values come from [`PlantParams`](crate::PlantParams); these
+    /// add the line's discretization, the chamber's thermodynamics, the valve's
+    /// imperfections, the sensors and the needle. Integer-valued and switch fields are `f64` so that every
     /// field is addressable by name (`get`/`set`) like `PlantParams`.
     pub struct HiFiParams {
         /// Number of line segments `N`, an integer in [1, 10000].
@@ -93,7 +93,7 @@ impl HiFiParams {
 
     /// Every option switched to the lumped plant's physics: one segment, no inertance,
     /// isothermal chamber, no spool lag, dead band, leakage, sensor noise, quantization
-    /// or needle. With these options the plant reproduces [`LumpedPlant`].
+    /// or needle. With these options the plant reproduces [`LumpedPlant`](crate::LumpedPlant).
     pub fn lumped_equivalent() -> Self {
         Self {
             n_segments: 1.0,

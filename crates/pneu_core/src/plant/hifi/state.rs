@@ -6,7 +6,8 @@ use crate::noise::SensorRng;
 
 /// State of the high-fidelity plant. Plain data, but with a layout fixed by the plant that
 /// built it (number of segments, inertance, friction correction): build it with
-/// [`HiFiPlant::rest_state`] or [`HiFiPlant::initial_state`] and read it through the
+/// [`HiFiPlant::rest_state`](crate::Plant::rest_state) or
+/// [`HiFiPlant::initial_state`](crate::HiFiPlant::initial_state) and read it through the
 /// accessors. Cloning it is a complete checkpoint (including the sensor noise sequence).
 #[derive(Debug, Clone)]
 pub struct HiFiState {
@@ -63,13 +64,14 @@ impl HiFiState {
     /// The line's states after the node pressures: the link flows of the plain ladder with
     /// inertance (then Zielke's weighting states), or the modal flows (then the thermal
     /// modes) of the dissipative line; the link flows themselves are
-    /// [`HiFiPlant::link_flows`].
+    /// [`HiFiPlant::link_flows`](crate::HiFiPlant::link_flows).
     #[inline]
     pub fn line_states(&self) -> &[f64] {
         self.y.get(3 + self.n..).unwrap_or(&[])
     }
 
-    /// Valve port pressure `p_v = p_1`, Pa (true value; the sensor is [`HiFiPlant::measure`]).
+    /// Valve port pressure `p_v = p_1`, Pa (true value; the sensor is
+    /// [`HiFiPlant::measure`](crate::Plant::measure)).
     #[inline]
     pub fn p_v(&self) -> f64 {
         self.pressures().first().copied().unwrap_or(f64::NAN)
@@ -159,7 +161,8 @@ pub const HIFI_MAGIC: [u8; 8] = *b"PNEUHF01";
 impl HiFiState {
     /// The state as bytes (little-endian): the tag, the number of segments and of states,
     /// time, spool position and area, the sensor generator's 256 bits, then the state
-    /// vector. Restoring needs a plant of the same layout ([`HiFiPlant::state_from_bytes`]).
+    /// vector. Restoring needs a plant of the same layout
+    /// ([`HiFiPlant::state_from_bytes`](crate::HiFiPlant::state_from_bytes)).
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut out = Vec::with_capacity(8 * (10 + self.y.len()));
         out.extend_from_slice(&HIFI_MAGIC);
