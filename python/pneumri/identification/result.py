@@ -107,14 +107,15 @@ class IdentificationResult:
 
     def plot(self, ax=None):
         """Plots the log against the fit's window predictions (position, valve pressure)
-        and their errors; needs matplotlib. Returns the figure."""
+        and their errors, one unit per axis (``ax``: four axes, or three with the pressure
+        error on a second y axis of the third); needs matplotlib. Returns the figure."""
         import matplotlib.pyplot as plt
 
         pr = self.prediction
         if pr is None:
             raise error("prediction", None, "a result with its prediction")
         if ax is None:
-            fig, ax = plt.subplots(3, 1, sharex=True, figsize=(9, 7))
+            fig, ax = plt.subplots(4, 1, sharex=True, figsize=(9, 8.5), layout="constrained")
         else:
             fig = ax[0].figure
         ax[0].plot(pr.t, pr.measured["x"] * 1e3, lw=0.8, label="log")
@@ -124,11 +125,13 @@ class IdentificationResult:
         ax[1].plot(pr.t, pr.measured["p_v"] / 1e5, lw=0.8, label="log")
         ax[1].plot(pr.t, pr.p_v / 1e5, lw=0.8, label="model (windows)")
         ax[1].set_ylabel("p_v [bar]")
-        ax[2].plot(pr.t, (pr.x - pr.measured["x"]) * 1e3, lw=0.6, label="x error [mm]")
-        ax[2].plot(pr.t, (pr.p_v - pr.measured["p_v"]) / 1e3, lw=0.6, label="p_v error [kPa]")
-        ax[2].set_ylabel("error")
-        ax[2].set_xlabel("t [s]")
-        ax[2].legend(loc="upper right")
+        ax[1].legend(loc="upper right")
+        ax[2].plot(pr.t, (pr.x - pr.measured["x"]) * 1e3, lw=0.6, color="C0")
+        ax[2].set_ylabel("x error [mm]")
+        ap = ax[3] if len(ax) > 3 else ax[2].twinx()
+        ap.plot(pr.t, (pr.p_v - pr.measured["p_v"]) / 1e3, lw=0.6, color="C3")
+        ap.set_ylabel("p_v error [kPa]", color="C3" if len(ax) <= 3 else None)
+        ax[-1].set_xlabel("t [s]")
         fig.suptitle(
             f"identify ({self.method}, {self.window:g} s windows): "
             + ", ".join(f"{f}={self.values[f]:.4g}" for f in self.fields)

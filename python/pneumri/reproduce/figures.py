@@ -72,7 +72,26 @@ def _plt():
     return plt
 
 
+def _fit_titles(fig) -> None:
+    """Wraps the figure's title and each panel's to the width they have (a title wider
+    than its figure is clipped at both edges): about ``0.55 x`` the font size per
+    character."""
+    import textwrap
+
+    width_in = fig.get_figwidth()
+    titles = [(fig._suptitle, width_in)] + [
+        (ax.title, ax.get_position().width * width_in) for ax in fig.axes
+    ]
+    for text, inches in titles:
+        if text is None or not text.get_text():
+            continue
+        chars = max(20, int(inches * 72 / (0.55 * text.get_fontsize())))
+        if len(text.get_text()) > chars:
+            text.set_text(textwrap.fill(text.get_text(), chars))
+
+
 def _save(plt, fig, path: Path) -> None:
+    _fit_titles(fig)
     fig.savefig(path)
     plt.close(fig)
 
@@ -285,13 +304,13 @@ def _fig_comparison(plt, runs, path: Path, g: str = "") -> None:
 
 
 def _fig_tradeoff(plt, trade, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = plt.subplots(figsize=(7, 5), constrained_layout=True)
     b = trade["blend"]
     ax.plot(
         [r["lumped_x_target"] for r in b],
         [r["hifi_x_target"] for r in b],
         "-o",
-        label="shipped defaults (w=0) -> two-plant preset (w=1)",
+        label="the DSC's default gains (w=0) -> two-plant preset (w=1)",
     )
     for r in b:
         ax.annotate(
@@ -327,7 +346,9 @@ def _fig_tradeoff(plt, trade, path: Path) -> None:
 
 
 def _fig_hifi(plt, hifi, path: Path, g: str = "") -> None:
-    fig, axes = plt.subplots(len(TRACKING), 1, figsize=(10, 8), sharex=True)
+    fig, axes = plt.subplots(
+        len(TRACKING), 1, figsize=(10, 8), sharex=True, constrained_layout=True
+    )
     for ax, ref in zip(axes, TRACKING):
         for r, ctrl, res in hifi:
             if r == ref:
@@ -350,14 +371,18 @@ def _fig_hifi(plt, hifi, path: Path, g: str = "") -> None:
         f"Both controllers with {g}; DSC with {gains_label(DscGains.preset('two-plant'))}",
         fontsize=9,
     )
-    fig.tight_layout()
     _save(plt, fig, path)
 
 
 def _fig_line_response(plt, resp, gains: DscGains, path: Path, closed=()) -> None:
     f = np.array(resp["freqs"])
     fig, (ax, axc, axp) = plt.subplots(
-        3, 1, figsize=(11, 9), sharex=True, gridspec_kw={"height_ratios": [3, 2, 2]}
+        3,
+        1,
+        figsize=(11, 9),
+        sharex=True,
+        gridspec_kw={"height_ratios": [3, 2, 2]},
+        constrained_layout=True,
     )
     for name, style in (
         ("high-fidelity", "-o"),
@@ -372,19 +397,11 @@ def _fig_line_response(plt, resp, gains: DscGains, path: Path, closed=()) -> Non
         ("k3", "k3 (chamber pressure)", "tab:red", 0.75),
         ("k4", "k4 (line pressure)", "tab:purple", 0.6),
     )
-    for k, label, color, y in loops:
+    for k, label, color, _ in loops:
+        # The DSC's loop gains as frequencies, named in the legend (not over the curves).
         fk = getattr(gains, k) / (2 * np.pi)
-        for a in (ax, axp):
-            a.axvline(fk, color=color, ls=":", lw=1.2)
-        ax.text(
-            fk,
-            y,
-            f"{label} {fk:.1f} Hz ",
-            color=color,
-            fontsize=7,
-            ha="right",
-            transform=ax.get_xaxis_transform(),
-        )
+        ax.axvline(fk, color=color, ls=":", lw=1.2, label=f"DSC gain {label}: {fk:.1f} Hz")
+        axp.axvline(fk, color=color, ls=":", lw=1.2)
     for cl, style in zip(closed, ("-^", "-v", "-d", "-x")):
         label = f"closed loop |x/x_d|, {cl['name']} ({cl['plant']})"
         if cl["bandwidth_hz"]:
@@ -396,21 +413,22 @@ def _fig_line_response(plt, resp, gains: DscGains, path: Path, closed=()) -> Non
     ax.set_xscale("log")
     ax.set_ylabel("line |p_a / p_v|")
     ax.set_title(
-        "Line response |p_a/p_v| (small valve excitation at mid-stroke) and the DSC loop gains\n"
-        f"({gains_label(gains)}); below: the measured closed-loop response (DSC)",
+        "Line response |p_a/p_v| (small valve excitation at mid-stroke) and the DSC loop gains "
+        f"({gains_label(gains)})",
         fontsize=10,
     )
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(True, which="both", alpha=0.3)
     axc.set_ylabel("closed loop |x / x_d|")
+    axc.set_title("Closed-loop response |x / x_d| of the DSC (measured, small sine)", fontsize=10)
     axc.grid(True, which="both", alpha=0.3)
     if closed:
         axc.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     axp.set_ylabel("phase of p_a vs p_v (deg)")
+    axp.set_title("Line response: phase of p_a against p_v", fontsize=10)
     axp.set_xlabel("frequency (Hz); black line: sqrt(1.4 R T_s) / (4 L_l)")
     axp.grid(True, which="both", alpha=0.3)
     _plain_log_ticks(axp, np.concatenate([f] + [np.asarray(cl["freqs"]) for cl in closed]))
-    fig.tight_layout()
     _save(plt, fig, path)
 
 
@@ -429,7 +447,7 @@ def _plain_log_ticks(ax, values) -> None:
 
 def _fig_robustness(plt, rows, path: Path, g: str = "") -> None:
     refs = list(dict.fromkeys(r["reference"] for r in rows))
-    fig, ax = plt.subplots(figsize=(10, 4.8))
+    fig, ax = plt.subplots(figsize=(10, 4.8), constrained_layout=True)
     for i, ref in enumerate(refs):
         sel = [r for r in rows if r["reference"] == ref]
         err = np.array([r["max_abs_error"] for r in sel]) * 1e3
@@ -456,7 +474,6 @@ def _fig_robustness(plt, rows, path: Path, g: str = "") -> None:
     ]
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
     _save(plt, fig, path)
 
 

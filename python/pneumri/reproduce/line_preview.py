@@ -275,11 +275,15 @@ def markdown(comp: list[dict[str, Any]], mism: list[dict[str, Any]]) -> list[str
 def figure(plt, sine: dict[Any, Any], path: Path) -> None:
     """Tracking error and valve command of every compared controller on the sine, both
     plants."""
-    fig, axes = plt.subplots(2, 2, figsize=(15, 8), constrained_layout=True)
+    fig, axes = plt.subplots(2, 2, figsize=(17, 8), constrained_layout=True)
     colors = dict(zip(COMPARED, ["tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange"]))
     # The line-preview controller last, on top; the others thinner and translucent.
     order = [label for label in COMPARED if label != "line-preview"] + ["line-preview"]
-    window = (6.0, 8.0)  # the command panels: one period, where chatter is visible as such
+    # The command panels: a fifth of a period from 60 % of the run (6.0-6.4 s of the 10 s
+    # run), where a chattering command reads as one (over a whole period five commands that
+    # switch every few steps fill the panel).
+    t_end = max((float(r.t[-1]) for r in sine.values() if r is not None), default=10.0)
+    window = (round(0.6 * t_end, 1), round(0.6 * t_end, 1) + 0.4)
     for col, plant in enumerate(PLANTS):
         ae, au = axes[0][col], axes[1][col]
         for label in order:
@@ -312,12 +316,14 @@ def figure(plt, sine: dict[Any, Any], path: Path) -> None:
             fontsize=9,
         )
         au.set_xlabel("time (s)")
-        ae.legend(fontsize=7, loc="upper right")
-        au.legend(fontsize=7, loc="upper right")
+        # The legends beside the panels, off the data.
+        ae.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        au.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle(
         "Line-preview controller (extension) beside the DSC presets and the comparison "
         "controller; default true plant, high-fidelity plant with sensor noise",
         fontsize=10,
     )
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from .figures import _save
+
+    _save(plt, fig, path)
