@@ -268,7 +268,10 @@ def test_result_saves_loads_and_plots(fit_up, tmp_path):
 
     matplotlib.use("Agg")
     fig = fit_up.plot()
-    assert len(fig.axes) == 3
+    # One unit per axis: position, pressure, and each channel's error on its own axis.
+    assert len(fig.axes) == 4
+    units = [ax.get_ylabel() for ax in fig.axes]
+    assert units == ["x [mm]", "p_v [bar]", "x error [mm]", "p_v error [kPa]"]
     assert "b" in fit_up.summary() and "rms prediction error" in str(fit_up)
 
 

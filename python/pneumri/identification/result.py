@@ -130,7 +130,10 @@ class IdentificationResult:
         ax[2].set_ylabel("x error [mm]")
         ap = ax[3] if len(ax) > 3 else ax[2].twinx()
         ap.plot(pr.t, (pr.p_v - pr.measured["p_v"]) / 1e3, lw=0.6, color="C3")
-        ap.set_ylabel("p_v error [kPa]", color="C3" if len(ax) <= 3 else None)
+        if len(ax) > 3:
+            ap.set_ylabel("p_v error [kPa]")
+        else:
+            ap.set_ylabel("p_v error [kPa]", color="C3")
         ax[-1].set_xlabel("t [s]")
         fig.suptitle(
             f"identify ({self.method}, {self.window:g} s windows): "
