@@ -80,28 +80,76 @@ def _cov(JtJ: np.ndarray, s2: float) -> np.ndarray:
     return s2 * cov
 
 
-def _cluster_cov(J, res, JtJ, sh, cov_white) -> np.ndarray:
-    """The window-clustered ("sandwich") covariance ``B M B``: ``B = (J^T J)^-1``, ``M =
-    sum_w g_w g_w^T`` with ``g_w = J_w^T r_w`` the gradient of window ``w``'s residuals.
-    Residuals correlated within a window (start-state errors, quantisation) count once
-    per window, not once per sample; never smaller than the white-residual covariance."""
-    from scipy.sparse import csr_matrix
+class _Blocks:
+    """The normal equations of a fit in (fields, one start offset per window), kept in
+    blocks so that memory and time stay linear in the log's length: the offset of window
+    ``w`` moves only window ``w``'s residuals, so its Jacobian column is the vector ``d``
+    restricted to the window's rows, ``J^T J`` is an arrow (fields block ``A``, coupling
+    ``C``, diagonal ``D``), and the fields' covariance needs only the Schur complement
+    ``S = A - C D^-1 C^T`` (``g x g``), never the ``(g + n_w)``-square matrix or a dense
+    Jacobian over all windows.
 
-    nw, W = len(sh.starts), sh.W
-    rows = np.arange(res.size)
-    A = csr_matrix((np.ones(res.size), ((rows // W) % nw, rows)), shape=(nw, res.size))
-    Jr = J.multiply(res[:, None]) if hasattr(J, "multiply") else J * res[:, None]
-    G = A @ Jr
-    G = G.toarray() if hasattr(G, "toarray") else np.asarray(G)
-    M = G.T @ G
-    B = _cov(JtJ, 1.0)
-    if not np.all(np.isfinite(B)):
-        return cov_white
-    cov = B @ M @ B
-    # never claim more than the white estimate
-    d = np.maximum(np.abs(np.diag(cov)), np.abs(np.diag(cov_white)))
-    scale = np.sqrt(d / np.maximum(np.abs(np.diag(cov)), 1e-300))
-    return cov * np.outer(scale, scale)
+    ``Jg``: the fields' Jacobian columns (rows x g); ``d``: the offsets' derivative per
+    row (None without offsets); ``labels``: each row's window."""
+
+    def __init__(self, Jg: np.ndarray, d: np.ndarray | None, labels: np.ndarray, nw: int):
+        self.Jg = np.asarray(Jg, dtype=float)
+        self.labels = labels
+        self.nw = nw
+        self.A = self.Jg.T @ self.Jg
+        g = self.Jg.shape[1]
+        if d is None:
+            self.d = None
+            self.C = np.zeros((g, 0))
+            self.D = np.zeros(0)
+            self.S = self.A
+            return
+        self.d = np.asarray(d, dtype=float)
+        self.C = np.stack(
+            [np.bincount(labels, self.Jg[:, i] * self.d, minlength=nw) for i in range(g)]
+        ).reshape(g, nw)
+        self.D = np.bincount(labels, self.d * self.d, minlength=nw)
+        inv = np.divide(1.0, self.D, out=np.zeros(nw), where=self.D > 0)
+        self.S = self.A - (self.C * inv) @ self.C.T
+
+    @property
+    def JtJ(self) -> np.ndarray:
+        """The fields' block of ``J^T J`` (for the weak-column and parallel-column
+        diagnostics of :func:`_why`)."""
+        return self.A
+
+    def cov(self, s2: float) -> np.ndarray:
+        """The fields' block of ``s2 (J^T J)^-1``: ``s2 S^-1``."""
+        return _cov(self.S, s2)
+
+    def cluster_cov(self, res: np.ndarray, s2: float) -> np.ndarray:
+        """The window-clustered ("sandwich") covariance of the fields, the ``(fields,
+        fields)`` block of ``B M B`` with ``B = (J^T J)^-1``, ``M = sum_w g_w g_w^T``,
+        ``g_w = J_w^T r_w`` the gradient of window ``w``'s residuals: residuals correlated
+        within a window (start-state errors, quantisation) count once per window, not once
+        per sample; never smaller than the white-residual covariance ``s2 S^-1``. By the
+        block inverse, that block is ``S^-1 H^T H S^-1`` with ``H = G_f - diag(G_d / D)
+        C^T`` (``G_f``, ``G_d``: the windows' gradients in the fields and in their own
+        offsets): ``n_w x g``."""
+        white = self.cov(s2)
+        g = self.Jg.shape[1]
+        Gf = np.stack(
+            [np.bincount(self.labels, self.Jg[:, i] * res, minlength=self.nw) for i in range(g)],
+            axis=1,
+        ).reshape(self.nw, g)
+        H = Gf
+        if self.d is not None:
+            Gd = np.bincount(self.labels, self.d * res, minlength=self.nw)
+            ratio = np.divide(Gd, self.D, out=np.zeros(self.nw), where=self.D > 0)
+            H = Gf - ratio[:, None] * self.C.T
+        B = _cov(self.S, 1.0)
+        if not np.all(np.isfinite(B)):
+            return white
+        cov = B @ (H.T @ H) @ B
+        # never claim more than the white estimate
+        dg = np.maximum(np.abs(np.diag(cov)), np.abs(np.diag(white)))
+        scale = np.sqrt(dg / np.maximum(np.abs(np.diag(cov)), 1e-300))
+        return cov * np.outer(scale, scale)
 
 
 def _se(JtJ: np.ndarray, s: float) -> np.ndarray:

@@ -20,7 +20,7 @@ from ..validation import (
     real_where,
     worker_count,
 )
-from .covariance import _check_corr, _cluster_cov, _cov, _pct, _se, _why
+from .covariance import _Blocks, _check_corr, _pct, _why
 from .logs import load_log
 from .result import IdentificationResult, ModelInadequacyWarning
 from .shooting import DEFAULT_WEIGHTS, _prediction, _Shooter
@@ -244,8 +244,10 @@ def identify(
         zg, offs = split(r.x, names)
         return r, to_params(zg, names, base), (offs if free_start else offsets)
 
-    def jacobian(names, base, channels, offsets):
-        """Dense Jacobian in (fields, window offsets) by forward differences."""
+    def jacobian(names, base, channels, offsets) -> _Blocks:
+        """The Jacobian in (fields, window offsets) by forward differences, in blocks:
+        one column per field, and the offsets' derivative row by row (all offsets moved
+        at once: each moves only its own window)."""
         z0 = np.array([getattr(base, f) / scale[f] for f in names])
         r0 = sh.residual(base, channels, offsets)
         cols = []
@@ -254,12 +256,11 @@ def identify(
             h = 1e-3 * max(1.0, abs(z[i]))
             z[i] += h
             cols.append((sh.residual(to_params(z, names, base), channels, offsets) - r0) / h)
+        d = None
         if free_start:
             h = 1e-3
             d = (sh.residual(base, channels, offsets + h * off_unit) - r0) / h
-            S = sh.sparsity(0, channels).toarray().astype(bool)
-            cols.extend(np.where(S[:, j], d, 0.0) for j in range(nw))
-        return np.column_stack(cols)
+        return _Blocks(np.column_stack(cols), d, sh.labels(channels), nw)
 
     all_channels = tuple(sh.channels)
     vl = [f for f in fields if f in VALVE_LINE_FIELDS]
@@ -267,9 +268,10 @@ def identify(
     final_channels = ("p_v", "p_a") if staged and not other else all_channels
     offsets = np.zeros(nw)
     if check:
-        J0 = jacobian(list(fields), params, final_channels, offsets)
-        JtJ0 = J0.T @ J0
-        se0 = _se(JtJ0, 1.0)
+        blocks0 = jacobian(list(fields), params, final_channels, offsets)
+        JtJ0 = blocks0.JtJ
+        cov0 = blocks0.cov(1.0)
+        se0 = np.sqrt(np.where(np.isfinite(np.diag(cov0)), np.abs(np.diag(cov0)), np.inf))
         for i, f in enumerate(fields):
             if not JtJ0[i, i] > 0:
                 raise error(
@@ -277,7 +279,6 @@ def identify(
                     start[f],
                     "a field the log determines: the log's predictions do not depend on it",
                 )
-        cov0 = _cov(JtJ0, 1.0)
         for i, f in enumerate(fields):
             _check_corr(f, i, list(fields), cov0, max_corr, start[f], None)
         for i, f in enumerate(fields):
@@ -315,10 +316,9 @@ def identify(
         )
     n_p = len(fields) + (nw if free_start else 0)
     s2 = 2 * r.cost / max(r.fun.size - n_p, 1)
-    J = r.jac
-    JtJ = np.asarray((J.T @ J).toarray() if hasattr(J, "toarray") else J.T @ J)
-    cov_white = _cov(JtJ, s2)
-    cov = _cluster_cov(J, r.fun, JtJ, sh, cov_white)[: len(fields), : len(fields)]
+    blocks = _final_blocks(r.jac, len(fields), free_start, sh, stages[-1]["channels"], nw)
+    JtJ = blocks.JtJ
+    cov = blocks.cluster_cov(r.fun, s2)
     se_z = np.sqrt(np.where(np.isfinite(np.diag(cov)), np.abs(np.diag(cov)), np.inf))
     d = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
     with np.errstate(invalid="ignore"):
@@ -388,6 +388,20 @@ def identify(
                 err.result = result
                 raise err
     return result
+
+
+def _final_blocks(J, g: int, free_start: bool, sh: _Shooter, channels, nw: int) -> _Blocks:
+    """The last stage's Jacobian (sparse in the offsets, as ``least_squares`` returns it
+    with ``jac_sparsity``) in the blocks of :class:`_Blocks`, without densifying it."""
+    if hasattr(J, "tocsc"):
+        Jc = J.tocsc()
+        Jg = Jc[:, :g].toarray()
+        # one nonzero per row among the offsets: the row's own window's
+        d = np.asarray(Jc[:, g:].sum(axis=1)).ravel() if free_start else None
+    else:
+        Jg = np.asarray(J)[:, :g]
+        d = np.asarray(J)[:, g:].sum(axis=1) if free_start else None
+    return _Blocks(Jg, d, sh.labels(channels), nw)
 
 
 def _check_motion(fields, sh: _Shooter) -> None:

@@ -79,19 +79,25 @@ class _Shooter:
         """The length of the residual vector over ``channels``."""
         return sum(self.meas[c].size for c in channels if c in self.channels)
 
-    def sparsity(self, n_global: int, channels) -> Any:
-        """Jacobian sparsity of the residuals in (globals, one start offset per window)."""
-        from scipy.sparse import lil_matrix
-
+    def labels(self, channels) -> np.ndarray:
+        """The window of each residual (the rows of :meth:`residual` over ``channels``)."""
         nw = len(self.starts)
         used = [c for c in channels if c in self.channels]
-        S = lil_matrix((len(used) * nw * self.W, n_global + nw), dtype=int)
-        S[:, :n_global] = 1
-        for ci in range(len(used)):
-            for j in range(nw):
-                r0 = (ci * nw + j) * self.W
-                S[r0 : r0 + self.W, n_global + j] = 1
-        return S.tocsr()
+        return np.tile(np.repeat(np.arange(nw), self.W), len(used))
+
+    def sparsity(self, n_global: int, channels) -> Any:
+        """Jacobian sparsity of the residuals in (globals, one start offset per window):
+        every row depends on the globals and on its own window's offset (built in
+        ``O(rows x (n_global + 1))``, never densely)."""
+        from scipy.sparse import coo_matrix
+
+        nw = len(self.starts)
+        lab = self.labels(channels)
+        n = lab.size
+        rows = np.concatenate([np.repeat(np.arange(n), n_global), np.arange(n)])
+        cols = np.concatenate([np.tile(np.arange(n_global), n), n_global + lab])
+        data = np.ones(rows.size, dtype=np.int8)
+        return coo_matrix((data, (rows, cols)), shape=(n, n_global + nw)).tocsr()
 
     def state0(self, p: PlantParams, k: int) -> tuple[float, float, float, float]:
         half = p.L_c / 2
