@@ -30,6 +30,7 @@ __all__ = [
     "MAX_WORKERS",
     "TRACE_BYTES_PER_STEP",
     "available_memory",
+    "boolean",
     "check_memory",
     "controller_model",
     "error",
@@ -67,6 +68,32 @@ def real(name: str, value: Any, allowed: str = "a finite real number") -> float:
     if not math.isfinite(v):
         raise error(name, value, allowed)
     return v
+
+
+def boolean(name: str, value: Any) -> bool:
+    """``value`` as a bool: ``True``/``False`` (or a numpy bool) only; ``"no"``, ``0``,
+    ``None`` are a :class:`ParameterError` naming ``name`` (a string such as ``"no"`` is
+    truthy, and was taken as true)."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise error(name, value, "True or False (a bool)")
+
+
+def finite_samples(name: str, value: Any, n: int | None = None) -> np.ndarray:
+    """``value`` as a 1-D float64 array (of length ``n`` if given) of finite samples; the
+    first NaN or infinite sample is named (``dither[12]``)."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise error(name, type(value).__name__, "an array of numbers") from None
+    if arr.ndim != 1:
+        raise error(name, f"shape {arr.shape}", "a 1-D array")
+    if n is not None and arr.size != n:
+        raise error(name, f"length {arr.size}", f"the length of t, {n}")
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        raise error(f"{name}[{bad[0]}]", float(arr[bad[0]]), "finite samples")
+    return np.ascontiguousarray(arr)
 
 
 def integer(name: str, value: Any, low: int, high: int | None = None) -> int:
@@ -240,6 +267,9 @@ def integrator_key(integrator, plant: Any = "lumped"):
 def plant_params_arg(name: str, value) -> PlantParams | None:
     """``PlantParams``, a dict of overrides of the defaults, or None."""
     if isinstance(value, Mapping):
+        for k in value:
+            if not isinstance(k, str):
+                raise error(f"{name} key", k, "field names (str) of PlantParams")
         return PlantParams(**value)
     if value is not None and not isinstance(value, PlantParams):
         raise error(name, type(value).__name__, "a pneumri.PlantParams, a dict of fields, or None")

@@ -47,6 +47,22 @@ def register(sub) -> argparse.ArgumentParser:
     return ap
 
 
+def _check_plot(path: str) -> None:
+    """Refuses, before the fit, a ``--plot`` matplotlib cannot write: a format it does not
+    know (``x.xyz`` was a traceback after the fit) or a directory that is not writable."""
+    try:
+        from matplotlib.backend_bases import FigureCanvasBase
+    except ImportError as exc:
+        raise error("--plot", path, f"a plot needs matplotlib ({exc})") from None
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    suffix = os.path.splitext(path)[1].lower().lstrip(".")
+    if suffix not in formats:
+        raise error("--plot", path, f"a file name ending in one of .{', .'.join(formats)}")
+    parent = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path) or not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+        raise error("--plot", path, "a file path in an existing, writable directory")
+
+
 def run_command(args: argparse.Namespace) -> int:
     """The body of ``pneumri identify``: the exit status (2 after a one-line error)."""
     from ..cli import one_line, plant_params
@@ -55,6 +71,8 @@ def run_command(args: argparse.Namespace) -> int:
         out_dir = os.path.dirname(os.path.abspath(args.out))
         if os.path.isdir(args.out) or not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
             raise error("--out", args.out, "a file path in an existing, writable directory")
+        if args.plot is not None:
+            _check_plot(args.plot)
         start = plant_params(args.params, args.param)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", ident.ModelInadequacyWarning)

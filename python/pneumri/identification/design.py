@@ -15,7 +15,9 @@ import numpy as np
 from .. import _core
 from .._core import DscGains, PlantParams
 from ..validation import (
+    boolean,
     error,
+    finite_samples,
     integer,
     plant_params_arg,
     real,
@@ -53,6 +55,32 @@ class Excitation:
     ddx_d: np.ndarray | None = None
     dither: np.ndarray | None = None
     guarantees: str = ""
+
+    def __post_init__(self) -> None:
+        self.check()
+
+    def check(self) -> None:
+        """Refuses signals of another length than ``t`` and NaN or infinite samples (the
+        sample named, ``excitation.dither[12]``): at construction and again before a
+        run, so an array changed in place is caught too (a ``u`` shorter than ``t`` was
+        an IndexError, a NaN dither sample applied as 0 V)."""
+        self.t = finite_samples("excitation.t", self.t)
+        n = self.t.size
+        if n < 2:
+            raise error("excitation.t", f"length {n}", "at least 2 samples")
+        self.dt = real_where("excitation.dt", self.dt, lambda v: v > 0, "a period > 0 s")
+        if (self.u is None) == (self.x_d is None):
+            raise error(
+                "excitation", self.kind, "either u (open loop) or x_d, dx_d, ddx_d (a reference)"
+            )
+        for name in ("u", "x_d", "dx_d", "ddx_d", "dither"):
+            v = getattr(self, name)
+            if v is not None:
+                setattr(self, name, finite_samples(f"excitation.{name}", v, n))
+        if self.x_d is not None and (self.dx_d is None or self.ddx_d is None):
+            raise error("excitation", self.kind, "x_d with dx_d and ddx_d (a reference)")
+        if self.u is not None and self.dither is not None:
+            raise error("excitation.dither", "an array", "None with u (open loop)")
 
     @property
     def closed_loop(self) -> bool:
@@ -372,6 +400,9 @@ def simulate_log(
         raise error("ex", type(ex).__name__, "a pneumri.Excitation (pneumri.excitation(...))")
     params = plant_params_arg("params", params) or PlantParams()
     seed = integer("seed", seed, 0)
+    noise = boolean("noise", noise)
+    p_a = boolean("p_a", p_a)
+    ex.check()
     rng = np.random.default_rng(seed)
     n = ex.t.size
     kw: dict[str, Any] = {"plant": plant, "dt": ex.dt}

@@ -14,7 +14,9 @@ import numpy as np
 from .. import _core
 from .._core import ParameterError, PlantParams
 from ..validation import (
+    boolean,
     error,
+    hifi_options,
     integer,
     plant_params_arg,
     real_where,
@@ -158,6 +160,9 @@ def identify(
             f"pneumri.identify needs scipy ({exc}): pip install 'pneumri[identify]'"
         ) from None
 
+    staged = boolean("staged", staged)
+    check = boolean("check", check)
+    free_start = boolean("free_start", free_start)
     data = load_log(log)
     fields = _fields(fields)
     params = plant_params_arg("params", params) or PlantParams()
@@ -173,7 +178,7 @@ def identify(
     max_corr = real_where("max_corr", max_corr, lambda v: 0 < v <= 1, "a correlation in (0, 1]")
     max_nfev = integer("max_nfev", max_nfev, 1, 100_000)
     workers = worker_count(workers)
-    hifi_d = None if hifi is None else dict(hifi)
+    hifi_d = hifi_options(hifi)
     if plant != "high-fidelity" and hifi_d is not None:
         raise error("hifi", hifi, "None with plant = lumped")
     sh = _Shooter(data, window, plant, hifi_d, w, workers, integrator)

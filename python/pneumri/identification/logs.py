@@ -80,7 +80,8 @@ def _read_bounded(field: str, path: str, limit: int, what: str) -> str:
             field,
             path,
             f"a UTF-8 text {what}: byte {exc.start} (line {line}) is {raw[exc.start]:#04x}, "
-            "not UTF-8 (save it as UTF-8; a binary file is not a CSV log)",
+            "not UTF-8 (save it as UTF-8"
+            + ("; a binary file is not a CSV log)" if what.startswith("CSV") else ")"),
         ) from None
 
 

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 from .. import _core
 from .._core import DscGains, LinePreviewGains, ParameterError, PlantParams, SimulationError
-from ..validation import error
+from ..validation import error, real
 from .scoring import PlantCase
 from .search import METHODS, tune
 from .spaces import (
@@ -147,6 +147,8 @@ def _plants(args, params: PlantParams) -> list:
             label = f"corner {i} (b {c.b:.3g}, F_f {c.F_f:.3g}, d_f {c.d_f:.3g}, p_b {c.p_b:.4g})"
             plants.append(PlantCase(c, {}, factors.get(str(i)), label))
     if args.hifi_factor is not None:
+        if not real("--hifi-factor", args.hifi_factor, "a finite factor > 0") > 0:
+            raise error("--hifi-factor", args.hifi_factor, "a finite factor > 0")
         plants.insert(1, PlantCase(params, {"plant": "high-fidelity"}, args.hifi_factor, "hi-fi"))
     return plants
 

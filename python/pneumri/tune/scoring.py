@@ -30,6 +30,14 @@ class PlantCase:
     factor: float | None = None
     name: str = ""
 
+    def __post_init__(self) -> None:
+        # A NaN or negative factor let every gain set pass (a comparison with NaN is
+        # false) or none: refused here, whether from the API or tune --hifi-factor.
+        if self.factor is not None:
+            label = f"factor of plant {self.name}" if self.name else "factor"
+            if not real(label, self.factor, "a finite number > 0") > 0:
+                raise error(label, self.factor, "a finite number > 0")
+
 
 def _cases(plants, references: Sequence[str]):
     """``(index, params, reference, simulate kwargs, factor)`` per case; ``plants`` holds
