@@ -118,3 +118,50 @@ def test_cli_file_errors_are_one_line_exit_2(capsys, files, argv, needle):
     lines = err.splitlines()
     assert len(lines) == 1 and "error: " in lines[0] and needle in lines[0], err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("controller", ["dsc", "line-preview"])
+def test_every_bit_flip_of_a_controller_checkpoint_is_refused(controller):
+    ctl = pneumri.Controller(controller=controller, dt=1e-3)
+    for k in range(30):
+        ctl.step(1e-4 * k, 2e5 + 50 * k, 0.01, 0.0, 0.0)
+    good = ctl.state_bytes()
+    assert good[-4:] == _crc32c(good[:-4]).to_bytes(4, "little")  # an independent CRC
+    accepted = 0
+    for bit in range(len(good) * 8):
+        bad = bytearray(good)
+        bad[bit // 8] ^= 1 << (bit % 8)
+        try:
+            ctl.restore(bytes(bad))
+        except pneumri.ParameterError:
+            continue
+        accepted += 1
+    assert accepted == 0
+    bad = bytearray(good)
+    bad[100] ^= 8
+    with pytest.raises(pneumri.ParameterError, match="checksum mismatch: the bytes are corrupted"):
+        ctl.restore(bytes(bad))
+    assert ctl.state_bytes() == good  # the state kept
+
+
+def test_every_bit_flip_of_a_plant_checkpoint_is_refused():
+    plant = pneumri.Plant()
+    for _ in range(20):
+        plant.step(6.0)
+    good = plant.state_bytes()
+    assert good[:8] == b"PNEUPS02" and len(good) == 52
+    for bit in range(len(good) * 8):
+        bad = bytearray(good)
+        bad[bit // 8] ^= 1 << (bit % 8)
+        with pytest.raises(pneumri.ParameterError):
+            plant.restore(bytes(bad))
+
+
+def _crc32c(data: bytes) -> int:
+    """CRC-32C written from its definition (RFC 3720): reflected 0x82F63B78."""
+    crc = 0xFFFFFFFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0x82F63B78 if crc & 1 else crc >> 1
+    return crc ^ 0xFFFFFFFF

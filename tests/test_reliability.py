@@ -403,6 +403,13 @@ def test_controller_restore_checks_kind_dt_format_and_finiteness():
     nan = bytearray(good)
     at = 8 + 8 * (4 + 13)  # b_hat
     nan[at : at + 8] = np.float64(np.nan).tobytes()
+    with pytest.raises(ParameterError, match="checksum mismatch") as e:
+        c.restore(bytes(nan))
+    assert _field(e) == "checkpoint"
+    # the checksum recomputed, the value check behind it names the field
+    from test_arguments28 import _crc32c
+
+    nan[-4:] = _crc32c(bytes(nan[:-4])).to_bytes(4, "little")
     with pytest.raises(ParameterError) as e:
         c.restore(bytes(nan))
     assert _field(e) == "checkpoint.b_hat"

@@ -6,9 +6,15 @@
 //! control law and the control period it was written with, then the frame's words around
 //! the active law's: the frame's counters and filters, the law's state, the frame's valve
 //! command and fault bookkeeping. Each law has its own tag and version and so its own
-//! length: the DSC and the comparison law write format `PNEUCS03` (264 bytes, the layout
-//! of every checkpoint before the line-preview law, which still loads), the line-preview
-//! law `PNEULP01`. Restoring checks the tag, the length, the kind and `dt` against the
+//! length: the DSC and the comparison law write format `PNEUCS05`, the line-preview law
+//! `PNEULP02`, the plant `PNEUPS02` (and the high-fidelity plant `PNEUHF02`). Every
+//! checkpoint ends in a CRC-32C (Castagnoli, 4 bytes little-endian) of all the bytes
+//! before it: a checkpoint whose checksum does not match is refused (`checkpoint`: "a
+//! checksum mismatch: the bytes are corrupted"). The formats before the checksum still
+//! load, without a corruption check: `PNEUCS03` (264 bytes, the layout of every
+//! checkpoint before the line-preview law), `PNEULP01` and `PNEUPS01` (legacy formats:
+//! their lengths differ from the new ones', so no flipped bit turns one into the other).
+//! Restoring checks the tag, the length, the checksum, the kind and `dt` against the
 //! controller it goes into, and every value (finite, pressures > 0, flags and indices in
 //! range): the rest of the immutable model (`PlantParams`, the gains) is configuration the
 //! host already has. Restoring into a model built from the same configuration continues
@@ -20,32 +26,101 @@ use crate::controller::{Controller, ControllerKind, ControllerState, FrameState,
 use crate::error::ParameterError;
 use crate::plant::PlantState;
 
-/// Tag and version of a checkpoint of the DSC or the comparison law (format 03: kind and
-/// `dt` in the header).
-pub const DSC_MAGIC: [u8; 8] = *b"PNEUCS03";
-/// Tag and version of a checkpoint of the line-preview law.
-pub const LINE_PREVIEW_MAGIC: [u8; 8] = *b"PNEULP01";
+/// Tag and version of a checkpoint of the DSC or the comparison law (format 05: kind and
+/// `dt` in the header, a CRC-32C at the end).
+pub const DSC_MAGIC: [u8; 8] = *b"PNEUCS05";
+/// Tag and version of a checkpoint of the line-preview law (02: with a CRC-32C).
+pub const LINE_PREVIEW_MAGIC: [u8; 8] = *b"PNEULP02";
+/// The legacy DSC format 03 (no checksum), still read: older releases wrote it.
+pub const DSC_LEGACY_MAGIC: [u8; 8] = *b"PNEUCS03";
+/// The legacy line-preview format 01 (no checksum), still read.
+pub const LINE_PREVIEW_LEGACY_MAGIC: [u8; 8] = *b"PNEULP01";
 /// Tags of older controller checkpoints, refused with a message saying so: 01 and 02
 /// without the kind and `dt`, 04 the one layout every kind shared in 0.1.
 const OLD_CONTROLLER_MAGICS: [[u8; 8]; 3] = [*b"PNEUCS01", *b"PNEUCS02", *b"PNEUCS04"];
-/// Tag and version of a plant checkpoint.
-pub const PLANT_MAGIC: [u8; 8] = *b"PNEUPS01";
+/// Tag and version of a plant checkpoint (02: with a CRC-32C).
+pub const PLANT_MAGIC: [u8; 8] = *b"PNEUPS02";
+/// The legacy plant format 01 (no checksum), still read.
+pub const PLANT_LEGACY_MAGIC: [u8; 8] = *b"PNEUPS01";
+
+/// Bytes of the checksum that ends every checkpoint (a CRC-32C, little-endian).
+pub const CHECKSUM_BYTES: usize = 4;
+
+/// The CRC-32C (Castagnoli, reflected polynomial 0x82F63B78, initial value and final
+/// XOR 0xFFFFFFFF) of `bytes`: bitwise, no table (a checkpoint is a few hundred bytes).
+pub const fn crc32c(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    let mut i = 0;
+    while i < bytes.len() {
+        // `i < len` is the loop's condition: this index cannot be out of bounds
+        #[allow(clippy::indexing_slicing)]
+        let b = bytes[i];
+        crc ^= b as u32;
+        let mut k = 0;
+        while k < 8 {
+            crc = if crc & 1 != 0 {
+                (crc >> 1) ^ 0x82F6_3B78
+            } else {
+                crc >> 1
+            };
+            k += 1;
+        }
+        i += 1;
+    }
+    !crc
+}
+
+/// Writes the checksum of `buf[..len - 4]` into its last 4 bytes.
+fn seal(buf: &mut [u8], len: usize) {
+    let body = len.saturating_sub(CHECKSUM_BYTES);
+    let crc = crc32c(buf.get(..body).unwrap_or(&[]));
+    if let Some(tail) = buf.get_mut(body..len) {
+        tail.copy_from_slice(&crc.to_le_bytes());
+    }
+}
+
+/// Refuses bytes whose last 4 bytes are not the CRC-32C of the others.
+pub fn check_checksum(bytes: &[u8], field: &str) -> Result<(), ParameterError> {
+    let body = bytes.len().saturating_sub(CHECKSUM_BYTES);
+    let stored = bytes
+        .get(body..)
+        .and_then(|t| <[u8; 4]>::try_from(t).ok())
+        .map(u32::from_le_bytes);
+    let computed = crc32c(bytes.get(..body).unwrap_or(&[]));
+    if stored != Some(computed) {
+        return Err(ParameterError::other(
+            field,
+            format!(
+                "a checksum mismatch: the bytes are corrupted (stored CRC-32C {:#010x},                  computed {computed:#010x})",
+                stored.unwrap_or(0)
+            ),
+            "a checkpoint as written, whose CRC-32C (its last 4 bytes) matches",
+        ));
+    }
+    Ok(())
+}
 
 /// Header of a controller checkpoint: tag, kind, `dt`.
 const HEADER_BYTES: usize = 8 + 8 + 8;
+/// Length of a legacy (03) checkpoint of the DSC or the comparison law, bytes.
+pub const DSC_LEGACY_BYTES: usize = HEADER_BYTES + 8 * (FrameState::WORDS + DscState::WORDS);
 /// Length of a checkpoint of the DSC or the comparison law, bytes.
-pub const DSC_BYTES: usize = HEADER_BYTES + 8 * (FrameState::WORDS + DscState::WORDS);
-/// Length of a checkpoint of the line-preview law, bytes.
-pub const LINE_PREVIEW_BYTES: usize =
+pub const DSC_BYTES: usize = DSC_LEGACY_BYTES + CHECKSUM_BYTES;
+/// Length of a legacy (01) checkpoint of the line-preview law, bytes.
+pub const LINE_PREVIEW_LEGACY_BYTES: usize =
     HEADER_BYTES + 8 * (FrameState::WORDS + LinePreviewState::WORDS);
+/// Length of a checkpoint of the line-preview law, bytes.
+pub const LINE_PREVIEW_BYTES: usize = LINE_PREVIEW_LEGACY_BYTES + CHECKSUM_BYTES;
 /// The longest controller checkpoint, bytes (a buffer this long holds any kind's).
 pub const CONTROLLER_BYTES_MAX: usize = if DSC_BYTES > LINE_PREVIEW_BYTES {
     DSC_BYTES
 } else {
     LINE_PREVIEW_BYTES
 };
+/// Length of a legacy (01) plant checkpoint, bytes.
+pub const PLANT_LEGACY_BYTES: usize = 8 + 8 * 5;
 /// Length of a plant checkpoint, bytes.
-pub const PLANT_BYTES: usize = 8 + 8 * 5;
+pub const PLANT_BYTES: usize = PLANT_LEGACY_BYTES + CHECKSUM_BYTES;
 
 /// One field of a state in a checkpoint, by the kind of value it holds and so how it is
 /// written and checked.
@@ -82,6 +157,16 @@ pub fn controller_format(kind: ControllerKind) -> ([u8; 8], usize) {
     match kind {
         ControllerKind::Dsc | ControllerKind::NoLineCompensation => (DSC_MAGIC, DSC_BYTES),
         ControllerKind::LinePreview => (LINE_PREVIEW_MAGIC, LINE_PREVIEW_BYTES),
+    }
+}
+
+/// The legacy tag and length (no checksum) of a controller kind's checkpoint.
+fn controller_legacy_format(kind: ControllerKind) -> ([u8; 8], usize) {
+    match kind {
+        ControllerKind::Dsc | ControllerKind::NoLineCompensation => {
+            (DSC_LEGACY_MAGIC, DSC_LEGACY_BYTES)
+        }
+        ControllerKind::LinePreview => (LINE_PREVIEW_LEGACY_MAGIC, LINE_PREVIEW_LEGACY_BYTES),
     }
 }
 
@@ -260,6 +345,36 @@ fn check_header(
     Ok(())
 }
 
+/// Checks a checkpoint in the current format (`magic`, `len`, checksum) or the legacy
+/// one (`legacy`, without a checksum), and returns the length of its body (the bytes
+/// before the checksum). A tag of neither names both.
+fn check_format(
+    bytes: &[u8],
+    (magic, len): ([u8; 8], usize),
+    (legacy, legacy_len): ([u8; 8], usize),
+    what: &str,
+) -> Result<usize, ParameterError> {
+    let tag = bytes.get(..8).unwrap_or(&[]);
+    if tag == &legacy[..] {
+        check_header(bytes, &legacy, legacy_len, what)?;
+        return Ok(legacy_len);
+    }
+    if tag != &magic[..] && !OLD_CONTROLLER_MAGICS.iter().any(|m| tag == &m[..]) {
+        return Err(ParameterError::other(
+            "checkpoint",
+            format!("tag {}", tag_text(tag)),
+            format!(
+                "a {what} checkpoint tagged {} (or the legacy {}, without a checksum)",
+                tag_text(&magic),
+                tag_text(&legacy)
+            ),
+        ));
+    }
+    check_header(bytes, &magic, len, what)?;
+    check_checksum(bytes, "checkpoint")?;
+    Ok(len - CHECKSUM_BYTES)
+}
+
 fn kind_code(kind: ControllerKind) -> u64 {
     match kind {
         ControllerKind::Dsc => 0,
@@ -321,18 +436,26 @@ impl Controller {
             w.slot(slot);
             Ok(())
         });
+        seal(&mut out.buf, len);
         out
     }
 
-    /// Restores a state written by [`Controller::checkpoint`]. Refused: a wrong length,
-    /// tag or format version, a checkpoint of another controller kind or another `dt`
+    /// Restores a state written by [`Controller::checkpoint`] (or a legacy checkpoint of
+    /// the same law, without a checksum). Refused: a wrong length, tag or format version,
+    /// a checksum mismatch (corrupted bytes), a checkpoint of another controller kind or another `dt`
     /// (bit for bit), a state of another law, and any value out of its domain (non-finite,
     /// a pressure <= 0, a flag or an index out of range), naming the field.
     pub fn restore(&self, bytes: &[u8]) -> Result<ControllerState, ParameterError> {
         let (magic, len) = controller_format(self.kind());
-        let other = [DSC_MAGIC, LINE_PREVIEW_MAGIC]
-            .into_iter()
-            .find(|m| *m != magic && bytes.get(..8) == Some(&m[..]));
+        let (legacy, legacy_len) = controller_legacy_format(self.kind());
+        let other = [
+            DSC_MAGIC,
+            LINE_PREVIEW_MAGIC,
+            DSC_LEGACY_MAGIC,
+            LINE_PREVIEW_LEGACY_MAGIC,
+        ]
+        .into_iter()
+        .find(|m| *m != magic && *m != legacy && bytes.get(..8) == Some(&m[..]));
         if let Some(m) = other {
             return Err(ParameterError::other(
                 "checkpoint",
@@ -347,8 +470,11 @@ impl Controller {
                 ),
             ));
         }
-        check_header(bytes, &magic, len, "controller")?;
-        let mut r = Reader { buf: bytes, at: 8 };
+        let body = check_format(bytes, (magic, len), (legacy, legacy_len), "controller")?;
+        let mut r = Reader {
+            buf: bytes.get(..body).unwrap_or(&[]),
+            at: 8,
+        };
         let code = r.u64();
         match kind_from_code(code) {
             Some(k) if k == self.kind() => {}
@@ -407,13 +533,23 @@ impl PlantState {
         for v in [self.t, self.x, self.v, self.p_a, self.p_l] {
             w.f64(v);
         }
+        seal(&mut buf, PLANT_BYTES);
         buf
     }
 
-    /// Restores a state written by `to_bytes`; a wrong length or tag is an error.
+    /// Restores a state written by `to_bytes` (or a legacy `PNEUPS01` one, without a
+    /// checksum); a wrong length, tag or checksum is an error.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, ParameterError> {
-        check_header(bytes, &PLANT_MAGIC, PLANT_BYTES, "plant")?;
-        let mut r = Reader { buf: bytes, at: 8 };
+        let body = check_format(
+            bytes,
+            (PLANT_MAGIC, PLANT_BYTES),
+            (PLANT_LEGACY_MAGIC, PLANT_LEGACY_BYTES),
+            "plant",
+        )?;
+        let mut r = Reader {
+            buf: bytes.get(..body).unwrap_or(&[]),
+            at: 8,
+        };
         Ok(Self {
             t: r.f64(),
             x: r.f64(),
@@ -567,17 +703,28 @@ mod tests {
         let at = 8 + 8 * (4 + 13);
         let mut nan = b.to_vec();
         nan[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
-        assert_eq!(dsc.restore(&nan).unwrap_err().field, "checkpoint.b_hat");
+        assert!(dsc
+            .restore(&nan)
+            .unwrap_err()
+            .value
+            .contains("checksum mismatch"));
+        assert_eq!(
+            dsc.restore(&resealed(nan)).unwrap_err().field,
+            "checkpoint.b_hat"
+        );
         let mut neg = b.to_vec();
         let at = 8 + 8 * (4 + 8);
         neg[at..at + 8].copy_from_slice(&(-1.0f64).to_le_bytes());
-        assert_eq!(dsc.restore(&neg).unwrap_err().field, "checkpoint.p_a_hat");
+        assert_eq!(
+            dsc.restore(&resealed(neg)).unwrap_err().field,
+            "checkpoint.p_a_hat"
+        );
         // A flag word other than 0/1 (saturated: after the 23 floats).
         let at = 8 + 8 * (4 + 23);
         let mut flag = b.to_vec();
         flag[at..at + 8].copy_from_slice(&2u64.to_le_bytes());
         assert_eq!(
-            dsc.restore(&flag).unwrap_err().field,
+            dsc.restore(&resealed(flag)).unwrap_err().field,
             "checkpoint.saturated"
         );
         // Another law's checkpoint is refused as such, both ways.
@@ -602,7 +749,10 @@ mod tests {
             .contains("another control law"));
         let mut head = lb.to_vec();
         head[8 + 8 * (2 + 10 + 5 + 64)..][..8].copy_from_slice(&64.0f64.to_le_bytes());
-        assert_eq!(lp.restore(&head).unwrap_err().field, "checkpoint.head");
+        assert_eq!(
+            lp.restore(&resealed(head)).unwrap_err().field,
+            "checkpoint.head"
+        );
     }
 
     /// The DSC's checkpoint is format 03, the layout before the line-preview law: a
@@ -633,7 +783,7 @@ mod tests {
         for v in [1u64, 4, 7, 0, 2] {
             b.extend_from_slice(&v.to_le_bytes());
         }
-        assert_eq!(b.len(), DSC_BYTES);
+        assert_eq!(b.len(), DSC_LEGACY_BYTES);
         let s = dsc.restore(&b).unwrap();
         let (f, d) = (s.frame, *s.dsc().unwrap());
         assert_eq!(
@@ -655,8 +805,12 @@ mod tests {
         let c = f.command;
         assert_eq!((c.q_d, c.a_u, c.u, c.saturated), (21.0, 22.0, 23.0, true));
         assert_eq!((f.fault, f.fault_count, f.gap, f.stale), (4, 7, 0, 2));
-        // And it is written back byte for byte.
-        assert_eq!(dsc.checkpoint(&s).as_bytes(), &b[..]);
+        // And it is written back byte for byte, in format 05: the new tag, the checksum.
+        let again = dsc.checkpoint(&s);
+        assert_eq!(&again[..8], b"PNEUCS05");
+        assert_eq!(&again[8..DSC_LEGACY_BYTES], &b[8..]);
+        assert_eq!(again.len(), DSC_LEGACY_BYTES + 4);
+        assert_eq!(dsc.restore(&again).unwrap(), s);
     }
 
     /// The word counts the layouts are sized by are those of the states' field lists.
@@ -677,6 +831,101 @@ mod tests {
             l.slots().iter().map(|(_, s)| s.words()).sum::<usize>(),
             LinePreviewState::WORDS
         );
-        assert_eq!(DSC_BYTES, 264);
+        assert_eq!(DSC_LEGACY_BYTES, 264);
+        assert_eq!(DSC_BYTES, 268);
+        assert_eq!(LINE_PREVIEW_BYTES, LINE_PREVIEW_LEGACY_BYTES + 4);
+        assert_eq!(PLANT_BYTES, 52);
+    }
+
+    /// The bytes with their checksum recomputed (to reach the value checks behind it).
+    fn resealed(mut b: Vec<u8>) -> Vec<u8> {
+        let n = b.len();
+        seal(&mut b, n);
+        b
+    }
+
+    /// The CRC-32C's check value (RFC 3720, B.4) and a few known ones.
+    #[test]
+    fn crc32c_matches_the_standard() {
+        assert_eq!(crc32c(b"123456789"), 0xE306_9283);
+        assert_eq!(crc32c(b""), 0);
+        assert_eq!(crc32c(&[0u8; 32]), 0x8A91_36AA);
+        assert_eq!(crc32c(&[0xFFu8; 32]), 0x62A8_AB43);
+    }
+
+    /// Every single-bit flip of a checkpoint is refused: each controller kind's, the
+    /// lumped plant's and the high-fidelity plant's (exhaustive over the bits).
+    #[test]
+    fn every_single_bit_flip_is_refused() {
+        let p = PlantParams::default();
+        let kinds: [(Gains, ControllerKind); 3] = [
+            (DscGains::default().into(), ControllerKind::Dsc),
+            (
+                DscGains::default().into(),
+                ControllerKind::NoLineCompensation,
+            ),
+            (
+                LinePreviewGains::default().into(),
+                ControllerKind::LinePreview,
+            ),
+        ];
+        for (g, kind) in kinds {
+            let c = Controller::new(p, g, kind, 1e-3).unwrap();
+            let mut st = c.initial_state(2e5).unwrap();
+            for k in 0..50 {
+                let inp = ControllerInput {
+                    x: 1e-4 * k as f64,
+                    p_v: 2e5 + 100.0 * k as f64,
+                    p_a: 2e5,
+                    x_d: 0.01,
+                    dx_d: 0.0,
+                    ddx_d: 0.0,
+                };
+                c.step(&mut st, &inp);
+            }
+            let b = c.checkpoint(&st).to_vec();
+            assert_eq!(c.restore(&b).unwrap(), st);
+            let mut accepted = 0;
+            for bit in 0..b.len() * 8 {
+                let mut f = b.clone();
+                f[bit / 8] ^= 1 << (bit % 8);
+                if c.restore(&f).is_ok() {
+                    accepted += 1;
+                }
+            }
+            assert_eq!(
+                accepted,
+                0,
+                "{kind:?}: {accepted} flips of {} accepted",
+                b.len() * 8
+            );
+            let mut f = b.clone();
+            f[100] ^= 4;
+            let e = c.restore(&f).unwrap_err();
+            assert_eq!(e.field, "checkpoint");
+            assert!(
+                e.value
+                    .contains("a checksum mismatch: the bytes are corrupted"),
+                "{e}"
+            );
+        }
+        let s = PlantState {
+            t: 1.25,
+            x: 0.01,
+            v: -0.2,
+            p_a: 2.5e5,
+            p_l: 2.4e5,
+        };
+        let b = s.to_bytes();
+        assert_eq!(PlantState::from_bytes(&b).unwrap(), s);
+        for bit in 0..b.len() * 8 {
+            let mut f = b;
+            f[bit / 8] ^= 1 << (bit % 8);
+            assert!(PlantState::from_bytes(&f).is_err(), "plant bit {bit}");
+        }
+        // the legacy plant format still loads (no checksum)
+        let mut old = b[..PLANT_LEGACY_BYTES].to_vec();
+        old[..8].copy_from_slice(b"PNEUPS01");
+        assert_eq!(PlantState::from_bytes(&old).unwrap(), s);
     }
 }

@@ -159,6 +159,23 @@ fn checkpoint_round_trip() {
     bad[0] = b'X';
     assert!(pl.state_from_bytes(&bad).is_err());
     assert!(pl.state_from_bytes(&bytes[..bytes.len() - 8]).is_err());
+    // Every single-bit flip is refused (the CRC-32C at the end).
+    for bit in 0..bytes.len() * 8 {
+        let mut f = bytes.clone();
+        f[bit / 8] ^= 1 << (bit % 8);
+        assert!(
+            pl.state_from_bytes(&f).is_err(),
+            "bit {bit} of {}",
+            bytes.len() * 8
+        );
+    }
+    let mut f = bytes.clone();
+    f[40] ^= 1;
+    assert!(pl
+        .state_from_bytes(&f)
+        .unwrap_err()
+        .value
+        .contains("a checksum mismatch: the bytes are corrupted"));
 }
 
 /// Replaying a closed-loop run's valve voltages open loop from the run's start state

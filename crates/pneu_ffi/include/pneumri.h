@@ -34,10 +34,10 @@
 
 /**
  * Length of the longest controller checkpoint, bytes: a buffer this long holds any
- * kind's (`pneu_controller_state_size` gives a controller's own: 264 bytes for the DSC and
- * the comparison law, 920 for line-preview).
+ * kind's (`pneu_controller_state_size` gives a controller's own: 268 bytes for the DSC and
+ * the comparison law, 924 for line-preview; each ends in a CRC-32C of the bytes before it).
  */
-#define PNEU_CONTROLLER_STATE_BYTES 920
+#define PNEU_CONTROLLER_STATE_BYTES 924
 
 /**
  * Fault flag: the position measurement was not finite.

@@ -68,8 +68,10 @@ fn kind_from_code(code: f64) -> Result<ControllerKind, Failure> {
     } else if code == PNEU_CONTROLLER_LINE_PREVIEW as f64 {
         Ok(ControllerKind::LinePreview)
     } else {
+        // Not a code at all (2.5, 7, NaN): a malformed argument, as documented for a
+        // controller code (docs/embedding.md), not a value out of a physical range.
         Err(fail(
-            PNEU_ERR_RANGE,
+            PNEU_ERR_ARGUMENT,
             format_args!(
                 "controller = {code} is not allowed: a code {PNEU_CONTROLLER_DSC} (dsc), {PNEU_CONTROLLER_NO_LINE_COMPENSATION} (no-line-compensation) or {PNEU_CONTROLLER_LINE_PREVIEW} (line-preview)"
             ),

@@ -12,9 +12,9 @@ use crate::error::{
 };
 
 /// Length of the longest controller checkpoint, bytes: a buffer this long holds any
-/// kind's (`pneu_controller_state_size` gives a controller's own: 264 bytes for the DSC and
-/// the comparison law, 920 for line-preview).
-pub const PNEU_CONTROLLER_STATE_BYTES: usize = 920;
+/// kind's (`pneu_controller_state_size` gives a controller's own: 268 bytes for the DSC and
+/// the comparison law, 924 for line-preview; each ends in a CRC-32C of the bytes before it).
+pub const PNEU_CONTROLLER_STATE_BYTES: usize = 924;
 
 /// Fault flag: the position measurement was not finite.
 pub const PNEU_FAULT_X_NON_FINITE: u32 = 1;

@@ -96,13 +96,29 @@ fn bad_names_and_values_are_refused_with_their_codes() {
         ("k1", -1.0),
         ("friction_ref", 2.0),
         ("observer_init", 0.0),
-        ("controller", 3.0),
-        ("controller", 0.5),
     ] {
         let before = get(c, field);
         assert_eq!(set(c, field, v), PNEU_ERR_RANGE, "{field} = {v}");
         assert!(last_error().contains(field), "{field}: {}", last_error());
         assert_eq!(get(c, field).to_bits(), before.to_bits(), "{field} kept");
+    }
+    // A controller value that is none of the codes is a malformed argument (documented
+    // PNEU_ERR_ARGUMENT), and the message lists the codes.
+    for v in [3.0, 0.5, 2.5, -1.0, f64::NAN, f64::INFINITY] {
+        let before = get(c, "controller");
+        assert_eq!(
+            set(c, "controller", v),
+            PNEU_ERR_ARGUMENT,
+            "controller = {v}"
+        );
+        let msg = last_error();
+        assert!(
+            msg.contains("controller")
+                && msg.contains("0 (dsc)")
+                && msg.contains("2 (line-preview)"),
+            "{msg}"
+        );
+        assert_eq!(get(c, "controller").to_bits(), before.to_bits());
     }
     // SAFETY: live config; CStrings; a name that is not UTF-8.
     unsafe {
@@ -380,6 +396,27 @@ fn checkpoints_round_trip_and_bad_ones_are_refused() {
         let mut after = vec![0u8; size];
         pneu_controller_save(r, after.as_mut_ptr(), size);
         assert_eq!(before, after, "a refused restore leaves the state");
+        // Every single-bit flip is refused (the CRC-32C at the end), the state kept.
+        for bit in 0..size * 8 {
+            let mut f = before.clone();
+            f[bit / 8] ^= 1 << (bit % 8);
+            assert_eq!(
+                pneu_controller_restore(r, f.as_ptr(), size),
+                PNEU_ERR_ARGUMENT,
+                "bit {bit}"
+            );
+        }
+        let mut f = before.clone();
+        f[200] ^= 0x10;
+        pneu_controller_restore(r, f.as_ptr(), size);
+        assert!(
+            last_error().contains("a checksum mismatch: the bytes are corrupted"),
+            "{}",
+            last_error()
+        );
+        let mut after = vec![0u8; size];
+        pneu_controller_save(r, after.as_mut_ptr(), size);
+        assert_eq!(before, after, "refused restores leave the state");
         pneu_controller_free(k);
         pneu_controller_free(r);
         pneu_config_free(c);

@@ -324,6 +324,16 @@ impl HiFiPlant {
     /// of segments and states), the sensor generator (never all zero) and the values
     /// (finite, positive pressures, inside the stroke).
     pub fn state_from_bytes(&self, bytes: &[u8]) -> Result<HiFiState, ParameterError> {
+        if bytes.get(..8) == Some(&HIFI_MAGIC[..]) {
+            crate::checkpoint::check_checksum(bytes, "state")?;
+        }
+        let bytes = bytes
+            .get(
+                ..bytes
+                    .len()
+                    .saturating_sub(crate::checkpoint::CHECKSUM_BYTES),
+            )
+            .unwrap_or(&[]);
         let words: Vec<[u8; 8]> = bytes
             .get(8..)
             .unwrap_or(&[])
@@ -335,8 +345,8 @@ impl HiFiPlant {
         };
         if bytes.get(..8) != Some(&HIFI_MAGIC[..]) || (bytes.len() - 8) % 8 != 0 {
             return Err(bad(format!(
-                "{} bytes without the PNEUHF01 tag",
-                bytes.len()
+                "{} bytes without the PNEUHF02 tag",
+                bytes.len() + crate::checkpoint::CHECKSUM_BYTES
             )));
         }
         let u = |i: usize| words.get(i).map(|w| u64::from_le_bytes(*w)).unwrap_or(0);

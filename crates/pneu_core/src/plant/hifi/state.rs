@@ -153,15 +153,16 @@ impl HiFiState {
     }
 }
 
-/// Tag and version of a high-fidelity plant checkpoint ([`HiFiState::to_bytes`]).
-pub const HIFI_MAGIC: [u8; 8] = *b"PNEUHF01";
+/// Tag and version of a high-fidelity plant checkpoint ([`HiFiState::to_bytes`]; 02:
+/// with a CRC-32C of the bytes before it at the end).
+pub const HIFI_MAGIC: [u8; 8] = *b"PNEUHF02";
 
 impl HiFiState {
     /// The state as bytes (little-endian): the tag, the number of segments and of states,
     /// time, spool position and area, the sensor generator's 256 bits, then the state
-    /// vector. Restoring needs a plant of the same layout ([`HiFiPlant::state_from_bytes`]).
+    /// vector, then the CRC-32C of all that (4 bytes). Restoring needs a plant of the same layout ([`HiFiPlant::state_from_bytes`]).
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(8 * (10 + self.y.len()));
+        let mut out = Vec::with_capacity(8 * (10 + self.y.len()) + 4);
         out.extend_from_slice(&HIFI_MAGIC);
         out.extend_from_slice(&(self.n as u64).to_le_bytes());
         out.extend_from_slice(&(self.y.len() as u64).to_le_bytes());
@@ -174,6 +175,8 @@ impl HiFiState {
         for v in &self.y {
             out.extend_from_slice(&v.to_le_bytes());
         }
+        let crc = crate::checkpoint::crc32c(&out);
+        out.extend_from_slice(&crc.to_le_bytes());
         out
     }
 }
