@@ -165,3 +165,20 @@ def _crc32c(data: bytes) -> int:
         for _ in range(8):
             crc = (crc >> 1) ^ 0x82F63B78 if crc & 1 else crc >> 1
     return crc ^ 0xFFFFFFFF
+
+
+@pytest.mark.parametrize(
+    ("field", "params", "hifi"),
+    [
+        ("n_segments", {}, {"n_segments": 1000}),
+        ("n_segments", {}, {"n_segments": 10000}),
+        ("n_segments", {"L_l": 0.01, "V_l": 0.01 * pneumri.PlantParams().A_l}, {}),
+        ("leakage_area", {}, {"leakage_area": 1.0}),
+        ("needle_k", {}, {"needle_k": 1e15}),
+        ("needle_c", {}, {"needle_c": 1e15}),
+    ],
+)
+def test_costly_high_fidelity_options_are_refused_before_running(field, params, hifi):
+    with pytest.raises(pneumri.ParameterError, match=f"^{field} = .*estimated") as info:
+        pneumri.simulate("sine", duration=1.0, params=params, plant="high-fidelity", hifi=hifi)
+    assert info.value.field == field

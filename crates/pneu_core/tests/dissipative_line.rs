@@ -196,3 +196,90 @@ fn open_loop_replay_of_a_closed_loop_run() {
     assert_eq!(&ol.p_l[..u.len()], tr.signal("p_l").unwrap());
     assert_eq!(ol.warnings.total_substeps, run.warnings.total_substeps);
 }
+
+/// The probes of issue 28 (no result within 60 s, Ctrl-C ignored) are refused at
+/// construction, before any step, naming the option and the estimated cost; the defaults
+/// and a fine 500-segment line are within the budget.
+#[test]
+fn options_past_the_cost_budget_are_refused() {
+    let d = PlantParams::default();
+    let h = HiFiParams::default();
+    let short = PlantParams {
+        L_l: 0.01,
+        V_l: 0.01 * d.A_l,
+        ..d
+    };
+    for (field, p, hifi) in [
+        (
+            "n_segments",
+            d,
+            HiFiParams {
+                n_segments: 1000.0,
+                ..h
+            },
+        ),
+        (
+            "n_segments",
+            d,
+            HiFiParams {
+                n_segments: 10000.0,
+                ..h
+            },
+        ),
+        ("n_segments", short, h),
+        (
+            "leakage_area",
+            d,
+            HiFiParams {
+                leakage_area: 1.0,
+                ..h
+            },
+        ),
+        (
+            "needle_k",
+            d,
+            HiFiParams {
+                needle_k: 1e15,
+                ..h
+            },
+        ),
+        (
+            "needle_c",
+            d,
+            HiFiParams {
+                needle_c: 1e15,
+                ..h
+            },
+        ),
+    ] {
+        let e = HiFiPlant::new(p, hifi).unwrap_err();
+        assert_eq!(e.field, field, "{e}");
+        assert!(
+            e.allowed.contains("estimated") && e.allowed.contains("1e9"),
+            "{e}"
+        );
+    }
+    let e = HiFiPlant::new(short, h).unwrap_err();
+    assert!(e.allowed.contains("L_l / n_segments = 5.00e-4 m"), "{e}");
+    for hifi in [
+        h,
+        HiFiParams {
+            n_segments: 500.0,
+            ..h
+        },
+    ] {
+        let pl = HiFiPlant::new(d, hifi).unwrap();
+        let (cost, n) = pl.cost_estimate().unwrap();
+        assert!(cost <= pneu_core::plant::hifi::COST_BUDGET && n >= 1);
+    }
+    // A fixed substep count is the caller's choice: not refused.
+    assert!(HiFiPlant::with_integrator(
+        d,
+        HiFiParams {
+            n_segments: 1000.0,
+            ..h
+        },
+        Integrator::Rk4Fixed { n: 4 }
+    )
+    .is_ok());
+}

@@ -15,6 +15,35 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Control steps between two looks at a run's cancel flag (a relaxed atomic load).
 const CANCEL_EVERY: usize = 256;
+/// Plant substeps between two looks at the cancel flag, whatever the control steps: a
+/// stiff high-fidelity plant takes up to 100000 substeps in one period (seconds of
+/// computing), so the flag is also read after every period that brings the substeps since
+/// the last look past this (a Ctrl-C is then seen within about this many substeps).
+const CANCEL_SUBSTEPS: u64 = 20_000;
+
+/// When to look at the cancel flag: every [`CANCEL_EVERY`] control steps, and after
+/// [`CANCEL_SUBSTEPS`] plant substeps.
+struct CancelPoll {
+    substeps: u64,
+}
+
+impl CancelPoll {
+    fn new() -> Self {
+        Self { substeps: 0 }
+    }
+    /// Whether to look now, at control step `k`.
+    fn due(&mut self, k: usize) -> bool {
+        if k % CANCEL_EVERY == 0 || self.substeps >= CANCEL_SUBSTEPS {
+            self.substeps = 0;
+            true
+        } else {
+            false
+        }
+    }
+    fn add(&mut self, info: &crate::plant::StepInfo) {
+        self.substeps = self.substeps.saturating_add(u64::from(info.substeps));
+    }
+}
 
 /// A flag that is never set: the runs of the plain entry points.
 static NEVER: AtomicBool = AtomicBool::new(false);
@@ -105,9 +134,10 @@ pub fn run_loop_cancellable<P: Plant>(
     // The reference of the next step is computed before the plant's (latency-bound) step,
     // so that the CPU overlaps the two.
     let mut r_next = spec.reference.at(0, dt);
+    let mut poll = CancelPoll::new();
     for k in 0..n {
         let t = k as f64 * dt;
-        if k % CANCEL_EVERY == 0 && cancel.load(Ordering::Relaxed) {
+        if poll.due(k) && cancel.load(Ordering::Relaxed) {
             return Err(PneuError::Interrupted { time: t });
         }
         let r = r_next;
@@ -202,10 +232,12 @@ pub fn run_loop_cancellable<P: Plant>(
             _ => None,
         };
         r_next = spec.reference.at(k + 1, dt);
-        warnings.add(match sag {
+        let info = match sag {
             Some(p_s) => plant.step_with_supply(&mut ps, u, dt, p_s)?,
             None => plant.step(&mut ps, u, dt)?,
-        });
+        };
+        poll.add(&info);
+        warnings.add(info);
     }
     let mut metrics = acc.finish(step);
     metrics.fault_steps = fault_steps;
@@ -386,13 +418,15 @@ pub fn open_loop_plant_cancellable<P: Plant>(
     };
     let t0 = plant.time(&s);
     record(&mut out, &mut s, 0, t0);
+    let mut poll = CancelPoll::new();
     for (k, &uk) in u.iter().enumerate() {
-        if k % CANCEL_EVERY == 0 && cancel.load(Ordering::Relaxed) {
+        if poll.due(k) && cancel.load(Ordering::Relaxed) {
             return Err(PneuError::Interrupted {
                 time: t0 + k as f64 * dt,
             });
         }
         let info = plant.step(&mut s, uk, dt)?;
+        poll.add(&info);
         out.warnings.add(info);
         record(&mut out, &mut s, k + 1, t0);
     }
@@ -555,5 +589,38 @@ mod tests {
         assert!(matches!(e, PneuError::Parameter(e) if e.field == "u[1]"));
         let out = open_loop(p, Integrator::default(), None, &[5.0; 10], 1e-3).unwrap();
         assert_eq!(out.t.len(), 11);
+    }
+}
+
+#[cfg(test)]
+mod cancel_tests {
+    use super::*;
+
+    /// The cancel flag is read every CANCEL_EVERY control steps, and also after any step
+    /// that brings the substeps since the last look to CANCEL_SUBSTEPS: a period of
+    /// 100000 substeps is followed by a look.
+    #[test]
+    fn the_flag_is_read_after_many_substeps() {
+        let mut poll = CancelPoll::new();
+        assert!(poll.due(0));
+        let small = crate::plant::StepInfo {
+            substeps: 2,
+            capped: false,
+        };
+        let big = crate::plant::StepInfo {
+            substeps: 100_000,
+            capped: true,
+        };
+        let looks = (1..CANCEL_EVERY)
+            .filter(|&k| {
+                poll.add(&small);
+                poll.due(k)
+            })
+            .count();
+        assert_eq!(looks, 0);
+        for k in 1..5 {
+            poll.add(&big);
+            assert!(poll.due(CANCEL_EVERY + k), "after a stiff period {k}");
+        }
     }
 }

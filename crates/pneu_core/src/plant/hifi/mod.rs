@@ -188,6 +188,17 @@ impl HiFiPlant {
         hifi: HiFiParams,
         integrator: Integrator,
     ) -> Result<Self, ParameterError> {
+        let plant = Self::build(params, hifi, integrator)?;
+        plant.check_cost()?;
+        Ok(plant)
+    }
+
+    /// The plant of validated options, without the cost check.
+    fn build(
+        params: PlantParams,
+        hifi: HiFiParams,
+        integrator: Integrator,
+    ) -> Result<Self, ParameterError> {
         params.validate()?;
         hifi.validate()?;
         check_integrator(&integrator)?;
@@ -210,6 +221,119 @@ impl HiFiPlant {
             hifi,
             integrator,
         })
+    }
+
+    /// The estimated cost of simulating one second, in state-value updates (RK4 substeps
+    /// x state size, per simulated second), and the substeps of a 1 ms period: the
+    /// stiffest of a closed, a half-open and a full-open valve at rest mid-stroke. With an
+    /// adaptive integrator the substeps follow the stiffness (`dt lambda / h_lambda`), so
+    /// the cost per simulated second hardly depends on the period.
+    pub fn cost_estimate(&self) -> Result<(f64, u32), ParameterError> {
+        let s = self.rest_state(0.0)?;
+        let n = [0.0, 5.0, 10.0]
+            .into_iter()
+            .map(|u| self.substeps(&s, u, 1e-3))
+            .max()
+            .unwrap_or(1);
+        Ok((f64::from(n) * self.dim() as f64 / 1e-3, n))
+    }
+
+    /// Refuses options whose run would cost more than [`COST_BUDGET`] (with an adaptive
+    /// integrator; a fixed substep count is the caller's choice), naming the option that
+    /// makes it (the one whose default value lowers the estimate most: `needle_k`,
+    /// `needle_c`, `leakage_area`, `n_segments`; else `n_segments`, whose line length per
+    /// segment sets the wave's rate) and the estimated cost.
+    fn check_cost(&self) -> Result<(), ParameterError> {
+        if !matches!(
+            self.integrator,
+            Integrator::Rk4Adaptive { .. } | Integrator::Etd4Adaptive { .. }
+        ) {
+            return Ok(());
+        }
+        let (cost, n) = self.cost_estimate()?;
+        if cost <= COST_BUDGET {
+            return Ok(());
+        }
+        let d = HiFiParams::default();
+        let h = self.hifi;
+        let trials = [
+            (
+                "needle_k",
+                h.needle_k,
+                HiFiParams {
+                    needle_k: d.needle_k,
+                    ..h
+                },
+            ),
+            (
+                "needle_c",
+                h.needle_c,
+                HiFiParams {
+                    needle_c: d.needle_c,
+                    ..h
+                },
+            ),
+            (
+                "leakage_area",
+                h.leakage_area,
+                HiFiParams {
+                    leakage_area: d.leakage_area,
+                    ..h
+                },
+            ),
+            (
+                "n_segments",
+                h.n_segments,
+                HiFiParams {
+                    n_segments: d.n_segments,
+                    ..h
+                },
+            ),
+        ];
+        let mut best: Option<(&str, f64, f64)> = None;
+        for (name, value, trial) in trials {
+            if value.to_bits() == trial_default(&d, name).to_bits() {
+                continue;
+            }
+            let Ok(pl) = Self::build(self.params, trial, self.integrator) else {
+                continue;
+            };
+            let Ok((c, _)) = pl.cost_estimate() else {
+                continue;
+            };
+            if c < 0.5 * cost && best.is_none_or(|(_, _, b)| c < b) {
+                best = Some((name, value, c));
+            }
+        }
+        let segment = self.params.L_l / self.line.n as f64;
+        let (name, value, hint) = match best {
+            Some((name, value, c)) => (
+                name,
+                value,
+                format!("; its default value would cost {c:.2e}"),
+            ),
+            None => (
+                "n_segments",
+                h.n_segments,
+                format!(
+                    "; the line length per segment, L_l / n_segments = {segment:.2e} m, sets \
+                     the wave's rate: fewer segments (about {:.0} at most) make it cheaper",
+                    (h.n_segments * (COST_BUDGET / cost).sqrt())
+                        .floor()
+                        .max(1.0)
+                ),
+            ),
+        };
+        Err(ParameterError::new(
+            name,
+            value,
+            format!(
+                "options whose run costs at most {COST_BUDGET:.0e} state updates per simulated \
+                 second (RK4 substeps x state size, about 10 s of computing): estimated \
+                 {cost:.2e} ({n} substeps of {} values per 1 ms period){hint}",
+                self.dim()
+            ),
+        ))
     }
 
     /// The physical parameters.
@@ -797,5 +921,20 @@ impl Plant for HiFiPlant {
         p_s: f64,
     ) -> Result<StepInfo, SimulationError> {
         self.step_inner(&self.valve.with_supply(p_s), s, u, dt)
+    }
+}
+
+/// Largest estimated cost of a high-fidelity run with an adaptive integrator, state-value
+/// updates per simulated second ([`HiFiPlant::cost_estimate`]): about 10 s of computing
+/// per simulated second on one core. The default options cost about 5e5.
+pub const COST_BUDGET: f64 = 1e9;
+
+/// The default value of the option `name` (of the ones [`HiFiPlant`] checks the cost of).
+fn trial_default(d: &HiFiParams, name: &str) -> f64 {
+    match name {
+        "needle_k" => d.needle_k,
+        "needle_c" => d.needle_c,
+        "leakage_area" => d.leakage_area,
+        _ => d.n_segments,
     }
 }
