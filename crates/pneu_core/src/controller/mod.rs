@@ -21,8 +21,8 @@ pub mod line_preview;
 use self::dsc::observer::Observer;
 use self::dsc::DscLaw;
 pub use self::dsc::{DscGains, DscState};
+use self::frame::Frame;
 pub use self::frame::FrameState;
-use self::frame::{Frame, FrameGains};
 pub use self::gains::Gains;
 pub(crate) use self::gains::{check_estimate_bounds, check_notch};
 use self::line_preview::LinePreviewLaw;
@@ -308,23 +308,13 @@ impl Controller {
         let measured = kind.measured_pressure();
         let (frame_gains, law) = match gains {
             Gains::Dsc(g) => (
-                FrameGains {
-                    omega_v: g.omega_v,
-                    notch_freq: g.notch_freq,
-                    notch_q: g.notch_q,
-                    stale_time: g.stale_time,
-                },
+                g.frame_gains(),
                 Law::Dsc(DscLaw::new(&params, &g, dt, kind.has_observer())?),
             ),
             Gains::LinePreview(g) => {
                 LinePreviewLaw::check(&g, dt)?;
                 (
-                    FrameGains {
-                        omega_v: g.omega_v,
-                        notch_freq: g.notch_freq,
-                        notch_q: g.notch_q,
-                        stale_time: g.stale_time,
-                    },
+                    g.frame_gains(),
                     Law::LinePreview(LinePreviewLaw::new(&params, &g, dt)),
                 )
             }

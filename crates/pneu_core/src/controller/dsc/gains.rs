@@ -199,6 +199,16 @@ impl DscGains {
         Ok(g)
     }
 
+    /// The frame's settings these gains carry.
+    pub(crate) fn frame_gains(&self) -> crate::controller::frame::FrameGains {
+        crate::controller::frame::FrameGains {
+            omega_v: self.omega_v,
+            notch_freq: self.notch_freq,
+            notch_q: self.notch_q,
+            stale_time: self.stale_time,
+        }
+    }
+
     /// Checks every field against its domain; the first violation is returned.
     pub fn validate(&self) -> Result<(), ParameterError> {
         for (name, value) in [
@@ -229,20 +239,6 @@ impl DscGains {
                 0.2,
                 "a preview time in [0, 0.2] s",
             ),
-            (
-                "notch_freq",
-                self.notch_freq,
-                0.0,
-                200.0,
-                "a frequency in [0, 200] Hz (0: no notch), below 0.45/dt",
-            ),
-            (
-                "notch_q",
-                self.notch_q,
-                0.1,
-                20.0,
-                "a quality factor in [0.1, 20]",
-            ),
         ] {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
                 return Err(ParameterError::new(name, value, allowed));
@@ -265,6 +261,13 @@ impl DscGains {
         ] {
             non_negative(name, value)?;
         }
+        crate::controller::check_notch(self.notch_freq, self.notch_q)?;
+        crate::controller::check_estimate_bounds([
+            ("b_min", self.b_min, "b_max", self.b_max),
+            ("F_f_min", self.F_f_min, "F_f_max", self.F_f_max),
+            ("d_f_min", self.d_f_min, "d_f_max", self.d_f_max),
+        ])?;
+        // The a-priori estimates inside their bounds.
         for (hat, lo, hi, v, vmin, vmax) in [
             (
                 "b_hat0",
@@ -291,17 +294,8 @@ impl DscGains {
                 self.d_f_max,
             ),
         ] {
-            for (name, value) in [(hat, v), (lo, vmin), (hi, vmax)] {
-                if !value.is_finite() {
-                    return Err(ParameterError::new(name, value, "a finite value"));
-                }
-            }
-            if vmin > vmax {
-                return Err(ParameterError::new(
-                    lo,
-                    vmin,
-                    format!("{lo} <= {hi} = {vmax}"),
-                ));
+            if !v.is_finite() {
+                return Err(ParameterError::new(hat, v, "a finite value"));
             }
             if !(vmin <= v && v <= vmax) {
                 return Err(ParameterError::new(
@@ -310,20 +304,6 @@ impl DscGains {
                     format!("{lo} <= {hat} <= {hi}, here [{vmin}, {vmax}]"),
                 ));
             }
-        }
-        if self.b_min < 0.0 {
-            return Err(ParameterError::new(
-                "b_min",
-                self.b_min,
-                "a viscous friction bound >= 0",
-            ));
-        }
-        if self.F_f_min < 0.0 {
-            return Err(ParameterError::new(
-                "F_f_min",
-                self.F_f_min,
-                "a Coulomb friction bound >= 0",
-            ));
         }
         Ok(())
     }

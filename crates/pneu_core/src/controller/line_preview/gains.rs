@@ -110,6 +110,16 @@ impl LinePreviewGains {
         Ok(g)
     }
 
+    /// The frame's settings these gains carry.
+    pub(crate) fn frame_gains(&self) -> crate::controller::frame::FrameGains {
+        crate::controller::frame::FrameGains {
+            omega_v: self.omega_v,
+            notch_freq: self.notch_freq,
+            notch_q: self.notch_q,
+            stale_time: self.stale_time,
+        }
+    }
+
     /// Checks every field against its domain; the first violation is returned. The
     /// estimator's delay is checked against the control period by `Controller::new`.
     pub fn validate(&self) -> Result<(), ParameterError> {
