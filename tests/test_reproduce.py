@@ -200,6 +200,27 @@ def test_progress_false_is_silent(tmp_path, capsys):
     assert captured.err == "" and captured.out == ""
 
 
+def test_figures_of_the_second_process_equal_one_process_drawing_all(tmp_path, monkeypatch, capsys):
+    """Half of the figures are drawn by a spawned process: byte for byte what one process
+    drawing every figure writes."""
+    from pneumri.reproduce import figures, job
+
+    worker = job._figure_worker()
+    if worker is None:
+        pytest.skip("a single core: the reproduction draws every figure in one process")
+    worker.shutdown()
+    two = reproduce.run(tmp_path / "two", duration_scale=0.05, progress=True)
+    assert "in a second process" in capsys.readouterr().err
+    monkeypatch.setattr(job, "_figure_worker", lambda: None)
+    one = reproduce.run(tmp_path / "one", duration_scale=0.05, progress=False)
+    assert list(two["figures"]) == list(one["figures"]) == list(FIGURES)
+    assert set(figures.WORKER_FIGURES) < set(FIGURES)
+    for name in FIGURES:
+        a = Path(two["figures"][name]).read_bytes()
+        b = Path(one["figures"][name]).read_bytes()
+        assert a == b, name
+
+
 def test_cli_reproduce_quick(tmp_path):
     out = tmp_path / "cli-out"
     proc = subprocess.run(

@@ -25,7 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--quick",
         action="store_true",
-        help=f"shortened runs (duration_scale = {QUICK_SCALE}) for a smoke test",
+        help=(
+            f"a smoke test: runs shortened to {QUICK_SCALE:g} of their length, half the "
+            "closed-loop frequencies, 2 x 2 benchmark cases per row (about a third of the "
+            "full run's time; the figures, the same in both, set the floor)"
+        ),
     )
 
 

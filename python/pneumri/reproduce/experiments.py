@@ -557,6 +557,8 @@ def line_physics() -> dict[str, Any]:
 #: Frequencies (Hz) of the closed-loop response, and the test sine's amplitude (m).
 CL_FREQS = np.round(np.geomspace(0.25, 16.0, 13), 3)
 CL_AMPLITUDE = 0.005
+#: ``--quick``: every other frequency of :data:`CL_FREQS` (one per octave, same range).
+QUICK_CL_FREQS = CL_FREQS[::2]
 
 
 def closed_loop_response(

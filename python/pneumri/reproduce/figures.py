@@ -520,6 +520,37 @@ def _fig_command(plt, runs, hifi_rows, gains: DscGains, path: Path) -> None:
     _save(plt, fig, path)
 
 
+#: The figures a second process draws while this one draws the rest (about half the drawing
+#: time each, measured: fig_command 1.1 s, fig8 0.7 s, fig_hifi 0.5 s, ... of about 7 s).
+WORKER_FIGURES = (
+    "fig_command.png",
+    "fig8_pressure.png",
+    "fig_hifi.png",
+    "fig_comparison_errors.png",
+    "fig_tradeoff.png",
+    "fig5_tracking.png",
+    "fig9_disturbance.png",
+)
+
+
+def write(names, out_dir: str, args: tuple, kwargs: dict) -> dict[str, str]:
+    """Writes the figures ``names`` to ``out_dir`` from ``writers(*args, **kwargs)`` and
+    returns ``{name: path}``: what the reproduction's second process runs (a module-level
+    function, so that a spawned process can import it)."""
+    ws = writers(*args, **kwargs)
+    paths = {}
+    for name in names:
+        path = Path(out_dir) / name
+        ws[name](path)
+        paths[name] = str(path)
+    return paths
+
+
+def warm_up() -> None:
+    """Imports matplotlib in a second process before its figures are due."""
+    _plt()
+
+
 def writers(
     runs,
     params: PlantParams,

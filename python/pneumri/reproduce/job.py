@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
+import os
 import sys
 import time
 from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +47,21 @@ def _require_matplotlib() -> None:
         ) from None
 
 
+def _figure_worker():
+    """A second process for half of the figures (drawing is single-threaded Python): spawned
+    (not forked: the simulations' thread pool is running), started before the simulations so
+    that its imports overlap them; None on a single core or where processes cannot start."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    if (cores or 1) < 2:
+        return None
+    try:
+        pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+        pool.submit(figures.warm_up)
+    except (OSError, RuntimeError):
+        return None
+    return pool
+
+
 def run(
     out_dir: str | Path,
     *,
@@ -65,6 +83,16 @@ def run(
     _require_matplotlib()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    worker = _figure_worker()
+    try:
+        return _run(out, gains, duration_scale, progress, robustness_plants, t_start, worker)
+    finally:
+        if worker is not None:
+            worker.shutdown(cancel_futures=True)
+
+
+def _run(out, gains, duration_scale, progress, robustness_plants, t_start, worker):
+    """:func:`run` after its checks, with the figures' second process (or None)."""
     gains = experiments.resolve_gains(gains)
     kwargs = experiments.run_kwargs(gains, duration_scale)
     params = PlantParams()
@@ -139,8 +167,9 @@ def run(
     _log(progress, "trade-off between the plants: blends and extension ablation...")
     trade = experiments.tradeoff(duration_scale)
     _log(progress, "closed-loop response on both plants...")
+    cl_freqs = experiments.CL_FREQS if duration_scale == 1.0 else experiments.QUICK_CL_FREQS
     closed = [
-        {"name": name, **experiments.closed_loop_response(g, plant)}
+        {"name": name, **experiments.closed_loop_response(g, plant, freqs=cl_freqs)}
         for name, g in (("shipped gains", gains), ("two-plant", DscGains.preset("two-plant")))
         for plant in ("lumped", "high-fidelity")
     ]
@@ -151,16 +180,24 @@ def run(
     _log(progress, "the benchmark of rigs and references (held-out set), three controllers...")
     bench_rows = _benchmark(duration_scale)
 
-    writers = figures.writers(
-        runs, params, rob_rows, hifi, line_resp, gains, closed, trade, hifi_rows, lp_sine
-    )
-    paths: dict[str, str] = {}
+    fig_args = (runs, params, rob_rows, hifi, line_resp, gains, closed, trade, hifi_rows, lp_sine)
     t0 = time.perf_counter()
+    theirs = [n for n in FIGURES if n in figures.WORKER_FIGURES] if worker is not None else []
+    pending = worker.submit(figures.write, theirs, str(out), fig_args, {}) if theirs else None
+    if theirs:
+        _log(progress, f"writing {', '.join(theirs)} in a second process")
+    writers = figures.writers(*fig_args)
+    paths: dict[str, str] = {}
     for name in FIGURES:
+        if name in theirs:
+            continue
         _log(progress, f"writing {name}")
         path = out / name
         writers[name](path)
         paths[name] = str(path)
+    if pending is not None:
+        paths.update(pending.result())
+    paths = {name: paths[name] for name in FIGURES}
     t_fig = time.perf_counter() - t0
 
     settings = {
