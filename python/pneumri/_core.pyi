@@ -36,6 +36,7 @@ __all__ = [
     "_restore_plant",
     "frequency_response",
     "gains_for",
+    "line_state_windows",
     "linearize",
     "open_loop",
     "open_loop_windows",
@@ -338,6 +339,23 @@ def _restore_plant(
     plant: str = "lumped",
     hifi: dict[str, float] | None = None,
 ) -> Plant: ...
+def line_state_windows(
+    u: npt.NDArray[np.float64],
+    x: npt.NDArray[np.float64],
+    v: npt.NDArray[np.float64],
+    starts: list[int],
+    window: int,
+    init: list[tuple[float, float, float, float]],
+    params: PlantParams | None = None,
+    dt: float = 1e-3,
+    integrator: _IntegratorArg | None = None,
+    *,
+    plant: str = "lumped",
+    hifi: dict[str, float] | None = None,
+    workers: int | None = None,
+    burn_in: int | None = None,
+    offsets: list[float] | None = None,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
 def open_loop_windows(
     u: npt.NDArray[np.float64],
     starts: list[int],

@@ -106,6 +106,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run::simulate_many, m)?)?;
     m.add_function(wrap_pyfunction!(run::open_loop, m)?)?;
     m.add_function(wrap_pyfunction!(run::open_loop_windows, m)?)?;
+    m.add_function(wrap_pyfunction!(run::line_state_windows, m)?)?;
     m.add_function(wrap_pyfunction!(run::reference_samples, m)?)?;
     m.add_function(wrap_pyfunction!(run::frequency_response, m)?)?;
     m.add_function(wrap_pyfunction!(linear::linearize, m)?)?;

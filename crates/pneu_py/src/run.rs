@@ -311,6 +311,53 @@ pub(crate) fn open_loop_windows<'py>(
     ))
 }
 
+/// The windows of a log started from the kinematic replay's state (the model's line and
+/// chamber driven by the logged `u` with the piston moved along the logged `x`, `v`: one
+/// more sample each than `u`): `pneu_core::sim::line_state_windows`. `burn_in`: None for
+/// one pass over the whole log from `init[0]`, or the samples of a burn-in before each
+/// window from `init[i]`; `offsets`: per-window chamber-pressure corrections (Pa) or None.
+/// Returns the `(x, p_v, p_a)` arrays of [`open_loop_windows`].
+#[pyfunction]
+#[pyo3(signature = (u, x, v, starts, window, init, params=None, dt=1e-3, integrator=None, *, plant="lumped", hifi=None, workers=None, burn_in=None, offsets=None))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn line_state_windows<'py>(
+    py: Python<'py>,
+    u: PyReadonlyArray1<'py, f64>,
+    x: PyReadonlyArray1<'py, f64>,
+    v: PyReadonlyArray1<'py, f64>,
+    starts: Vec<usize>,
+    window: usize,
+    init: Vec<(f64, f64, f64, f64)>,
+    params: Option<PyPlantParams>,
+    dt: f64,
+    integrator: IntegratorArg<'_>,
+    plant: &str,
+    hifi: Option<&Bound<'_, PyDict>>,
+    workers: Option<usize>,
+    burn_in: Option<usize>,
+    offsets: Option<Vec<f64>>,
+) -> PyResult<WindowArrays<'py>> {
+    let pl = any_plant(py, plant, params, hifi, integrator)?;
+    let (u, x, v) = (
+        u.as_slice()?.to_vec(),
+        x.as_slice()?.to_vec(),
+        v.as_slice()?.to_vec(),
+    );
+    let replay = burn_in.map_or(core::sim::Replay::Continuous, core::sim::Replay::BurnIn);
+    let offsets = offsets.unwrap_or_default();
+    let (x, p_v, p_a) = interruptible(py, move |cancel| {
+        core::sim::line_state_windows(
+            &pl, &u, &x, &v, &starts, window, &init, replay, &offsets, dt, workers, cancel,
+        )
+    })?
+    .map_err(|e| to_py(py, &e, None))?;
+    Ok((
+        x.into_pyarray(py),
+        p_v.into_pyarray(py),
+        p_a.into_pyarray(py),
+    ))
+}
+
 /// Two float64 arrays.
 type Arrays2<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 

@@ -25,7 +25,7 @@ from ..validation import (
 from .covariance import _Blocks, _check_corr, _pct, _why
 from .logs import load_log
 from .result import IdentificationResult, ModelInadequacyWarning
-from .shooting import DEFAULT_WEIGHTS, _prediction, _Shooter
+from .shooting import DEFAULT_WEIGHTS, _prediction, _Shooter, start_mode
 
 #: Fields :func:`identify` fits by default.
 DEFAULT_FIELDS = ("b", "F_f", "d_f", "A_max")
@@ -109,6 +109,7 @@ def identify(
     max_nfev: int = 60,
     integrator=None,
     free_start: bool = True,
+    start: str | float | None = None,
 ) -> IdentificationResult:
     """Fits the ``PlantParams`` ``fields`` of ``plant`` to ``log`` (see :func:`load_log`:
     a DataFrame, dict of arrays or CSV/Parquet path with ``t, u, x, p_v`` and optionally
@@ -181,7 +182,7 @@ def identify(
     hifi_d = hifi_options(hifi)
     if plant != "high-fidelity" and hifi_d is not None:
         raise error("hifi", hifi, "None with plant = lumped")
-    sh = _Shooter(data, window, plant, hifi_d, w, workers, integrator)
+    sh = _Shooter(data, window, plant, hifi_d, w, workers, integrator, start_mode(start, plant))
     defaults = PlantParams().to_dict()
     start = params.to_dict()
     scale = {

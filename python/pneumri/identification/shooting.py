@@ -51,10 +51,31 @@ def _savgol(y: np.ndarray, half: int, deriv: int, dt: float) -> np.ndarray:
     return savgol_filter(y, w, 2, deriv=deriv, delta=dt, mode="interp")
 
 
+#: Where the windows start (``identify(..., start=...)``): the measured state (a uniform line
+#: at the measured ``p_v``), or the kinematic replay's state (one pass over the log); a
+#: number is a kinematic burn-in of that many seconds before each window.
+START_MODES = ("measured", "replay")
+
+
+def start_mode(start, plant: str):
+    """The checked ``start`` of :func:`identify`/:func:`predict`: ``"measured"``,
+    ``"replay"`` or a burn-in in s; None is ``"replay"`` on the high-fidelity plant and
+    ``"measured"`` on the lumped one."""
+    if start is None:
+        return "replay" if plant == "high-fidelity" else "measured"
+    if isinstance(start, str):
+        if start not in START_MODES:
+            raise error("start", start, f"one of {', '.join(START_MODES)}, or a burn-in in s")
+        return start
+    return real_where(
+        "start", start, lambda v: 0.0 < v <= 10.0, "a burn-in in (0, 10] s, or a mode name"
+    )
+
+
 class _Shooter:
     """The windows of a log and their simulation for a parameter set."""
 
-    def __init__(self, log, window, plant, hifi, weights, workers, integrator):
+    def __init__(self, log, window, plant, hifi, weights, workers, integrator, start="measured"):
         self.log = log
         self.dt = float(log["t"][1] - log["t"][0])
         n = log["t"].size
@@ -69,6 +90,10 @@ class _Shooter:
         self.v0 = _savgol(log["x"], 10, 1, self.dt)
         self.pv0 = _savgol(log["p_v"], 5, 0, self.dt)
         self.pa0 = _savgol(log["p_a"], 5, 0, self.dt) if "p_a" in log else None
+        self.start = start
+        # The kinematic replay's motion: one sample more than u (the last repeated).
+        self.x_k = np.ascontiguousarray(np.append(self.x0, self.x0[-1]))
+        self.v_k = np.ascontiguousarray(np.append(self.v0, self.v0[-1]))
         self.channels = ["x", "p_v"] + (["p_a"] if "p_a" in log else [])
         self.weights = weights
         idx = np.concatenate([np.arange(k + 1, k + self.W + 1) for k in self.starts])
@@ -117,6 +142,8 @@ class _Shooter:
     def run(self, p: PlantParams, offsets=None) -> dict[str, np.ndarray]:
         if offsets is None:
             offsets = np.zeros(len(self.starts))
+        if self.start != "measured":
+            return self._run_replay(p, offsets)
 
         states = []
         for k, dp in zip(self.starts, offsets):
@@ -134,6 +161,33 @@ class _Shooter:
             plant=self.plant,
             hifi=self.hifi,
             workers=self.workers,
+        )
+        return {"x": x, "p_v": p_v, "p_a": p_a}
+
+    def _run_replay(self, p: PlantParams, offsets) -> dict[str, np.ndarray]:
+        """The windows started from the kinematic replay's state (``_core.line_state_windows``:
+        the model's line and chamber driven by the logged ``u``, the piston moved along the
+        smoothed logged ``x``), the chamber pressure moved by the window's offset."""
+        if self.start == "replay":
+            burn_in, init = None, [self.state0(p, 0)]
+        else:
+            burn_in = max(1, round(float(self.start) / self.dt))
+            init = [self.state0(p, max(k - burn_in, 0)) for k in self.starts]
+        x, p_v, p_a = _core.line_state_windows(
+            self.u,
+            self.x_k,
+            self.v_k,
+            self.starts,
+            self.W,
+            init,
+            p,
+            self.dt,
+            self.integ,
+            plant=self.plant,
+            hifi=self.hifi,
+            workers=self.workers,
+            burn_in=burn_in,
+            offsets=[float(d) for d in offsets],
         )
         return {"x": x, "p_v": p_v, "p_a": p_a}
 

@@ -47,6 +47,30 @@ pub trait PlantVisitor {
         P::State: Send + Sync;
 }
 
+impl AnyState {
+    /// Moves the piston to `x` (clamped to the stroke of `p`) at `v`, the pneumatic states
+    /// untouched: the kinematic replay of a log (`sim::line_state_windows`).
+    pub fn set_motion(&mut self, p: &PlantParams, x: f64, v: f64) {
+        let half = 0.5 * p.L_c;
+        let x = x.clamp(-half, half);
+        match self {
+            Self::Lumped(s) => {
+                s.x = x;
+                s.v = v;
+            }
+            Self::HighFidelity(s) => s.set_motion(x, v),
+        }
+    }
+
+    /// Adds `dp` (Pa) to the chamber pressure `p_a`.
+    pub fn add_chamber_pressure(&mut self, dp: f64) {
+        match self {
+            Self::Lumped(s) => s.p_a += dp,
+            Self::HighFidelity(s) => s.add_chamber_pressure(dp),
+        }
+    }
+}
+
 impl AnyPlant {
     /// The plant of `kind` with the parameters `params`, the high-fidelity options `hifi`
     /// (refused with the lumped plant, which has none; `None`: the defaults) and the

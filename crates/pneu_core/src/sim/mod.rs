@@ -4,6 +4,7 @@
 //! metrics with the warning counters ([`Metrics`], [`Warnings`]).
 
 mod faults;
+mod line_state;
 mod metrics;
 mod run;
 mod spec;
@@ -11,6 +12,7 @@ mod trace;
 
 pub use crate::scenario::{EDGE_EXCLUSION, OBSERVER_START, STEADY_START};
 pub use faults::{Faults, SensorStep, Window};
+pub use line_state::{line_state_windows, Replay};
 pub use metrics::{metrics_of, Metrics, Warnings};
 pub use run::{
     open_loop, open_loop_cancellable, open_loop_plant, open_loop_plant_cancellable,

@@ -497,7 +497,7 @@ pub fn open_loop_windows(
 
 /// The windows of [`open_loop_windows`] on `plant`, split into `workers` contiguous chunks.
 #[allow(clippy::too_many_arguments)]
-fn replay_windows<P>(
+pub(super) fn replay_windows<P>(
     pl: &P,
     states: &[P::State],
     u: &[f64],

@@ -37,6 +37,22 @@ impl PartialEq for HiFiState {
 }
 
 impl HiFiState {
+    /// Moves the piston to `x` (m) at `v` (m/s), the line and chamber untouched (the
+    /// kinematic replay of a log, `sim::line_state_windows`).
+    pub(crate) fn set_motion(&mut self, x: f64, v: f64) {
+        if let [y0, y1, ..] = self.y.as_mut_slice() {
+            *y0 = x;
+            *y1 = v;
+        }
+    }
+
+    /// Adds `dp` (Pa) to the chamber pressure.
+    pub(crate) fn add_chamber_pressure(&mut self, dp: f64) {
+        if let Some(p_a) = self.y.get_mut(2) {
+            *p_a += dp;
+        }
+    }
+
     /// Piston position `x`, m.
     #[inline]
     pub fn x(&self) -> f64 {

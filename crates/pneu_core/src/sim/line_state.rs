@@ -1,0 +1,157 @@
+//! Windows of a log started from the line's state, not from a uniform line: the model's
+//! line and chamber driven by the logged valve command while the piston is moved along the
+//! logged motion (a *kinematic replay*), the state at each window's start taken from it,
+//! then each window simulated free ([`line_state_windows`]). On the distributed line the
+//! waves in flight at a window's start carry a pressure the valve-end reading does not
+//! show; a uniform line at the measured `p_v` misses them. The replay is an open-loop
+//! observer of the pneumatic states: its error from a wrong start decays with the line's
+//! own damping (the first mode's time constant, about 0.15 s on the 10 m line), so either
+//! one pass over the whole log or a burn-in of a few time constants before each window
+//! gives the state.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use super::run::{replay_windows, WindowColumns};
+use crate::error::{ParameterError, PneuError};
+use crate::plant::{AnyPlant, AnyState, Plant};
+
+/// How the replay reaches each window's start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Replay {
+    /// One kinematic pass from the log's first sample (started from `init[0]`): every
+    /// window starts from the state the whole log before it leads to.
+    Continuous,
+    /// A kinematic burn-in of this many samples before each window (started from
+    /// `init[i]` at sample `starts[i] - burn_in`, clamped to the log's start).
+    BurnIn(usize),
+}
+
+/// A checked index of `what`.
+fn at(v: &[f64], k: usize, what: &str) -> Result<f64, PneuError> {
+    v.get(k).copied().ok_or_else(|| {
+        ParameterError::other(what, format!("{} samples", v.len()), format!("sample {k}")).into()
+    })
+}
+
+/// Drives `s` from sample `from` to sample `to` (exclusive) with the logged command `u`,
+/// the piston set to the logged `x`, `v` before every period; returns the state at `to`
+/// with the piston at the logged motion there.
+fn kinematic(
+    pl: &AnyPlant,
+    mut s: AnyState,
+    u: &[f64],
+    x: &[f64],
+    v: &[f64],
+    from: usize,
+    to: usize,
+    dt: f64,
+    cancel: &AtomicBool,
+) -> Result<AnyState, PneuError> {
+    for k in from..to {
+        if k % 1000 == 0 && cancel.load(Ordering::Relaxed) {
+            return Err(PneuError::Interrupted { time: pl.time(&s) });
+        }
+        s.set_motion(pl.params(), at(x, k, "x")?, at(v, k, "v")?);
+        pl.step(&mut s, at(u, k, "u")?, dt)?;
+    }
+    s.set_motion(pl.params(), at(x, to, "x")?, at(v, to, "v")?);
+    Ok(s)
+}
+
+/// The windows of a log (as [`open_loop_windows`](super::open_loop_windows): `window`
+/// samples of `u` from each of `starts`, the true `x`, `p_v`, `p_a` after each step),
+/// each started from the kinematic replay's state at its start (see the module), with the
+/// chamber pressure moved by `offsets[i]` (Pa; none when `offsets` is empty). `x`, `v`:
+/// the logged (smoothed) position and velocity, one per sample of `u` and one more; `init`:
+/// the replay's start states `(x, v, p_a, p_l)` (one for [`Replay::Continuous`], one per
+/// window for [`Replay::BurnIn`]).
+#[allow(clippy::too_many_arguments)]
+pub fn line_state_windows(
+    plant: &AnyPlant,
+    u: &[f64],
+    x: &[f64],
+    v: &[f64],
+    starts: &[usize],
+    window: usize,
+    init: &[(f64, f64, f64, f64)],
+    replay: Replay,
+    offsets: &[f64],
+    dt: f64,
+    workers: Option<usize>,
+    cancel: &AtomicBool,
+) -> Result<WindowColumns, PneuError> {
+    let n = u.len();
+    if x.len() != n + 1 || v.len() != n + 1 {
+        return Err(ParameterError::other(
+            "x, v",
+            format!("{} and {} samples", x.len(), v.len()),
+            format!("one more sample than u ({})", n + 1),
+        )
+        .into());
+    }
+    if window == 0 {
+        return Err(ParameterError::other("window", "0", "at least 1 step").into());
+    }
+    if let Some(i) = starts.iter().position(|&k| k.saturating_add(window) > n) {
+        return Err(ParameterError::other(
+            format!("starts[{i}]"),
+            format!("{}", starts.get(i).copied().unwrap_or(0)),
+            format!("a start with {window} samples of u after it ({n} in u)"),
+        )
+        .into());
+    }
+    if starts.windows(2).any(|w| w.first() >= w.get(1)) {
+        return Err(ParameterError::other("starts", "not increasing", "increasing").into());
+    }
+    if !offsets.is_empty() && offsets.len() != starts.len() {
+        return Err(ParameterError::other(
+            "offsets",
+            format!("{} offsets", offsets.len()),
+            format!("none or one per start ({})", starts.len()),
+        )
+        .into());
+    }
+    if let Some(d) = offsets.iter().find(|d| !d.is_finite()) {
+        return Err(ParameterError::other("offsets", format!("{d}"), "finite Pa").into());
+    }
+    let need = match replay {
+        Replay::Continuous => 1,
+        Replay::BurnIn(_) => starts.len(),
+    };
+    if init.len() != need {
+        return Err(ParameterError::other(
+            "init",
+            format!("{} states", init.len()),
+            format!("{need} (one per replay start)"),
+        )
+        .into());
+    }
+    let mut s0 = Vec::with_capacity(starts.len());
+    match replay {
+        Replay::Continuous => {
+            let mut s = plant.start_state(init.first().copied(), 0.0)?;
+            let mut k0 = 0;
+            for &k in starts {
+                s = kinematic(plant, s, u, x, v, k0, k, dt, cancel)?;
+                s0.push(s.clone());
+                k0 = k;
+            }
+        }
+        Replay::BurnIn(b) => {
+            for (&k, &st) in starts.iter().zip(init) {
+                let s = plant.start_state(Some(st), 0.0)?;
+                s0.push(kinematic(plant, s, u, x, v, k.saturating_sub(b), k, dt, cancel)?);
+            }
+        }
+    }
+    for (s, &d) in s0.iter_mut().zip(offsets) {
+        s.add_chamber_pressure(d);
+    }
+    let workers = match workers {
+        Some(0) => return Err(ParameterError::other("workers", "0", "None or an int >= 1").into()),
+        Some(w) => w,
+        None => std::thread::available_parallelism().map_or(1, |w| w.get()),
+    }
+    .min(starts.len().max(1));
+    replay_windows(plant, &s0, u, starts, window, dt, workers, cancel)
+}
