@@ -322,10 +322,37 @@ impl Line {
         self.modal_link(md, p_j, p_k, q).0
     }
 
-    /// The rates of the dissipative line (see `rates`).
+    /// The rates of the dissipative line (see `rates`): [`Line::modal_rates_m`] for the
+    /// line's number of modes, a compile-time constant there (so that each link's mode
+    /// loops are unrolled and vectorized instead of iterating over runtime-length chunks).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn modal_rates(
+        &self,
+        md: &Modes,
+        inflow: f64,
+        nodes: &[f64],
+        rest: &[f64],
+        p_a: f64,
+        dnodes: &mut [f64],
+        drest: &mut [f64],
+    ) -> f64 {
+        macro_rules! dispatch {
+            ($($m:literal)*) => {
+                match md.m {
+                    $($m => self.modal_rates_m::<$m>(md, inflow, nodes, rest, p_a, dnodes, drest),)*
+                    // `Line::new` keeps 1..=MAX_MODES modes: never reached.
+                    _ => f64::NAN,
+                }
+            };
+        }
+        dispatch!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20)
+    }
+
+    /// The rates of the dissipative line with `M` modes per link.
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    fn modal_rates_m<const M: usize>(
         &self,
         md: &Modes,
         mut inflow: f64,
@@ -335,11 +362,15 @@ impl Line {
         dnodes: &mut [f64],
         drest: &mut [f64],
     ) -> f64 {
-        let (n, m) = (self.n, md.m);
+        let n = self.n;
         let (Some((qs, thetas)), Some((dqs, dthetas))) = (
-            rest.split_at_checked(n * m),
-            drest.split_at_mut_checked(n * m),
+            rest.split_at_checked(n * M),
+            drest.split_at_mut_checked(n * M),
         ) else {
+            return inflow;
+        };
+        let (Some(j2), Some(share)) = (md.j2.first_chunk::<M>(), md.share.first_chunk::<M>())
+        else {
             return inflow;
         };
         let downstream = nodes.iter().skip(1).chain(std::iter::once(&p_a));
@@ -347,8 +378,12 @@ impl Line {
             .iter()
             .zip(downstream)
             .zip(dnodes.iter_mut())
-            .zip(qs.chunks_exact(m).zip(dqs.chunks_exact_mut(m)));
-        let mut th = thetas.chunks_exact(m).zip(dthetas.chunks_exact_mut(m));
+            .zip(qs.as_chunks::<M>().0.iter().zip(dqs.as_chunks_mut::<M>().0));
+        let mut th = thetas
+            .as_chunks::<M>()
+            .0
+            .iter()
+            .zip(dthetas.as_chunks_mut::<M>().0);
         for (j, (((&pj, &pk), dpj), (q, dq))) in links.enumerate() {
             // Staggered cells: node 1 (the valve port) holds the half segment at the valve,
             // node N its own and the half segment at the chamber (second-order placement of
@@ -358,8 +393,8 @@ impl Line {
             let (q_link, dp_eff) = self.modal_link(md, pj, pk, q);
             let w_v = self.nu_r2_p / pj;
             let drive = self.inv_l * dp_eff;
-            for (((&qn, dqn), &j2), &sh) in q.iter().zip(dq.iter_mut()).zip(&md.j2).zip(&md.share) {
-                *dqn = sh * drive - j2 * w_v * qn;
+            for (((d, &qn), &j2n), &sh) in dq.iter_mut().zip(q).zip(j2).zip(share) {
+                *d = sh * drive - j2n * w_v * qn;
             }
             let net = inflow - q_link;
             *dpj = if md.heat {
@@ -368,15 +403,10 @@ impl Line {
                 };
                 let w_t = w_v * md.inv_pr;
                 let mut sum = 0.0;
-                for (((&t, dt), &j2), &sh) in theta
-                    .iter()
-                    .zip(dtheta.iter_mut())
-                    .zip(&md.j2)
-                    .zip(&md.share)
-                {
+                for (((d, &t), &j2n), &sh) in dtheta.iter_mut().zip(theta).zip(j2).zip(share) {
                     // theta_n' = omega_t (4 p - j_n^2 theta_n), with 4 = share j_n^2.
-                    *dt = w_t * j2 * (sh * pj - t);
-                    sum += *dt;
+                    *d = w_t * j2n * (sh * pj - t);
+                    sum += *d;
                 }
                 (md.gamma * kn * net - (md.gamma - 1.0) * sum) * md.heat_denom_inv
             } else {
