@@ -95,6 +95,8 @@ pub(crate) struct Modes {
     /// Quasi-static conductance of the fast remainder per pressure, `4 (1/32 - sum 1/j_n^4)
     /// (A/dz) r^2/(mu R T)` times `p` gives kg/(s Pa).
     pub static_c: f64,
+    /// `static_c kappa_r`: the remainder's conductance times a link's laminar resistance.
+    pub static_kappa: f64,
     /// `sum_{n<=M} 4/j_n^2` (the modal share of the inertance and of the compliance).
     pub kept: f64,
     /// Heat exchange on.
@@ -133,7 +135,9 @@ pub fn turbulent_factor(re: f64) -> f64 {
     if re.is_nan() || re <= 2300.0 {
         return 1.0;
     }
-    let ratio = 0.3164 * re.powf(0.75) / 64.0;
+    // re^(3/4) = sqrt(re) re^(1/4): two square roots instead of `powf` (within 2 ulp).
+    let root = re.sqrt();
+    let ratio = (0.3164 / 64.0) * (root * root.sqrt());
     let u = ((re - 2300.0) / 1700.0).min(1.0);
     let w = u * u * (3.0 - 2.0 * u);
     1.0 + w * (ratio - 1.0).max(0.0)
@@ -190,11 +194,13 @@ impl Line {
                 s4 += 1.0 / (j * j * j * j);
             }
             let gamma = hifi.gamma;
+            let static_c = 4.0 * (1.0 / 32.0 - s4).max(0.0) * inv_l / nu_r2_p;
             Modes {
                 m,
                 j2,
                 share,
-                static_c: 4.0 * (1.0 / 32.0 - s4).max(0.0) * inv_l / nu_r2_p,
+                static_c,
+                static_kappa: static_c * kappa_r,
                 kept: s2,
                 heat: hifi.heat_transfer == 1.0,
                 turbulent: hifi.turbulence == 1.0,
@@ -218,22 +224,36 @@ impl Line {
     }
 
     /// The flow of a link of the dissipative line from its node pressures `p_j` (valve
-    /// side) and `p_k` and its modal flows: `(Q, dp_eff)`, the link's mass flow (modes plus
-    /// the quasi-static remainder, with the turbulent excess drop) and the pressure drop
-    /// that drives the modes, Pa.
+    /// side, `inv_p = 1/p_j`) and `p_k` and its modal flows: `(Q, dp_eff)`, the link's mass
+    /// flow (modes plus the quasi-static remainder, with the turbulent excess drop) and the
+    /// pressure drop that drives the modes, Pa.
+    ///
+    /// With the excess drop `e Q`, `e = (phi - 1) R_lam`, the flow solves `Q = Q_m + g (dp -
+    /// e Q)`, `g = static_c p_j`: `Q = (Q_m + g dp)/(1 + g e)`, and `g e = static_c kappa_r
+    /// (phi - 1)` does not depend on the pressure (one division, independent of `1/p_j`).
     #[inline(always)]
-    fn modal_link(&self, md: &Modes, p_j: f64, p_k: f64, q_modes: &[f64]) -> (f64, f64) {
+    fn modal_link(
+        &self,
+        md: &Modes,
+        p_j: f64,
+        inv_p: f64,
+        p_k: f64,
+        q_modes: &[f64],
+    ) -> (f64, f64) {
         let dp = p_j - p_k;
         let q_m: f64 = q_modes.iter().sum();
         let g = md.static_c * p_j;
+        let laminar = q_m + g * dp;
         if md.turbulent {
-            let phi = turbulent_factor((q_m + g * dp).abs() * md.re_per_flow);
-            let excess = (phi - 1.0) * self.kappa_r / p_j;
-            let q = (q_m + g * dp) / (1.0 + g * excess);
-            (q, dp - excess * q)
-        } else {
-            (q_m + g * dp, dp)
+            let re = laminar.abs() * md.re_per_flow;
+            // Below Re 2300 `phi = 1`: no excess drop.
+            if re.is_nan() || re > 2300.0 {
+                let phi_1 = turbulent_factor(re) - 1.0;
+                let q = laminar / (1.0 + md.static_kappa * phi_1);
+                return (q, dp - phi_1 * self.kappa_r * inv_p * q);
+            }
         }
+        (laminar, dp)
     }
 
     /// Number of line states after the nodes: `N` flows with inertance, `3 N` weighting
@@ -319,7 +339,7 @@ impl Line {
         let p_j = nodes.get(j).copied().unwrap_or(p_a);
         let p_k = nodes.get(j + 1).copied().unwrap_or(p_a);
         let q = rest.get(j * md.m..(j + 1) * md.m).unwrap_or(&[]);
-        self.modal_link(md, p_j, p_k, q).0
+        self.modal_link(md, p_j, 1.0 / p_j, p_k, q).0
     }
 
     /// The rates of the dissipative line (see `rates`): [`Line::modal_rates_m`] for the
@@ -390,8 +410,9 @@ impl Line {
             // the line's compliance; the first-order layout puts the resonances 3 % high
             // at N = 20).
             let kn = self.k_node * cell_factor(j, n);
-            let (q_link, dp_eff) = self.modal_link(md, pj, pk, q);
-            let w_v = self.nu_r2_p / pj;
+            let inv_p = 1.0 / pj;
+            let (q_link, dp_eff) = self.modal_link(md, pj, inv_p, pk, q);
+            let w_v = self.nu_r2_p * inv_p;
             let drive = self.inv_l * dp_eff;
             for (((d, &qn), &j2n), &sh) in dq.iter_mut().zip(q).zip(j2).zip(share) {
                 *d = sh * drive - j2n * w_v * qn;
@@ -490,7 +511,7 @@ impl Line {
             let downstream = nodes.iter().copied().skip(1).chain(std::iter::once(p_a));
             let links = nodes.iter().zip(downstream).zip(rest.chunks_exact(md.m));
             for (o, ((&pj, pk), q)) in out.iter_mut().zip(links) {
-                *o = self.modal_link(md, pj, pk, q).0;
+                *o = self.modal_link(md, pj, 1.0 / pj, pk, q).0;
             }
             return;
         }
@@ -661,7 +682,7 @@ mod tests {
             let q: Vec<f64> = (0..md.m)
                 .map(|n| md.share[n] * line.inv_l * dp / (md.j2[n] * w_v))
                 .collect();
-            let (flow, _) = line.modal_link(&md, p_j, p_j - dp, &q);
+            let (flow, _) = line.modal_link(&md, p_j, 1.0 / p_j, p_j - dp, &q);
             let poiseuille = dp * p_j / line.kappa_r;
             assert!(
                 (flow / poiseuille - 1.0).abs() < 1e-12,

@@ -123,6 +123,18 @@ impl HiFiState {
     /// Checks the state is finite and the pressures positive; names the first bad signal.
     pub fn check(&self) -> Result<(), SimulationError> {
         let np = 3 + self.n;
+        // Fast path (every period): all finite and every pressure positive, folded without
+        // early exits so that it vectorizes; the loop below names the bad signal.
+        let finite = self.y.iter().fold(true, |ok, v| ok & v.is_finite());
+        let positive = self
+            .y
+            .get(2..np)
+            .unwrap_or(&[])
+            .iter()
+            .fold(true, |ok, &v| ok & (v > 0.0));
+        if finite && positive && self.y.len() >= np {
+            return Ok(());
+        }
         let mut bad: Option<(&'static str, f64)> = None;
         for (i, &value) in self.y.iter().enumerate() {
             let signal = match i {
