@@ -393,6 +393,45 @@ def test_ctrl_c_stops_a_long_run(call):
     assert out.startswith("interrupted"), (out, err)
 
 
+# One 10 ms period of a 3000-segment line at 100000 fixed substeps: about 30 s of computing
+# in a single plant period (36003 states, ~0.3 ms per substep).
+_LONG_PERIOD = (
+    'simulate("sine", plant="high-fidelity", hifi={"n_segments": 3000}, '
+    'integrator=("rk4-fixed", 100000), dt=0.01, duration=0.02, record=False)'
+)
+
+
+@pytest.mark.parametrize("call", [_LONG_PERIOD, "open_loop_" + "hifi"])
+def test_ctrl_c_lands_inside_one_long_high_fidelity_period(call):
+    """Issue 28/25: the loops look at the flag between periods, and the high-fidelity plant
+    also inside a period (every 2e7 state-value updates, about 20-40 ms here), so a SIGINT
+    during a period of about 30 s ends the call within seconds, not at the period's end.
+    (Measured: 0.05-0.1 s; the bound is generous for a loaded machine but far below the
+    period, which a poll between periods only would have to wait for.)"""
+    if call == "open_loop_hifi":
+        call = (
+            "open_loop([5.0, 5.0], plant='high-fidelity', hifi={'n_segments': 3000}, "
+            "integrator=('rk4-fixed', 100000), dt=0.01)"
+        )
+    p = subprocess.Popen(
+        [sys.executable, "-c", _SIGINT_SCRIPT.format(call=call)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(1.0)
+    sent = time.perf_counter()
+    p.send_signal(signal.SIGINT)
+    try:
+        out, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    waited = time.perf_counter() - sent
+    assert out.startswith("interrupted"), (out, err)
+    assert waited < 5, (waited, out, err)
+
+
 def test_controller_restore_checks_kind_dt_format_and_finiteness():
     c = Controller(controller="dsc")
     good = c.state_bytes()

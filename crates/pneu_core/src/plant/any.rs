@@ -214,6 +214,22 @@ impl Plant for AnyPlant {
             _ => Err(wrong_state()),
         }
     }
+    fn step_cancellable(
+        &self,
+        s: &mut AnyState,
+        u: f64,
+        dt: f64,
+        p_s: Option<f64>,
+        cancel: &std::sync::atomic::AtomicBool,
+    ) -> Result<Option<StepInfo>, SimulationError> {
+        match (self, s) {
+            (Self::Lumped(p), AnyState::Lumped(s)) => p.step_cancellable(s, u, dt, p_s, cancel),
+            (Self::HighFidelity(p), AnyState::HighFidelity(s)) => {
+                p.step_cancellable(s, u, dt, p_s, cancel)
+            }
+            _ => Err(wrong_state()),
+        }
+    }
     fn step_with_supply(
         &self,
         s: &mut AnyState,

@@ -19,9 +19,10 @@ pub use lumped::{LumpedPlant, Measurement, PlantState};
 use crate::error::{ParameterError, SimulationError};
 use crate::params::PlantParams;
 use crate::valve::Valve;
+use std::sync::atomic::AtomicBool;
 
 /// What one plant period cost the integrator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct StepInfo {
     /// Substeps taken.
     pub substeps: u32,
@@ -76,6 +77,26 @@ pub trait Plant {
         dt: f64,
         p_s: f64,
     ) -> Result<StepInfo, SimulationError>;
+    /// `step` (`step_with_supply` with `Some(p_s)`) that may stop inside the period once
+    /// `cancel` is set: `Ok(None)` then, the state left mid-period (a cancelled run's
+    /// state, not to be continued). The high-fidelity plant looks at the flag during a
+    /// period of many substeps ([`HiFiPlant`](crate::HiFiPlant)); the default looks only
+    /// between periods (the caller's business).
+    fn step_cancellable(
+        &self,
+        s: &mut Self::State,
+        u: f64,
+        dt: f64,
+        p_s: Option<f64>,
+        cancel: &AtomicBool,
+    ) -> Result<Option<StepInfo>, SimulationError> {
+        let _ = cancel;
+        match p_s {
+            Some(p_s) => self.step_with_supply(s, u, dt, p_s),
+            None => self.step(s, u, dt),
+        }
+        .map(Some)
+    }
 }
 
 /// The end stops on the piston's acceleration: a piston resting on a stop and pushed into

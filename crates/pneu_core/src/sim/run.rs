@@ -232,9 +232,8 @@ pub fn run_loop_cancellable<P: Plant>(
             _ => None,
         };
         r_next = spec.reference.at(k + 1, dt);
-        let info = match sag {
-            Some(p_s) => plant.step_with_supply(&mut ps, u, dt, p_s)?,
-            None => plant.step(&mut ps, u, dt)?,
+        let Some(info) = plant.step_cancellable(&mut ps, u, dt, sag, cancel)? else {
+            return Err(PneuError::Interrupted { time: t });
         };
         poll.add(&info);
         warnings.add(info);
@@ -425,7 +424,11 @@ pub fn open_loop_plant_cancellable<P: Plant>(
                 time: t0 + k as f64 * dt,
             });
         }
-        let info = plant.step(&mut s, uk, dt)?;
+        let Some(info) = plant.step_cancellable(&mut s, uk, dt, None, cancel)? else {
+            return Err(PneuError::Interrupted {
+                time: t0 + k as f64 * dt,
+            });
+        };
         poll.add(&info);
         out.warnings.add(info);
         record(&mut out, &mut s, k + 1, t0);

@@ -122,6 +122,7 @@ use crate::valve::Valve;
 use chamber::Chamber;
 use line::Line;
 use spool::Spool;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The integrator of the high-fidelity plant unless a run says otherwise: RK4 with the
 /// substep rule `h lambda <= 2`, at most 100000 substeps per period.
@@ -738,8 +739,38 @@ impl HiFiPlant {
             .max(0.0)
             .sqrt();
         let work = h.alpha_work * (p.A_a * s.v()).abs() / v_a;
-        real = real.max(self.friction_rate).max(work);
+        real = real.max(self.friction_rate_over(s, dt)).max(work);
         wave.max(spring).max(real)
+    }
+
+    /// The piston friction's rate `(b + F_f S_f'(v) + c_needle)/m`, 1/s, that the substep
+    /// rule resolves over a period of length `dt`. With `friction_lookahead = 1` it is taken
+    /// at the slowest speed the period can reach, `|v| - 2 dt (|a| + |j| dt)` (at least 0),
+    /// with the piston's acceleration `a` and its rate of change `j = A_a (dp_a/dt)/m` at
+    /// the period's start (a margin of 2 on both): a moving piston no longer pays for the
+    /// friction's stiffness at rest (3628 1/s, two substeps of a 1 ms period), a piston that
+    /// stops or reverses within the period still does. With `friction_lookahead = 0` it is
+    /// the rate at zero speed in every period.
+    fn friction_rate_over(&self, s: &HiFiState, dt: f64) -> f64 {
+        if self.hifi.friction_lookahead != 1.0 {
+            return self.friction_rate;
+        }
+        let p = &self.params;
+        let (x, v, p_a) = (s.x(), s.v(), s.p_a());
+        let force =
+            p_a * p.A_a - self.load - p.b * v - p.F_f * coulomb_shape(v) - self.needle_force(x, v);
+        let last = self.line.n.saturating_sub(1);
+        let mdot_a = self
+            .line
+            .link_flow_at(s.pressures(), s.line_states(), p_a, last);
+        let jerk = p.A_a * self.inv_m * self.chamber.rate(p_a, mdot_a, x, v);
+        let v_lo = v.abs() - 2.0 * dt * ((force * self.inv_m).abs() + jerk.abs() * dt);
+        // NaN (a non-finite state) keeps the rate at rest; the step then reports the state.
+        if v_lo > 0.0 {
+            (p.b + p.F_f * coulomb_shape_slope(v_lo) + self.hifi.needle_c) * self.inv_m
+        } else {
+            self.friction_rate
+        }
     }
 
     /// Number of RK4 substeps the next step of length `dt` with command `u` will take.
@@ -751,13 +782,17 @@ impl HiFiPlant {
         self.integrator.substeps(dt, lambda).substeps
     }
 
+    /// One period (see [`Plant::step`]); `Ok(None)` when `cancel` was set during it (looked
+    /// at every [`CANCEL_VALUES`] state-value updates, so a Ctrl-C lands within a few tens
+    /// of milliseconds even inside a period of 100000 substeps).
     fn step_inner(
         &self,
         valve: &Valve,
         s: &mut HiFiState,
         u: f64,
         dt: f64,
-    ) -> Result<StepInfo, SimulationError> {
+        cancel: &AtomicBool,
+    ) -> Result<Option<StepInfo>, SimulationError> {
         let dim = self.dim();
         if s.y.len() != dim || s.work.len() != 4 * dim || s.n != self.line.n {
             return Err(SimulationError::NonFinite {
@@ -776,10 +811,10 @@ impl HiFiPlant {
             }
         }
         if dt <= 0.0 {
-            return Ok(StepInfo {
+            return Ok(Some(StepInfo {
                 substeps: 0,
                 capped: false,
-            });
+            }));
         }
         let target = self.spool.target(u);
         // Without lag the spool is at its target for the whole period.
@@ -806,7 +841,11 @@ impl HiFiPlant {
                 project_stroke(params, x, v, p_a);
             }
         };
-        for _ in 0..n {
+        let look_every = (CANCEL_VALUES / dim.max(1)).max(1);
+        for i in 0..n as usize {
+            if i % look_every == look_every - 1 && cancel.load(Ordering::Relaxed) {
+                return Ok(None);
+            }
             // The spool's lag is integrated exactly: the area at each RK4 stage time.
             let s_half = target + (spool - target) * decay_half;
             let s_full = target + (spool - target) * decay_full;
@@ -825,7 +864,7 @@ impl HiFiPlant {
         s.spool = s_end;
         s.spool_area = self.spool.area(s_end);
         s.t += dt;
-        s.check().map(|()| info)
+        s.check().map(|()| Some(info))
     }
 }
 
@@ -910,7 +949,8 @@ impl Plant for HiFiPlant {
     /// state is then left as computed, for inspection). A state built by a plant with
     /// another layout is refused as `NonFinite { signal: "state_size" }`.
     fn step(&self, s: &mut HiFiState, u: f64, dt: f64) -> Result<StepInfo, SimulationError> {
-        self.step_inner(&self.valve, s, u, dt)
+        self.step_inner(&self.valve, s, u, dt, &NEVER)
+            .map(|info| info.unwrap_or_default())
     }
     /// `step` with the supply at `p_s` instead of the nominal `params.p_s`.
     fn step_with_supply(
@@ -920,9 +960,33 @@ impl Plant for HiFiPlant {
         dt: f64,
         p_s: f64,
     ) -> Result<StepInfo, SimulationError> {
-        self.step_inner(&self.valve.with_supply(p_s), s, u, dt)
+        self.step_inner(&self.valve.with_supply(p_s), s, u, dt, &NEVER)
+            .map(|info| info.unwrap_or_default())
+    }
+    /// `step` that looks at `cancel` every [`CANCEL_VALUES`] state-value updates inside the
+    /// period.
+    fn step_cancellable(
+        &self,
+        s: &mut HiFiState,
+        u: f64,
+        dt: f64,
+        p_s: Option<f64>,
+        cancel: &AtomicBool,
+    ) -> Result<Option<StepInfo>, SimulationError> {
+        match p_s {
+            Some(p_s) => self.step_inner(&self.valve.with_supply(p_s), s, u, dt, cancel),
+            None => self.step_inner(&self.valve, s, u, dt, cancel),
+        }
     }
 }
+
+/// State-value updates (substeps x state size) between two looks at the cancel flag inside
+/// one period of [`HiFiPlant::step_cancellable`](Plant::step_cancellable): about 20-40 ms of
+/// computing.
+pub const CANCEL_VALUES: usize = 20_000_000;
+
+/// A cancel flag that is never set (the plain `step`).
+static NEVER: AtomicBool = AtomicBool::new(false);
 
 /// Largest estimated cost of a high-fidelity run with an adaptive integrator, state-value
 /// updates per simulated second ([`HiFiPlant::cost_estimate`]): about 10 s of computing

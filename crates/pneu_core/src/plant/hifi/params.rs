@@ -61,6 +61,11 @@ named_fields! {
         /// equal pressures the orifice flow is linearized (Eq. 5's slope is infinite there,
         /// which no explicit step can follow); 0 = Eq. 5 everywhere.
         laminar_band = 1e-3;
+        /// The substep rule's piston friction rate: 1 = at the slowest speed the period
+        /// can reach (a moving piston takes one RK4 substep per 1 ms period where the line
+        /// allows it), 0 = at zero speed in every period (the rule before issue 25: two
+        /// substeps per 1 ms period). A numerical option: the model is the same.
+        friction_lookahead = 1.0;
         /// Position sensor resolution, m, >= 0 (0: not quantized).
         x_quantum = 1e-6;
         /// Position sensor noise, standard deviation, m, >= 0.
@@ -109,6 +114,8 @@ impl HiFiParams {
             dead_band: 0.0,
             leakage_area: 0.0,
             laminar_band: 0.0,
+            // The lumped plant's substep rule (friction rate at zero speed).
+            friction_lookahead: 0.0,
             x_quantum: 0.0,
             x_noise: 0.0,
             p_noise: 0.0,
@@ -144,6 +151,7 @@ impl HiFiParams {
             ("friction_correction", self.friction_correction),
             ("heat_transfer", self.heat_transfer),
             ("turbulence", self.turbulence),
+            ("friction_lookahead", self.friction_lookahead),
         ] {
             if !(value == 0.0 || value == 1.0) {
                 return Err(ParameterError::new(name, value, "0 (off) or 1 (on)"));
