@@ -1,6 +1,8 @@
 #![allow(clippy::unwrap_used)]
 //! Loop timing: the controller step, the plant over one 1 ms period, a 10 s closed loop,
-//! and a batch on all cores, each beside a baseline measured in the same run.
+//! and a batch on all cores, each beside a baseline measured in the same run; the
+//! high-fidelity plant's period, its 10 s loop (with the substep rule before issue 25 as the
+//! baseline) and a batch of its runs on one and two workers.
 //!
 //! `cargo bench -p pneu_core` (criterion). Baselines: the plant with fixed 20-substep RK4
 //! (the explicit scheme the project compares against), and the batch run serially.
@@ -125,11 +127,69 @@ fn batch(c: &mut Criterion) {
     g.finish();
 }
 
+fn hifi_period(c: &mut Criterion) {
+    let plant = HiFiPlant::new(PlantParams::default(), HiFiParams::default()).unwrap();
+    let mut g = c.benchmark_group("hifi_period");
+    // One 1 ms period at rest mid-stroke, the valve half open (the piston starts moving).
+    let s0 = plant.rest_state(0.0).unwrap();
+    g.bench_function("rest, u = 7.5 V", |b| {
+        b.iter(|| {
+            let mut s = s0.clone();
+            plant.step(&mut s, black_box(7.5), 1e-3).unwrap();
+            black_box(s.p_a())
+        })
+    });
+    g.finish();
+    let mut g = c.benchmark_group("closed_loop_sine_10s_hifi");
+    g.sample_size(10);
+    for (name, lookahead) in [
+        ("line-preview, friction lookahead (default)", 1.0),
+        ("line-preview, friction at rest (before)", 0.0),
+    ] {
+        let mut spec = RunSpec::new(Reference::sine());
+        spec.plant = PlantKind::HighFidelity;
+        spec.record = false;
+        if lookahead == 0.0 {
+            spec.hifi = Some(HiFiParams {
+                friction_lookahead: 0.0,
+                ..HiFiParams::default()
+            });
+        }
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(simulate(black_box(&spec)).unwrap().metrics))
+        });
+    }
+    g.finish();
+}
+
+fn batch_hifi(c: &mut Criterion) {
+    let specs: Vec<RunSpec> = (0..8)
+        .map(|i| {
+            let mut s = RunSpec::new(Reference::sine());
+            s.plant = PlantKind::HighFidelity;
+            s.record = false;
+            s.params.b = 5.0 + i as f64;
+            s
+        })
+        .collect();
+    let mut g = c.benchmark_group("batch_8_runs_hifi");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(specs.len() as u64));
+    for workers in [1, 2] {
+        g.bench_function(format!("simulate_many, {workers} worker(s)"), |b| {
+            b.iter(|| black_box(simulate_many(&specs, Some(workers))))
+        });
+    }
+    g.finish();
+}
+
 criterion_group!(
     benches,
     controller_step,
     plant_period,
     closed_loop_10s,
-    batch
+    batch,
+    hifi_period,
+    batch_hifi
 );
 criterion_main!(benches);
