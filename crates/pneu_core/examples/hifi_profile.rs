@@ -1,3 +1,4 @@
+#![allow(clippy::unwrap_used, clippy::indexing_slicing)]
 //! Side-by-side timing of a 10 s closed-loop `sine` (metrics only) on the lumped and the
 //! high-fidelity plant, alternated in one process, with the substeps per period.
 //!

@@ -394,16 +394,22 @@ impl Line {
             return inflow;
         };
         let downstream = nodes.iter().skip(1).chain(std::iter::once(&p_a));
-        let links = nodes
-            .iter()
-            .zip(downstream)
-            .zip(dnodes.iter_mut())
-            .zip(qs.as_chunks::<M>().0.iter().zip(dqs.as_chunks_mut::<M>().0));
+        let links = nodes.iter().zip(downstream).zip(dnodes.iter_mut()).zip(
+            qs.chunks_exact(M)
+                .filter_map(<[f64]>::first_chunk::<M>)
+                .zip(
+                    dqs.chunks_exact_mut(M)
+                        .filter_map(<[f64]>::first_chunk_mut::<M>),
+                ),
+        );
         let mut th = thetas
-            .as_chunks::<M>()
-            .0
-            .iter()
-            .zip(dthetas.as_chunks_mut::<M>().0);
+            .chunks_exact(M)
+            .filter_map(<[f64]>::first_chunk::<M>)
+            .zip(
+                dthetas
+                    .chunks_exact_mut(M)
+                    .filter_map(<[f64]>::first_chunk_mut::<M>),
+            );
         for (j, (((&pj, &pk), dpj), (q, dq))) in links.enumerate() {
             // Staggered cells: node 1 (the valve port) holds the half segment at the valve,
             // node N its own and the half segment at the chamber (second-order placement of
