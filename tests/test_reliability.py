@@ -365,16 +365,9 @@ print("finished", flush=True)
 """
 
 
-@pytest.mark.parametrize(
-    "call",
-    [
-        'simulate("sine", duration=1e5, record=False)',
-        'simulate_many([dict(reference="sine", duration=1e5, record=False)] * 4, workers=2)',
-    ],
-)
-def test_ctrl_c_stops_a_long_run(call):
-    """SIGINT during a long Rust call raises KeyboardInterrupt within half a second (the
-    bound checked here is generous: 10 s for a run of minutes)."""
+def _interrupt(call: str) -> tuple[str, str, float]:
+    """Runs `pneumri.<call>` in a child, sends it SIGINT 1 s after it is ready: its output,
+    its errors and the seconds from the signal to its exit."""
     p = subprocess.Popen(
         [sys.executable, "-c", _SIGINT_SCRIPT.format(call=call)],
         stdout=subprocess.PIPE,
@@ -389,7 +382,21 @@ def test_ctrl_c_stops_a_long_run(call):
         out, err = p.communicate(timeout=60)
     finally:
         p.kill()
-    assert time.perf_counter() - sent < 10, (out, err)
+    return out, err, time.perf_counter() - sent
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        'simulate("sine", duration=1e5, record=False)',
+        'simulate_many([dict(reference="sine", duration=1e5, record=False)] * 4, workers=2)',
+    ],
+)
+def test_ctrl_c_stops_a_long_run(call):
+    """SIGINT during a long Rust call raises KeyboardInterrupt within half a second (the
+    bound checked here is generous: 10 s for a run of minutes)."""
+    out, err, waited = _interrupt(call)
+    assert waited < 10, (out, err)
     assert out.startswith("interrupted"), (out, err)
 
 
@@ -413,21 +420,7 @@ def test_ctrl_c_lands_inside_one_long_high_fidelity_period(call):
             "open_loop([5.0, 5.0], plant='high-fidelity', hifi={'n_segments': 3000}, "
             "integrator=('rk4-fixed', 100000), dt=0.01)"
         )
-    p = subprocess.Popen(
-        [sys.executable, "-c", _SIGINT_SCRIPT.format(call=call)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    assert p.stdout.readline().strip() == "ready"
-    time.sleep(1.0)
-    sent = time.perf_counter()
-    p.send_signal(signal.SIGINT)
-    try:
-        out, err = p.communicate(timeout=60)
-    finally:
-        p.kill()
-    waited = time.perf_counter() - sent
+    out, err, waited = _interrupt(call)
     assert out.startswith("interrupted"), (out, err)
     assert waited < 5, (waited, out, err)
 
