@@ -413,7 +413,7 @@ def test_ctrl_c_lands_inside_one_long_high_fidelity_period(call):
     """Issue 28/25: the loops look at the flag between periods, and the high-fidelity plant
     also inside a period (every 2e7 state-value updates, about 20-40 ms here), so a SIGINT
     during a period of about 30 s ends the call within seconds, not at the period's end.
-    (Measured: 0.05-0.1 s; the bound is generous for a loaded machine but far below the
+    (Measured: exited 0.23-0.25 s after the signal; the bound is generous for a loaded machine but far below the
     period, which a poll between periods only would have to wait for.)"""
     if call == "open_loop_hifi":
         call = (
