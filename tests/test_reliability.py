@@ -365,16 +365,9 @@ print("finished", flush=True)
 """
 
 
-@pytest.mark.parametrize(
-    "call",
-    [
-        'simulate("sine", duration=1e5, record=False)',
-        'simulate_many([dict(reference="sine", duration=1e5, record=False)] * 4, workers=2)',
-    ],
-)
-def test_ctrl_c_stops_a_long_run(call):
-    """SIGINT during a long Rust call raises KeyboardInterrupt within half a second (the
-    bound checked here is generous: 10 s for a run of minutes)."""
+def _interrupt(call: str) -> tuple[str, str, float]:
+    """Runs `pneumri.<call>` in a child, sends it SIGINT 1 s after it is ready: its output,
+    its errors and the seconds from the signal to its exit."""
     p = subprocess.Popen(
         [sys.executable, "-c", _SIGINT_SCRIPT.format(call=call)],
         stdout=subprocess.PIPE,
@@ -389,8 +382,47 @@ def test_ctrl_c_stops_a_long_run(call):
         out, err = p.communicate(timeout=60)
     finally:
         p.kill()
-    assert time.perf_counter() - sent < 10, (out, err)
+    return out, err, time.perf_counter() - sent
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        'simulate("sine", duration=1e5, record=False)',
+        'simulate_many([dict(reference="sine", duration=1e5, record=False)] * 4, workers=2)',
+    ],
+)
+def test_ctrl_c_stops_a_long_run(call):
+    """SIGINT during a long Rust call raises KeyboardInterrupt within half a second (the
+    bound checked here is generous: 10 s for a run of minutes)."""
+    out, err, waited = _interrupt(call)
+    assert waited < 10, (out, err)
     assert out.startswith("interrupted"), (out, err)
+
+
+# One 10 ms period of a 3000-segment line at 100000 fixed substeps: about 30 s of computing
+# in a single plant period (36003 states, ~0.3 ms per substep).
+_LONG_PERIOD = (
+    'simulate("sine", plant="high-fidelity", hifi={"n_segments": 3000}, '
+    'integrator=("rk4-fixed", 100000), dt=0.01, duration=0.02, record=False)'
+)
+
+
+@pytest.mark.parametrize("call", [_LONG_PERIOD, "open_loop_" + "hifi"])
+def test_ctrl_c_lands_inside_one_long_high_fidelity_period(call):
+    """Issue 28/25: the loops look at the flag between periods, and the high-fidelity plant
+    also inside a period (every 2e7 state-value updates, about 20-40 ms here), so a SIGINT
+    during a period of about 30 s ends the call within seconds, not at the period's end.
+    (Measured: exited 0.23-0.25 s after the signal; the bound is generous for a loaded machine but far below the
+    period, which a poll between periods only would have to wait for.)"""
+    if call == "open_loop_hifi":
+        call = (
+            "open_loop([5.0, 5.0], plant='high-fidelity', hifi={'n_segments': 3000}, "
+            "integrator=('rk4-fixed', 100000), dt=0.01)"
+        )
+    out, err, waited = _interrupt(call)
+    assert out.startswith("interrupted"), (out, err)
+    assert waited < 5, (waited, out, err)
 
 
 def test_controller_restore_checks_kind_dt_format_and_finiteness():

@@ -95,6 +95,8 @@ pub(crate) struct Modes {
     /// Quasi-static conductance of the fast remainder per pressure, `4 (1/32 - sum 1/j_n^4)
     /// (A/dz) r^2/(mu R T)` times `p` gives kg/(s Pa).
     pub static_c: f64,
+    /// `static_c kappa_r`: the remainder's conductance times a link's laminar resistance.
+    pub static_kappa: f64,
     /// `sum_{n<=M} 4/j_n^2` (the modal share of the inertance and of the compliance).
     pub kept: f64,
     /// Heat exchange on.
@@ -133,7 +135,9 @@ pub fn turbulent_factor(re: f64) -> f64 {
     if re.is_nan() || re <= 2300.0 {
         return 1.0;
     }
-    let ratio = 0.3164 * re.powf(0.75) / 64.0;
+    // re^(3/4) = sqrt(re) re^(1/4): two square roots instead of `powf` (within 2 ulp).
+    let root = re.sqrt();
+    let ratio = (0.3164 / 64.0) * (root * root.sqrt());
     let u = ((re - 2300.0) / 1700.0).min(1.0);
     let w = u * u * (3.0 - 2.0 * u);
     1.0 + w * (ratio - 1.0).max(0.0)
@@ -190,11 +194,13 @@ impl Line {
                 s4 += 1.0 / (j * j * j * j);
             }
             let gamma = hifi.gamma;
+            let static_c = 4.0 * (1.0 / 32.0 - s4).max(0.0) * inv_l / nu_r2_p;
             Modes {
                 m,
                 j2,
                 share,
-                static_c: 4.0 * (1.0 / 32.0 - s4).max(0.0) * inv_l / nu_r2_p,
+                static_c,
+                static_kappa: static_c * kappa_r,
                 kept: s2,
                 heat: hifi.heat_transfer == 1.0,
                 turbulent: hifi.turbulence == 1.0,
@@ -218,22 +224,36 @@ impl Line {
     }
 
     /// The flow of a link of the dissipative line from its node pressures `p_j` (valve
-    /// side) and `p_k` and its modal flows: `(Q, dp_eff)`, the link's mass flow (modes plus
-    /// the quasi-static remainder, with the turbulent excess drop) and the pressure drop
-    /// that drives the modes, Pa.
+    /// side, `inv_p = 1/p_j`) and `p_k` and its modal flows: `(Q, dp_eff)`, the link's mass
+    /// flow (modes plus the quasi-static remainder, with the turbulent excess drop) and the
+    /// pressure drop that drives the modes, Pa.
+    ///
+    /// With the excess drop `e Q`, `e = (phi - 1) R_lam`, the flow solves `Q = Q_m + g (dp -
+    /// e Q)`, `g = static_c p_j`: `Q = (Q_m + g dp)/(1 + g e)`, and `g e = static_c kappa_r
+    /// (phi - 1)` does not depend on the pressure (one division, independent of `1/p_j`).
     #[inline(always)]
-    fn modal_link(&self, md: &Modes, p_j: f64, p_k: f64, q_modes: &[f64]) -> (f64, f64) {
+    fn modal_link(
+        &self,
+        md: &Modes,
+        p_j: f64,
+        inv_p: f64,
+        p_k: f64,
+        q_modes: &[f64],
+    ) -> (f64, f64) {
         let dp = p_j - p_k;
         let q_m: f64 = q_modes.iter().sum();
         let g = md.static_c * p_j;
+        let laminar = q_m + g * dp;
         if md.turbulent {
-            let phi = turbulent_factor((q_m + g * dp).abs() * md.re_per_flow);
-            let excess = (phi - 1.0) * self.kappa_r / p_j;
-            let q = (q_m + g * dp) / (1.0 + g * excess);
-            (q, dp - excess * q)
-        } else {
-            (q_m + g * dp, dp)
+            let re = laminar.abs() * md.re_per_flow;
+            // Below Re 2300 `phi = 1`: no excess drop.
+            if re.is_nan() || re > 2300.0 {
+                let phi_1 = turbulent_factor(re) - 1.0;
+                let q = laminar / (1.0 + md.static_kappa * phi_1);
+                return (q, dp - phi_1 * self.kappa_r * inv_p * q);
+            }
         }
+        (laminar, dp)
     }
 
     /// Number of line states after the nodes: `N` flows with inertance, `3 N` weighting
@@ -319,13 +339,40 @@ impl Line {
         let p_j = nodes.get(j).copied().unwrap_or(p_a);
         let p_k = nodes.get(j + 1).copied().unwrap_or(p_a);
         let q = rest.get(j * md.m..(j + 1) * md.m).unwrap_or(&[]);
-        self.modal_link(md, p_j, p_k, q).0
+        self.modal_link(md, p_j, 1.0 / p_j, p_k, q).0
     }
 
-    /// The rates of the dissipative line (see `rates`).
+    /// The rates of the dissipative line (see `rates`): [`Line::modal_rates_m`] for the
+    /// line's number of modes, a compile-time constant there (so that each link's mode
+    /// loops are unrolled and vectorized instead of iterating over runtime-length chunks).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn modal_rates(
+        &self,
+        md: &Modes,
+        inflow: f64,
+        nodes: &[f64],
+        rest: &[f64],
+        p_a: f64,
+        dnodes: &mut [f64],
+        drest: &mut [f64],
+    ) -> f64 {
+        macro_rules! dispatch {
+            ($($m:literal)*) => {
+                match md.m {
+                    $($m => self.modal_rates_m::<$m>(md, inflow, nodes, rest, p_a, dnodes, drest),)*
+                    // `Line::new` keeps 1..=MAX_MODES modes: never reached.
+                    _ => f64::NAN,
+                }
+            };
+        }
+        dispatch!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20)
+    }
+
+    /// The rates of the dissipative line with `M` modes per link.
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    fn modal_rates_m<const M: usize>(
         &self,
         md: &Modes,
         mut inflow: f64,
@@ -335,31 +382,46 @@ impl Line {
         dnodes: &mut [f64],
         drest: &mut [f64],
     ) -> f64 {
-        let (n, m) = (self.n, md.m);
+        let n = self.n;
         let (Some((qs, thetas)), Some((dqs, dthetas))) = (
-            rest.split_at_checked(n * m),
-            drest.split_at_mut_checked(n * m),
+            rest.split_at_checked(n * M),
+            drest.split_at_mut_checked(n * M),
         ) else {
             return inflow;
         };
+        let (Some(j2), Some(share)) = (md.j2.first_chunk::<M>(), md.share.first_chunk::<M>())
+        else {
+            return inflow;
+        };
         let downstream = nodes.iter().skip(1).chain(std::iter::once(&p_a));
-        let links = nodes
-            .iter()
-            .zip(downstream)
-            .zip(dnodes.iter_mut())
-            .zip(qs.chunks_exact(m).zip(dqs.chunks_exact_mut(m)));
-        let mut th = thetas.chunks_exact(m).zip(dthetas.chunks_exact_mut(m));
+        let links = nodes.iter().zip(downstream).zip(dnodes.iter_mut()).zip(
+            qs.chunks_exact(M)
+                .filter_map(<[f64]>::first_chunk::<M>)
+                .zip(
+                    dqs.chunks_exact_mut(M)
+                        .filter_map(<[f64]>::first_chunk_mut::<M>),
+                ),
+        );
+        let mut th = thetas
+            .chunks_exact(M)
+            .filter_map(<[f64]>::first_chunk::<M>)
+            .zip(
+                dthetas
+                    .chunks_exact_mut(M)
+                    .filter_map(<[f64]>::first_chunk_mut::<M>),
+            );
         for (j, (((&pj, &pk), dpj), (q, dq))) in links.enumerate() {
             // Staggered cells: node 1 (the valve port) holds the half segment at the valve,
             // node N its own and the half segment at the chamber (second-order placement of
             // the line's compliance; the first-order layout puts the resonances 3 % high
             // at N = 20).
             let kn = self.k_node * cell_factor(j, n);
-            let (q_link, dp_eff) = self.modal_link(md, pj, pk, q);
-            let w_v = self.nu_r2_p / pj;
+            let inv_p = 1.0 / pj;
+            let (q_link, dp_eff) = self.modal_link(md, pj, inv_p, pk, q);
+            let w_v = self.nu_r2_p * inv_p;
             let drive = self.inv_l * dp_eff;
-            for (((&qn, dqn), &j2), &sh) in q.iter().zip(dq.iter_mut()).zip(&md.j2).zip(&md.share) {
-                *dqn = sh * drive - j2 * w_v * qn;
+            for (((d, &qn), &j2n), &sh) in dq.iter_mut().zip(q).zip(j2).zip(share) {
+                *d = sh * drive - j2n * w_v * qn;
             }
             let net = inflow - q_link;
             *dpj = if md.heat {
@@ -368,15 +430,10 @@ impl Line {
                 };
                 let w_t = w_v * md.inv_pr;
                 let mut sum = 0.0;
-                for (((&t, dt), &j2), &sh) in theta
-                    .iter()
-                    .zip(dtheta.iter_mut())
-                    .zip(&md.j2)
-                    .zip(&md.share)
-                {
+                for (((d, &t), &j2n), &sh) in dtheta.iter_mut().zip(theta).zip(j2).zip(share) {
                     // theta_n' = omega_t (4 p - j_n^2 theta_n), with 4 = share j_n^2.
-                    *dt = w_t * j2 * (sh * pj - t);
-                    sum += *dt;
+                    *d = w_t * j2n * (sh * pj - t);
+                    sum += *d;
                 }
                 (md.gamma * kn * net - (md.gamma - 1.0) * sum) * md.heat_denom_inv
             } else {
@@ -460,7 +517,7 @@ impl Line {
             let downstream = nodes.iter().copied().skip(1).chain(std::iter::once(p_a));
             let links = nodes.iter().zip(downstream).zip(rest.chunks_exact(md.m));
             for (o, ((&pj, pk), q)) in out.iter_mut().zip(links) {
-                *o = self.modal_link(md, pj, pk, q).0;
+                *o = self.modal_link(md, pj, 1.0 / pj, pk, q).0;
             }
             return;
         }
@@ -631,7 +688,7 @@ mod tests {
             let q: Vec<f64> = (0..md.m)
                 .map(|n| md.share[n] * line.inv_l * dp / (md.j2[n] * w_v))
                 .collect();
-            let (flow, _) = line.modal_link(&md, p_j, p_j - dp, &q);
+            let (flow, _) = line.modal_link(&md, p_j, 1.0 / p_j, p_j - dp, &q);
             let poiseuille = dp * p_j / line.kappa_r;
             assert!(
                 (flow / poiseuille - 1.0).abs() < 1e-12,
