@@ -50,6 +50,29 @@ impl Default for PneuConfig {
     }
 }
 
+impl PneuConfig {
+    /// The plant model.
+    pub fn params(&self) -> PlantParams {
+        self.params
+    }
+    /// Replaces the plant model (already validated: a `PlantParams` a model was built from).
+    pub fn set_params(&mut self, params: PlantParams) {
+        self.params = params;
+    }
+    /// The controller kind.
+    pub fn kind(&self) -> ControllerKind {
+        self.kind
+    }
+    /// Selects the controller kind.
+    pub fn set_kind(&mut self, kind: ControllerKind) {
+        self.kind = kind;
+    }
+    /// The observer's initial pressure, Pa.
+    pub fn observer_init(&self) -> f64 {
+        self.observer_init
+    }
+}
+
 /// The code of a controller kind.
 pub(crate) fn kind_code(kind: ControllerKind) -> c_int {
     match kind {
@@ -82,7 +105,7 @@ fn kind_from_code(code: f64) -> Result<ControllerKind, Failure> {
 impl PneuConfig {
     /// Sets one field by name, keeping the whole configuration valid (the old value stays
     /// on failure).
-    pub(crate) fn set(&mut self, name: &str, v: f64) -> Result<(), Failure> {
+    pub fn set(&mut self, name: &str, v: f64) -> Result<(), Failure> {
         if name == CONTROLLER {
             self.kind = kind_from_code(v)?;
         } else if name == OBSERVER_INIT_NAME {
@@ -122,7 +145,7 @@ impl PneuConfig {
     /// The gains of the configured kind's law. A gain of the other law (one the active law
     /// does not have) set away from its default is refused, naming it, so that no setting
     /// is accepted and silently ignored.
-    pub(crate) fn gains(&self) -> Result<Gains, Failure> {
+    pub fn gains(&self) -> Result<Gains, Failure> {
         let (active, other): (Gains, Gains) = match self.kind {
             ControllerKind::LinePreview => (self.line_preview.into(), self.dsc.into()),
             _ => (self.dsc.into(), self.line_preview.into()),
@@ -149,7 +172,7 @@ impl PneuConfig {
     }
 
     /// The value of a field by name.
-    pub(crate) fn get(&self, name: &str) -> Result<f64, Failure> {
+    pub fn get(&self, name: &str) -> Result<f64, Failure> {
         if name == CONTROLLER {
             Ok(kind_code(self.kind) as f64)
         } else if name == OBSERVER_INIT_NAME {
@@ -375,7 +398,7 @@ impl PneuConfig {
     /// file's fields applied at once, as Python's `pneumri.load_params` does (an unknown
     /// field or an inconsistent line geometry is refused, naming it; explicit `A_l`, `V_l`
     /// must agree with `D_l`, `L_l`: `PlantParams::replaced`). Nothing changes on failure.
-    pub(crate) fn load_params_text(&mut self, text: &str, source: &str) -> Result<(), Failure> {
+    pub fn load_params_text(&mut self, text: &str, source: &str) -> Result<(), Failure> {
         let doc = parsed(text, source)?;
         let obj = match doc.member("params") {
             Some(p @ Json::Object(_)) => p,
@@ -405,7 +428,7 @@ impl PneuConfig {
     /// that law's defaults with the file's fields (a field the law does not have is
     /// refused, naming it); the other law's gains go back to their defaults. A plain object
     /// of fields is read as gains of the configured controller. Nothing changes on failure.
-    pub(crate) fn load_gains_text(&mut self, text: &str, source: &str) -> Result<(), Failure> {
+    pub fn load_gains_text(&mut self, text: &str, source: &str) -> Result<(), Failure> {
         let doc = parsed(text, source)?;
         let named = doc.member("controller").is_some() || doc.member("gains").is_some();
         let (kind, fields) = if named {

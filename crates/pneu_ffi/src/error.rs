@@ -43,7 +43,7 @@ thread_local! {
 
 /// A failure already recorded (code and message set); carries the code to return.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) struct Failure(pub(crate) c_int);
+pub struct Failure(pub c_int);
 
 /// Writes into the message buffer, keeping one byte for the terminating NUL and cutting at
 /// a character boundary.
@@ -71,7 +71,7 @@ impl Write for Truncating<'_> {
 }
 
 /// Records a failure: `code` and the formatted message. Never allocates.
-pub(crate) fn fail(code: c_int, message: fmt::Arguments<'_>) -> Failure {
+pub fn fail(code: c_int, message: fmt::Arguments<'_>) -> Failure {
     CODE.with(|c| c.set(code));
     MESSAGE.with(|m| {
         // A re-entrant borrow could only come from a panic inside formatting; keep the
@@ -137,6 +137,18 @@ pub(crate) fn value<T>(fallback: T, body: impl FnOnce() -> Result<T, Failure>) -
             fallback
         }
     }
+}
+
+/// The message of the last failure recorded on the calling thread, as Rust text (for
+/// crates built on this one, such as the FMU's, which pass it to their host's logger).
+pub fn last_message() -> String {
+    MESSAGE.with(|m| match m.try_borrow() {
+        Ok(buf) => {
+            let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+            String::from_utf8_lossy(buf.get(..end).unwrap_or(&[])).into_owned()
+        }
+        Err(_) => String::new(),
+    })
 }
 
 /// The message of the last failed call on the calling thread, NUL-terminated UTF-8 (empty

@@ -7,7 +7,8 @@
 
 /// A JSON value.
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) enum Json {
+#[allow(missing_docs)]
+pub enum Json {
     Null,
     Bool(bool),
     Number(f64),
@@ -19,7 +20,7 @@ pub(crate) enum Json {
 
 impl Json {
     /// The member `name` of an object.
-    pub(crate) fn member(&self, name: &str) -> Option<&Json> {
+    pub fn member(&self, name: &str) -> Option<&Json> {
         match self {
             Json::Object(m) => m.iter().find(|(k, _)| k == name).map(|(_, v)| v),
             _ => None,
@@ -27,7 +28,7 @@ impl Json {
     }
 
     /// What the value is, in words (for refusals).
-    pub(crate) fn kind(&self) -> &'static str {
+    pub fn kind(&self) -> &'static str {
         match self {
             Json::Null => "null",
             Json::Bool(_) => "a boolean",
@@ -49,7 +50,7 @@ struct Parser<'a> {
 
 /// Parses `text` as one JSON value (whitespace around it allowed). The error is the
 /// problem and its byte offset.
-pub(crate) fn parse(text: &str) -> Result<Json, String> {
+pub fn parse(text: &str) -> Result<Json, String> {
     let mut p = Parser {
         bytes: text.as_bytes(),
         pos: 0,

@@ -22,8 +22,16 @@
 mod config;
 mod controller;
 mod error;
-mod json;
+pub mod json;
 mod plant;
+
+/// The configuration, its refusals and the JSON reader as a Rust library, for crates built
+/// on the C ABI's rules (the FMI units of `pneu_fmu`): not part of the C ABI.
+pub mod rust {
+    pub use crate::config::PneuConfig;
+    pub use crate::error::{fail, last_message, Failure};
+    pub use crate::json::{parse, Json};
+}
 
 pub use config::{
     pneu_config_controller, pneu_config_copy, pneu_config_free, pneu_config_get,
