@@ -1,5 +1,5 @@
 """Command line: ``pneumri simulate | reproduce | sweep | tune | identify | excitation |
-rehearse`` (see ``pneumri
+rehearse | fmu`` (see ``pneumri
 COMMAND --help``). The one entry (:func:`main`, the ``pneumri`` console script and
 ``python -m pneumri.cli``): it builds the parser of every sub-command from the registry
 :data:`COMMANDS` (each package registers its own: ``pneumri.reproduce.cli``,
@@ -317,6 +317,7 @@ COMMANDS: dict[str, str] = {
     "identify": "pneumri.identification.cli:register",
     "excitation": "pneumri.identification.cli:register_excitation",
     "rehearse": "pneumri.identification.cli:register_rehearse",
+    "fmu": "pneumri.fmu:register",
 }
 
 DESCRIPTION = (
@@ -324,7 +325,8 @@ DESCRIPTION = (
     "lines. Commands: simulate (one closed loop), reproduce (the paper's Fig. 4-9 and a "
     "report), sweep (grids and Monte Carlo from a TOML file), tune (DSC gains for a "
     "plant), identify (PlantParams from a rig's log), excitation (a signal for a rig), "
-    "rehearse (a simulated rig log of it). See pneumri COMMAND --help."
+    "rehearse (a simulated rig log of it), fmu (an FMI 2.0 co-simulation unit). See "
+    "pneumri COMMAND --help."
 )
 
 

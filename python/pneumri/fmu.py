@@ -229,3 +229,96 @@ def export_fmu(
         zf.write(lib, f"binaries/{platform}/{ident}{lib.suffix}")
         zf.writestr("resources/settings.json", text)
     return out
+
+
+# --------------------------------------------------------------------------- CLI
+
+FMU_EPILOG = """examples:
+  pneumri fmu --kind closed-loop --out loop.fmu
+  pneumri fmu --kind closed-loop --reference smooth-square --controller dsc --out dsc.fmu
+  pneumri fmu --kind plant --plant high-fidelity --hifi n_segments=40 --out rig.fmu
+  pneumri fmu --kind controller --params rig.json --gains tuned.json --out ctrl.fmu
+
+NAME=VALUE options take SI units (m, kg, Pa, s). The FMU's parameters start at these
+values; an FMI host may change them before initialization (docs/fmu.md)."""
+
+
+def register(sub):
+    """Adds ``pneumri fmu`` to the sub-commands ``sub`` (:data:`pneumri.cli.COMMANDS`)."""
+    from .cli import _Formatter
+
+    p = sub.add_parser(
+        "fmu",
+        help="write an FMI 2.0 co-simulation unit (plant, controller or closed loop)",
+        description="Writes an FMI 2.0 co-simulation FMU (pneumri.export_fmu) of the plant, "
+        "a controller or the closed loop, for Simulink, Dymola, OpenModelica, FMPy and the "
+        "other FMI hosts. Needs the FMU binary: cargo build --release -p pneu_fmu.",
+        epilog=FMU_EPILOG,
+        formatter_class=_Formatter,
+    )
+    p.add_argument("--kind", required=True, choices=KINDS, help="the unit")
+    p.add_argument("--out", required=True, metavar="UNIT.fmu", help="the FMU file to write")
+    p.add_argument("--controller", default=None, choices=_core.CONTROLLER_NAMES,
+                   help="the controller (controller, closed-loop; default line-preview)")  # fmt: skip
+    p.add_argument("--plant", default=None, choices=_core.PLANT_NAMES,
+                   help="the plant (plant, closed-loop; default lumped)")  # fmt: skip
+    p.add_argument("--reference", default=None, choices=_core.REFERENCE_NAMES,
+                   help="the closed loop's reference (default sine)")  # fmt: skip
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a PlantParams field (of the simulated plant; of the model for "
+                   "--kind controller), repeatable")  # fmt: skip
+    p.add_argument("--params", default=None, metavar="FILE.json",
+                   help="PlantParams from a JSON file (pneumri identify --out)")  # fmt: skip
+    p.add_argument("--model", action="append", default=[], metavar="NAME=VALUE",
+                   help="a field of the closed loop's controller model that differs from "
+                   "the plant (adds model.* parameters)")  # fmt: skip
+    p.add_argument("--hifi", action="append", default=[], metavar="NAME=VALUE",
+                   help="a high-fidelity option (with --plant high-fidelity)")  # fmt: skip
+    p.add_argument("--preset", default=None, choices=DscGains.presets,
+                   help="a preset of the DSC's gains")  # fmt: skip
+    p.add_argument("--gains", action="append", default=[], metavar="NAME=VALUE",
+                   help="a gain of the controller, or a gains file (pneumri tune --out)")  # fmt: skip
+    p.add_argument("--observer-init", type=float, default=None,
+                   help="the DSC observer's start, Pa")  # fmt: skip
+    p.add_argument("--dt", type=float, default=DT,
+                   help=f"control period = communication step, s (default {DT:g})")  # fmt: skip
+    p.add_argument("--binary", default=None, metavar="libpneu_fmu.so",
+                   help=f"the FMU binary (default: ${ENV_VAR}, the package's, target/release)")  # fmt: skip
+    p.set_defaults(run=run_cli)
+    return p
+
+
+def _cli(args) -> int:
+    from .cli import _gains, _pairs, plant_params
+
+    params = plant_params(args.params, args.param)
+    gains = None
+    if args.gains or args.preset is not None:
+        if args.kind == "plant":
+            raise error("--gains", (args.gains or [args.preset])[0], "none with --kind plant")
+        gains, _ = _gains(args)
+    out = export_fmu(
+        args.out,
+        args.kind,
+        controller=args.controller,
+        plant=args.plant,
+        reference=args.reference,
+        params=params if args.kind != "controller" else None,
+        model=params
+        if args.kind == "controller"
+        else (_pairs("--model", args.model, "a PlantParams field") or None),
+        gains=gains,
+        observer_init=args.observer_init,
+        hifi=_pairs("--hifi", args.hifi, "a high-fidelity option") or None,
+        dt=args.dt,
+        binary=args.binary,
+    )
+    print(f"pneumri fmu: wrote {out} ({args.kind})")
+    return 0
+
+
+def run_cli(args) -> int:
+    """The body of ``pneumri fmu``: the exit status (2 after a one-line error)."""
+    from .cli import report_errors
+
+    return report_errors("pneumri", _cli, args)
