@@ -17,6 +17,7 @@ nav:
   - Speed (measured figures): benchmarks.md
   - Gymnasium environment: gym.md
   - Linear models (python-control): linearize.md
+  - FMI co-simulation units: fmu.md
   - API reference:
       - pneumri: api/pneumri.md
       - pneumri.scenarios: api/scenarios.md

@@ -18,8 +18,12 @@ cargo test --profile checked -p pneu_core --lib --tests
 # system cc/c++ and run against the static library.
 cbindgen --version 2>/dev/null | grep -q ' 0.29.4' || cargo install cbindgen --version 0.29.4 --locked --quiet
 PNEU_REQUIRE_CBINDGEN=1 cargo test --release -p pneu_ffi
+# The FMI 2.0 units' binary (crates/pneu_fmu): its Rust tests, and the shared object
+# tests/test_fmu.py packs into FMUs (pneumri.export_fmu finds it in target/release).
+cargo test --release -p pneu_fmu
+cargo build --release -p pneu_fmu
 # The core denies unwrap/expect/panic and unchecked indexing (crates/pneu_core/Cargo.toml).
-cargo clippy --release -p pneu_core -p pneu_py -p pneu_ffi --all-targets -- -D warnings
+cargo clippy --release -p pneu_core -p pneu_py -p pneu_ffi -p pneu_fmu --all-targets -- -D warnings
 python3 -m ruff check python tests benches examples
 python3 -m ruff format --check python tests benches examples
 # The hand-written stub python/pneumri/_core.pyi must match the built extension.

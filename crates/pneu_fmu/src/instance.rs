@@ -65,7 +65,9 @@ impl Unit {
         let mut ctrl = PneuConfig::default();
         ctrl.set_kind(settings.controller);
         let mut signals = [0.0; 11];
-        signals[Signal::U.index()] = pneu_core::valve::U_NEUTRAL;
+        if let Some(u) = signals.get_mut(Signal::U.index()) {
+            *u = pneu_core::valve::U_NEUTRAL;
+        }
         let mut unit = Self {
             vars,
             truth: PneuConfig::default(),

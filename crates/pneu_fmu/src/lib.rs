@@ -548,6 +548,24 @@ fn none_of(f: &Fmu, vr: &[u32], call: &str, what: &str) -> Result<Fmi2Status, St
     }
 }
 
+/// [`none_of`] for the value references `vr[..n]`.
+///
+/// # Safety
+/// `vr` is NULL or points to `n` value references.
+unsafe fn no_variables(
+    c: *mut c_void,
+    vr: *const u32,
+    n: usize,
+    call: &str,
+    what: &str,
+) -> Fmi2Status {
+    guarded(c, |f| {
+        // SAFETY: forwarded from the caller's contract.
+        let vr = unsafe { slice(vr, n, "vr") }?;
+        none_of(f, vr, call, what)
+    })
+}
+
 /// `fmi2SetInteger`: refused (no Integer inputs or parameters).
 ///
 /// # Safety
@@ -560,14 +578,8 @@ pub unsafe extern "C" fn fmi2SetInteger(
     _value: *const c_int,
 ) -> Fmi2Status {
     // SAFETY: forwarded from the caller's contract.
-    guarded(c, |f| {
-        none_of(
-            f,
-            unsafe { slice(vr, n, "vr") }?,
-            "fmi2SetInteger",
-            "settable Integer",
-        )
-    })
+    // SAFETY: forwarded from the caller\'s contract.
+    unsafe { no_variables(c, vr, n, "fmi2SetInteger", "settable Integer") }
 }
 
 /// `fmi2GetBoolean`: refused (no Boolean variables).
@@ -582,14 +594,8 @@ pub unsafe extern "C" fn fmi2GetBoolean(
     _value: *mut c_int,
 ) -> Fmi2Status {
     // SAFETY: forwarded from the caller's contract.
-    guarded(c, |f| {
-        none_of(
-            f,
-            unsafe { slice(vr, n, "vr") }?,
-            "fmi2GetBoolean",
-            "Boolean",
-        )
-    })
+    // SAFETY: forwarded from the caller\'s contract.
+    unsafe { no_variables(c, vr, n, "fmi2GetBoolean", "Boolean") }
 }
 
 /// `fmi2SetBoolean`: refused (no Boolean variables).
@@ -604,14 +610,8 @@ pub unsafe extern "C" fn fmi2SetBoolean(
     _value: *const c_int,
 ) -> Fmi2Status {
     // SAFETY: forwarded from the caller's contract.
-    guarded(c, |f| {
-        none_of(
-            f,
-            unsafe { slice(vr, n, "vr") }?,
-            "fmi2SetBoolean",
-            "Boolean",
-        )
-    })
+    // SAFETY: forwarded from the caller\'s contract.
+    unsafe { no_variables(c, vr, n, "fmi2SetBoolean", "Boolean") }
 }
 
 /// `fmi2GetString`: refused (no String variables).
@@ -626,9 +626,8 @@ pub unsafe extern "C" fn fmi2GetString(
     _value: *mut *const c_char,
 ) -> Fmi2Status {
     // SAFETY: forwarded from the caller's contract.
-    guarded(c, |f| {
-        none_of(f, unsafe { slice(vr, n, "vr") }?, "fmi2GetString", "String")
-    })
+    // SAFETY: forwarded from the caller\'s contract.
+    unsafe { no_variables(c, vr, n, "fmi2GetString", "String") }
 }
 
 /// `fmi2SetString`: refused (no String variables).
@@ -643,9 +642,8 @@ pub unsafe extern "C" fn fmi2SetString(
     _value: *const *const c_char,
 ) -> Fmi2Status {
     // SAFETY: forwarded from the caller's contract.
-    guarded(c, |f| {
-        none_of(f, unsafe { slice(vr, n, "vr") }?, "fmi2SetString", "String")
-    })
+    // SAFETY: forwarded from the caller\'s contract.
+    unsafe { no_variables(c, vr, n, "fmi2SetString", "String") }
 }
 
 /// A saved FMU state (`fmi2FMUstate`).

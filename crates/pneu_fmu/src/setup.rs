@@ -355,6 +355,17 @@ impl Settings {
                 {
                     ("p_a", "chamber A pressure (measured)")
                 }
+                (Signal::X, _) => (
+                    "x",
+                    match self.kind {
+                        Kind::Plant => "piston position (sensor reading)",
+                        Kind::Controller => "piston position (measured)",
+                        Kind::ClosedLoop => "piston position (true)",
+                    },
+                ),
+                (Signal::Pv, _) if self.kind == Kind::Controller => {
+                    ("p_v", "valve-port pressure (measured)")
+                }
                 _ => (s.name(), s.description()),
             };
             Var {
