@@ -17,13 +17,14 @@ import pytest
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 NOTEBOOKS = sorted(EXAMPLES.glob("*.ipynb"))
 #: The notebooks the documentation promises (issue 16): a paper figure, a Monte Carlo
-#: sweep on a Dask LocalCluster, a step-API loop; (issue 26) the Gymnasium environment, the linear models.
+#: sweep on a Dask LocalCluster, a step-API loop; (issue 26) the Gymnasium environment, the linear models, the FMI units.
 REQUIRED = {
     "fig6_tracking_errors.ipynb",
     "monte_carlo_dask.ipynb",
     "step_api_loop.ipynb",
     "gym_track.ipynb",
     "linearize_margins.ipynb",
+    "fmu_cosim.ipynb",
 }
 #: Seconds any one cell may take (the slowest notebook runs in about ten seconds).
 CELL_TIMEOUT = 600

@@ -36,6 +36,7 @@ OPTIONAL = {
     "ray": "ray",
     "gymnasium": "gym",
     "control": "control",
+    "fmpy": "fmu",
 }
 
 
