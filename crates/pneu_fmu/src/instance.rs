@@ -302,14 +302,6 @@ impl Unit {
         Ok(())
     }
 
-    /// Back to the state after instantiation (parameters kept).
-    pub fn reset(&mut self) {
-        self.models = None;
-        self.state.k = 0;
-        self.state.plant = None;
-        self.state.ctrl = None;
-    }
-
     fn put(&mut self, s: Signal, v: f64) {
         if let Some(slot) = self.state.signals.get_mut(s.index()) {
             *slot = v;

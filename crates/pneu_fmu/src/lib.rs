@@ -123,6 +123,11 @@ fn guarded(
         // SAFETY: a non-null fmi2Component is an instance from fmi2Instantiate, not yet
         // freed, used by one thread at a time (FMI 2.0 rules).
         let f = unsafe { &mut *fmu };
+        if f.mode == Mode::Error {
+            return Err(
+                "the instance is not allowed to be used after an fmi2Fatal: free it".into(),
+            );
+        }
         body(f)
     }));
     // SAFETY: as above; the body's borrow has ended.
@@ -446,11 +451,12 @@ pub extern "C" fn fmi2Terminate(c: *mut c_void) -> Fmi2Status {
     })
 }
 
-/// `fmi2Reset`: back to the instantiated state, the parameters as set.
+/// `fmi2Reset`: back to the state after `fmi2Instantiate` (the parameters at their start
+/// values, no run).
 #[no_mangle]
 pub extern "C" fn fmi2Reset(c: *mut c_void) -> Fmi2Status {
     guarded(c, |f| {
-        f.unit.reset();
+        f.unit = Unit::new(f.unit.settings.clone())?;
         f.mode = Mode::Instantiated;
         Ok(FMI2_OK)
     })

@@ -388,23 +388,31 @@ impl Settings {
         };
         vars.extend(inputs.iter().map(|&s| signal(s, false)));
         vars.extend(outputs.iter().map(|&s| signal(s, true)));
-        let field = |name: &'static str, vr: u32, target: Target, prefix: &str, what: &str| Var {
-            name: format!("{prefix}{name}"),
-            vr,
-            target,
-            unit: crate::units::unit(name).unwrap_or(""),
-            description: format!("{what} {name}"),
+        // A group of fields: value references from `base` in the core's order.
+        let group = |vars: &mut Vec<Var>,
+                     fields: &'static [&'static str],
+                     base: u32,
+                     target: fn(&'static str) -> Target,
+                     prefix: &str,
+                     what: &str| {
+            vars.extend(fields.iter().zip(base..).map(|(&f, vr)| Var {
+                name: format!("{prefix}{f}"),
+                vr,
+                target: target(f),
+                unit: crate::units::unit(f).unwrap_or(""),
+                description: format!("{what} {f}"),
+            }));
         };
+        let plant = PlantParams::FIELDS;
         if self.kind != Kind::Controller {
-            for (i, &f) in PlantParams::FIELDS.iter().enumerate() {
-                vars.push(field(
-                    f,
-                    VR_TRUTH + i as u32,
-                    Target::Truth(f),
-                    "",
-                    "simulated plant's",
-                ));
-            }
+            group(
+                &mut vars,
+                plant,
+                VR_TRUTH,
+                Target::Truth,
+                "",
+                "simulated plant's",
+            );
         }
         if self.kind == Kind::Plant {
             vars.push(Var {
@@ -421,24 +429,21 @@ impl Settings {
             _ => None,
         };
         if let Some(prefix) = model_prefix {
-            for (i, &f) in PlantParams::FIELDS.iter().enumerate() {
-                vars.push(field(
-                    f,
-                    VR_MODEL + i as u32,
-                    Target::Model(f),
-                    prefix,
-                    "controller's model",
-                ));
-            }
+            group(
+                &mut vars,
+                plant,
+                VR_MODEL,
+                Target::Model,
+                prefix,
+                "controller's model",
+            );
         }
         if self.kind != Kind::Plant {
             let (fields, base) = match self.controller {
                 ControllerKind::LinePreview => (LinePreviewGains::FIELDS, VR_LINE_PREVIEW),
                 _ => (DscGains::FIELDS, VR_DSC),
             };
-            for (i, &f) in fields.iter().enumerate() {
-                vars.push(field(f, base + i as u32, Target::Gain(f), "", "gain"));
-            }
+            group(&mut vars, fields, base, Target::Gain, "", "gain");
             if self.controller.has_observer() {
                 vars.push(Var {
                     name: "observer_init".into(),
@@ -450,15 +455,15 @@ impl Settings {
             }
         }
         if self.kind != Kind::Controller && self.plant == PlantKind::HighFidelity {
-            for (i, &f) in HiFiParams::FIELDS.iter().enumerate() {
-                vars.push(field(
-                    f,
-                    VR_HIFI + i as u32,
-                    Target::Hifi(f),
-                    "hifi.",
-                    "high-fidelity option",
-                ));
-            }
+            let hifi = HiFiParams::FIELDS;
+            group(
+                &mut vars,
+                hifi,
+                VR_HIFI,
+                Target::Hifi,
+                "hifi.",
+                "high-fidelity option",
+            );
         }
         vars
     }

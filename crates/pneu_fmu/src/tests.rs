@@ -217,9 +217,9 @@ fn steps_other_than_the_period_and_fixed_parameters_are_refused() {
         .set_real(m, 0.4)
         .unwrap_err()
         .contains("fixed parameter"));
-    unit.reset();
-    unit.set_real(m, 0.4).unwrap();
-    assert_eq!(unit.get_real(m).unwrap(), 0.4);
+    let mut fresh = Unit::new(unit.settings.clone()).unwrap();
+    fresh.set_real(m, 0.4).unwrap();
+    assert_eq!(fresh.get_real(m).unwrap(), 0.4);
 }
 
 #[test]
@@ -322,6 +322,22 @@ fn the_fmi_functions_refuse_null_and_foreign_resources() {
         let mut t = 0.0;
         assert_eq!(fmi2GetRealStatus(c, 2, &mut t), FMI2_OK);
         assert_eq!(t, 1e-3);
+        // Reset: as instantiated, the parameters at their start values again.
+        let kp = 400
+            + LinePreviewGains::FIELDS
+                .iter()
+                .position(|f| *f == "kp")
+                .unwrap() as u32;
+        assert_eq!(
+            fmi2SetReal(c, [kp].as_ptr(), 1, [1.0].as_ptr()),
+            FMI2_ERROR,
+            "fixed after init"
+        );
+        assert_eq!(fmi2Reset(c), FMI2_OK);
+        assert_eq!(fmi2SetReal(c, [kp].as_ptr(), 1, [1.0].as_ptr()), FMI2_OK);
+        assert_eq!(fmi2Reset(c), FMI2_OK);
+        assert_eq!(fmi2GetReal(c, [kp].as_ptr(), 1, v.as_mut_ptr()), FMI2_OK);
+        assert_eq!(v[0], LinePreviewGains::default().kp);
         fmi2FreeInstance(c);
         fmi2FreeInstance(std::ptr::null_mut());
     }
