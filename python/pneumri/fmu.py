@@ -200,6 +200,9 @@ def export_fmu(
     ``binary`` is the ``pneu_fmu`` shared library (:func:`find_binary` when None); the
     FMU carries a copy under ``binaries/<platform>/``. Raises ``ParameterError`` for bad
     input (the binary's message names the field, the value and what is allowed)."""
+    out = Path(path)
+    if out.suffix.lower() != ".fmu":
+        raise error("path", str(path), "a file name ending in .fmu")
     text = settings_text(
         kind,
         controller=controller,
@@ -221,9 +224,6 @@ def export_fmu(
     if found is None:  # pragma: no cover - the binary always writes one
         raise error("binary", str(lib), "a pneu_fmu library writing a modelIdentifier")
     ident = found.group(1)
-    out = Path(path)
-    if out.suffix.lower() != ".fmu":
-        raise error("path", str(path), "a file name ending in .fmu")
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("modelDescription.xml", xml)
         zf.write(lib, f"binaries/{platform}/{ident}{lib.suffix}")

@@ -213,6 +213,11 @@ fn uri_path(uri: &str) -> Result<String, String> {
         .or_else(|| uri.strip_prefix("file://"))
         .or_else(|| uri.strip_prefix("file:"))
         .ok_or_else(|| format!("fmuResourceLocation = \"{uri}\" is not allowed: a file: URI"))?;
+    // file:///C:/dir on Windows: the path is C:/dir.
+    let rest = match rest.as_bytes() {
+        [b'/', d, b':', ..] if d.is_ascii_alphabetic() => rest.get(1..).unwrap_or(rest),
+        _ => rest,
+    };
     let b = rest.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;
@@ -486,8 +491,24 @@ pub unsafe extern "C" fn fmi2GetReal(
         expect_mode(f, "fmi2GetReal", READABLE)?;
         // SAFETY: forwarded from the caller's contract.
         let (vr, out) = unsafe { (slice(vr, n, "vr")?, slice_mut(value, n, "value")?) };
+        // In initialization mode the outputs are those the parameters set so far give at
+        // the start (the run is built on a copy; fmi2ExitInitializationMode builds it).
+        let output = |r: &u32| {
+            f.unit
+                .var(*r)
+                .is_ok_and(|v| matches!(v.target, setup::Target::Output(_)))
+        };
+        let trial = match f.mode {
+            Mode::Initialization if vr.iter().any(output) => {
+                let mut t = f.unit.clone();
+                t.initialize()?;
+                Some(t)
+            }
+            _ => None,
+        };
+        let unit = trial.as_ref().unwrap_or(&f.unit);
         for (r, o) in vr.iter().zip(out.iter_mut()) {
-            *o = f.unit.get_real(*r)?;
+            *o = unit.get_real(*r)?;
         }
         Ok(FMI2_OK)
     })

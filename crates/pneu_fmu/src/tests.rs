@@ -303,6 +303,8 @@ fn the_fmi_functions_refuse_null_and_foreign_resources() {
             "before initialization"
         );
         assert_eq!(fmi2EnterInitializationMode(c), FMI2_OK);
+        assert_eq!(fmi2GetReal(c, [1u32].as_ptr(), 1, v.as_mut_ptr()), FMI2_OK);
+        assert_eq!(v[0], 5.0, "the initial output in initialization mode");
         assert_eq!(fmi2ExitInitializationMode(c), FMI2_OK);
         assert_eq!(fmi2DoStep(c, 0.0, 1e-3, 0), FMI2_OK);
         assert_eq!(fmi2DoStep(c, 1e-3, 5e-4, 0), FMI2_ERROR);
@@ -349,5 +351,9 @@ fn resource_uris_are_decoded() {
     assert_eq!(uri_path("file:///a/b%20c").unwrap(), "/a/b c");
     assert_eq!(uri_path("file:/a/b").unwrap(), "/a/b");
     assert_eq!(uri_path("file://localhost/a").unwrap(), "/a");
+    assert_eq!(
+        uri_path("file:///C:/fmu/resources").unwrap(),
+        "C:/fmu/resources"
+    );
     assert!(uri_path("http://x/a").is_err());
 }
