@@ -283,6 +283,8 @@ def test_export_refuses_bad_input_naming_it(tmp_path):
     for kw, field in cases:
         with pytest.raises(ParameterError, match=re.escape(field)):
             pneumri.export_fmu(out, **kw)
+    with pytest.raises(ParameterError, match="path"):
+        pneumri.export_fmu(tmp_path / "u.zip")
     with pytest.raises(ParameterError, match="cargo build --release -p pneu_fmu"):
         pneumri.export_fmu(out, binary=tmp_path / "missing.so")
     assert not out.exists()
