@@ -343,6 +343,7 @@ def line_state_windows(
     u: npt.NDArray[np.float64],
     x: npt.NDArray[np.float64],
     v: npt.NDArray[np.float64],
+    p_v: npt.NDArray[np.float64],
     starts: list[int],
     window: int,
     init: list[tuple[float, float, float, float]],
@@ -355,6 +356,7 @@ def line_state_windows(
     workers: int | None = None,
     burn_in: int | None = None,
     offsets: list[float] | None = None,
+    tau: float = 0.0,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...
 def open_loop_windows(
     u: npt.NDArray[np.float64],

@@ -318,6 +318,7 @@ COMMANDS: dict[str, str] = {
     "excitation": "pneumri.identification.cli:register_excitation",
     "rehearse": "pneumri.identification.cli:register_rehearse",
     "fmu": "pneumri.fmu:register",
+    "commission": "pneumri.commission:register",
 }
 
 DESCRIPTION = (
@@ -325,7 +326,8 @@ DESCRIPTION = (
     "lines. Commands: simulate (one closed loop), reproduce (the paper's Fig. 4-9 and a "
     "report), sweep (grids and Monte Carlo from a TOML file), tune (DSC gains for a "
     "plant), identify (PlantParams from a rig's log), excitation (a signal for a rig), "
-    "rehearse (a simulated rig log of it), fmu (an FMI 2.0 co-simulation unit). See "
+    "rehearse (a simulated rig log of it), fmu (an FMI 2.0 co-simulation unit), "
+    "commission (a simulated rig commissioned: excitation, fit, model file). See "
     "pneumri COMMAND --help."
 )
 

@@ -315,16 +315,18 @@ pub(crate) fn open_loop_windows<'py>(
 /// chamber driven by the logged `u` with the piston moved along the logged `x`, `v`: one
 /// more sample each than `u`): `pneu_core::sim::line_state_windows`. `burn_in`: None for
 /// one pass over the whole log from `init[0]`, or the samples of a burn-in before each
-/// window from `init[i]`; `offsets`: per-window chamber-pressure corrections (Pa) or None.
+/// window from `init[i]`; `offsets`: per-window chamber-pressure corrections (Pa) or None;
+/// `tau`: the time constant (s) of the replay's correction toward the logged `p_v` (0: none).
 /// Returns the `(x, p_v, p_a)` arrays of [`open_loop_windows`].
 #[pyfunction]
-#[pyo3(signature = (u, x, v, starts, window, init, params=None, dt=1e-3, integrator=None, *, plant="lumped", hifi=None, workers=None, burn_in=None, offsets=None))]
+#[pyo3(signature = (u, x, v, p_v, starts, window, init, params=None, dt=1e-3, integrator=None, *, plant="lumped", hifi=None, workers=None, burn_in=None, offsets=None, tau=0.0))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn line_state_windows<'py>(
     py: Python<'py>,
     u: PyReadonlyArray1<'py, f64>,
     x: PyReadonlyArray1<'py, f64>,
     v: PyReadonlyArray1<'py, f64>,
+    p_v: PyReadonlyArray1<'py, f64>,
     starts: Vec<usize>,
     window: usize,
     init: Vec<(f64, f64, f64, f64)>,
@@ -336,18 +338,21 @@ pub(crate) fn line_state_windows<'py>(
     workers: Option<usize>,
     burn_in: Option<usize>,
     offsets: Option<Vec<f64>>,
+    tau: f64,
 ) -> PyResult<WindowArrays<'py>> {
     let pl = any_plant(py, plant, params, hifi, integrator)?;
-    let (u, x, v) = (
+    let (u, x, v, p_v) = (
         u.as_slice()?.to_vec(),
         x.as_slice()?.to_vec(),
         v.as_slice()?.to_vec(),
+        p_v.as_slice()?.to_vec(),
     );
     let replay = burn_in.map_or(core::sim::Replay::Continuous, core::sim::Replay::BurnIn);
     let offsets = offsets.unwrap_or_default();
     let (x, p_v, p_a) = interruptible(py, move |cancel| {
         core::sim::line_state_windows(
-            &pl, &u, &x, &v, &starts, window, &init, replay, &offsets, dt, workers, cancel,
+            &pl, &u, &x, &v, &p_v, tau, &starts, window, &init, replay, &offsets, dt, workers,
+            cancel,
         )
     })?
     .map_err(|e| to_py(py, &e, None))?;

@@ -43,7 +43,7 @@ from .fit import (
 from .fit import MOTION_SPEED as MOTION_SPEED  # public, not in __all__ (as before)
 from .logs import LOG_COLUMNS, load_log, load_params
 from .result import IdentificationResult, ModelInadequacyWarning
-from .shooting import DEFAULT_WEIGHTS, Prediction, predict
+from .shooting import DEFAULT_WEIGHTS, START_MODES, Prediction, predict
 
 __all__ = [
     "ADEQUACY_FACTOR",
@@ -51,6 +51,7 @@ __all__ = [
     "DEFAULT_WEIGHTS",
     "EXCITATION_KINDS",
     "LOG_COLUMNS",
+    "START_MODES",
     "VALVE_LINE_FIELDS",
     "Excitation",
     "IdentificationResult",

@@ -9,7 +9,7 @@ import sys
 import warnings
 
 from .. import identification as ident
-from .._core import ParameterError, SimulationError
+from .._core import PLANT_NAMES, ParameterError, SimulationError
 from ..validation import error
 
 #: What ``pneumri --help`` says of the sub-command.
@@ -36,6 +36,12 @@ def register(sub) -> argparse.ArgumentParser:
                     help="the starting plant (what is known of the rig), JSON")  # fmt: skip
     ap.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                     help="a PlantParams field of the starting plant (repeatable)")  # fmt: skip
+    ap.add_argument("--plant", default="lumped", choices=list(PLANT_NAMES),
+                    help="the model fitted: lumped (default) or high-fidelity (the line with "
+                    "its waves; for a rig with a long line)")  # fmt: skip
+    ap.add_argument("--start", default=None,
+                    help="where the windows start: measured, replay, or a burn-in in s "
+                    "(default: replay on high-fidelity, measured on lumped)")  # fmt: skip
     ap.add_argument("--window", type=float, default=0.25, help="window length, s")
     ap.add_argument("--max-rel-se", type=float, default=0.1,
                     help="refuse a field whose relative standard error exceeds this")  # fmt: skip
@@ -45,6 +51,18 @@ def register(sub) -> argparse.ArgumentParser:
     ap.add_argument("--out", default="rig.json", help="the fitted plant, JSON")
     ap.set_defaults(run=run_command)
     return ap
+
+
+def _start_arg(text: str | None):
+    """``--start``: a mode name or a burn-in in s (checked by ``identify``)."""
+    if text is None or text in ident.START_MODES:
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise error(
+            "--start", text, f"one of {', '.join(ident.START_MODES)}, or a burn-in in s"
+        ) from None
 
 
 def _check_plot(path: str) -> None:
@@ -81,6 +99,8 @@ def run_command(args: argparse.Namespace) -> int:
                 fields=args.fields,
                 params=start,
                 window=args.window,
+                plant=args.plant,
+                start=_start_arg(args.start),
                 max_rel_se=args.max_rel_se,
                 check=not args.no_check,
                 workers=args.workers,

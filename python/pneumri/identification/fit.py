@@ -108,7 +108,7 @@ def identify(
     hifi: Mapping[str, float] | None = None,
     max_nfev: int = 60,
     integrator=None,
-    free_start: bool = True,
+    free_start: bool | None = None,
     start: str | float | None = None,
 ) -> IdentificationResult:
     """Fits the ``PlantParams`` ``fields`` of ``plant`` to ``log`` (see :func:`load_log`:
@@ -163,7 +163,6 @@ def identify(
 
     staged = boolean("staged", staged)
     check = boolean("check", check)
-    free_start = boolean("free_start", free_start)
     data = load_log(log)
     fields = _fields(fields)
     params = plant_params_arg("params", params) or PlantParams()
@@ -182,7 +181,11 @@ def identify(
     hifi_d = hifi_options(hifi)
     if plant != "high-fidelity" and hifi_d is not None:
         raise error("hifi", hifi, "None with plant = lumped")
-    sh = _Shooter(data, window, plant, hifi_d, w, workers, integrator, start_mode(start, plant))
+    mode = start_mode(start, plant)
+    # A measured start carries the sensor's noise (fitted offsets take it); the replay's
+    # start is the model's own, corrected by the logged p_v.
+    free_start = mode == "measured" if free_start is None else boolean("free_start", free_start)
+    sh = _Shooter(data, window, plant, hifi_d, w, workers, integrator, mode)
     defaults = PlantParams().to_dict()
     start = params.to_dict()
     scale = {

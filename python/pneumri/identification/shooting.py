@@ -56,6 +56,16 @@ def _savgol(y: np.ndarray, half: int, deriv: int, dt: float) -> np.ndarray:
 #: number is a kinematic burn-in of that many seconds before each window.
 START_MODES = ("measured", "replay")
 
+#: Time constant of the kinematic replay's correction toward the logged ``p_v``, s: slow
+#: beside the line's transit (about 30 ms on 10 m) so that the waves are the model's, fast
+#: beside a log's length so that a start far off (or a valve choked, whose inflow does not
+#: feel the pressure) is forgotten; it filters the 200 Pa sensor noise to about 20 Pa.
+REPLAY_TAU = 0.05
+
+#: The log's first seconds that only settle the replay (10 correction time constants, 3 of
+#: the 10 m line's first mode): no window starts before.
+REPLAY_SETTLE = 0.5
+
 
 def start_mode(start, plant: str):
     """The checked ``start`` of :func:`identify`/:func:`predict`: ``"measured"``,
@@ -82,7 +92,16 @@ class _Shooter:
         self.W = max(2, round(window / self.dt))
         if self.W >= n:
             raise error("window", window, f"a window shorter than the log ({n * self.dt:g} s)")
-        self.starts = list(range(0, n - self.W, self.W))
+        # From the replay, the windows start once it has forgotten its own start.
+        first = 0 if start == "measured" else round(REPLAY_SETTLE / self.dt)
+        if first + self.W >= n:
+            raise error(
+                "window",
+                window,
+                f"a window that fits in the log ({n * self.dt:g} s) after the replay's "
+                f"first {REPLAY_SETTLE:g} s",
+            )
+        self.starts = list(range(first, n - self.W, self.W))
         self.plant, self.hifi, self.integ = plant, hifi_options(hifi), integrator_spec(integrator)
         self.workers = workers
         self.u = np.ascontiguousarray(log["u"], dtype=np.float64)
@@ -94,6 +113,8 @@ class _Shooter:
         # The kinematic replay's motion: one sample more than u (the last repeated).
         self.x_k = np.ascontiguousarray(np.append(self.x0, self.x0[-1]))
         self.v_k = np.ascontiguousarray(np.append(self.v0, self.v0[-1]))
+        pv = np.asarray(log["p_v"], dtype=np.float64)
+        self.pv_k = np.ascontiguousarray(np.append(pv, pv[-1]))
         self.channels = ["x", "p_v"] + (["p_a"] if "p_a" in log else [])
         self.weights = weights
         idx = np.concatenate([np.arange(k + 1, k + self.W + 1) for k in self.starts])
@@ -177,6 +198,7 @@ class _Shooter:
             self.u,
             self.x_k,
             self.v_k,
+            self.pv_k,
             self.starts,
             self.W,
             init,
@@ -188,6 +210,7 @@ class _Shooter:
             workers=self.workers,
             burn_in=burn_in,
             offsets=[float(d) for d in offsets],
+            tau=REPLAY_TAU,
         )
         return {"x": x, "p_v": p_v, "p_a": p_a}
 

@@ -69,6 +69,17 @@ impl AnyState {
             Self::HighFidelity(s) => s.add_chamber_pressure(dp),
         }
     }
+
+    /// Adds `dp` (Pa) to every pressure of the chamber and the line.
+    pub fn shift_pressures(&mut self, dp: f64) {
+        match self {
+            Self::Lumped(s) => {
+                s.p_a += dp;
+                s.p_l += dp;
+            }
+            Self::HighFidelity(s) => s.shift_pressures(dp),
+        }
+    }
 }
 
 impl AnyPlant {

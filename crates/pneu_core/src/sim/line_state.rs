@@ -5,9 +5,12 @@
 //! waves in flight at a window's start carry a pressure the valve-end reading does not
 //! show; a uniform line at the measured `p_v` misses them. The replay is an open-loop
 //! observer of the pneumatic states: its error from a wrong start decays with the line's
-//! own damping (the first mode's time constant, about 0.15 s on the 10 m line), so either
-//! one pass over the whole log or a burn-in of a few time constants before each window
-//! gives the state.
+//! own damping (the first mode's time constant, about 0.15 s on the 10 m line) but its mass
+//! error decays only through the valve's pressure dependence, which a choked inflow does
+//! not have: so the replay is corrected by the logged valve-port pressure, every pressure
+//! of the line and chamber moved by `dt / tau` of the difference between the logged `p_v`
+//! and the model's each period (a Luenberger correction of the line's mean level; the
+//! waves' shape is the model's).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -33,44 +36,69 @@ fn at(v: &[f64], k: usize, what: &str) -> Result<f64, PneuError> {
     })
 }
 
-/// Drives `s` from sample `from` to sample `to` (exclusive) with the logged command `u`,
-/// the piston set to the logged `x`, `v` before every period; returns the state at `to`
-/// with the piston at the logged motion there.
-fn kinematic(
-    pl: &AnyPlant,
-    mut s: AnyState,
-    u: &[f64],
-    x: &[f64],
-    v: &[f64],
-    from: usize,
-    to: usize,
-    dt: f64,
-    cancel: &AtomicBool,
-) -> Result<AnyState, PneuError> {
-    for k in from..to {
-        if k % 1000 == 0 && cancel.load(Ordering::Relaxed) {
-            return Err(PneuError::Interrupted { time: pl.time(&s) });
+/// The logged signals a kinematic replay follows: `u` per period, the (smoothed) `x`, `v`
+/// and the logged `p_v`, one sample more each; `gain` the share `dt / tau` of the `p_v`
+/// difference applied per period (0: none).
+struct Follow<'a> {
+    u: &'a [f64],
+    x: &'a [f64],
+    v: &'a [f64],
+    p_v: &'a [f64],
+    gain: f64,
+}
+
+impl Follow<'_> {
+    /// Drives `s` from sample `from` to sample `to` (exclusive) with the logged command,
+    /// the piston set to the logged motion before every period and the pressures
+    /// corrected toward the logged `p_v`; returns the state at `to` with the piston at
+    /// the logged motion there.
+    fn replay(
+        &self,
+        pl: &AnyPlant,
+        mut s: AnyState,
+        from: usize,
+        to: usize,
+        dt: f64,
+        cancel: &AtomicBool,
+    ) -> Result<AnyState, PneuError> {
+        for k in from..to {
+            if k % 1000 == 0 && cancel.load(Ordering::Relaxed) {
+                return Err(PneuError::Interrupted { time: pl.time(&s) });
+            }
+            self.correct(pl, &mut s, k)?;
+            pl.step(&mut s, at(self.u, k, "u")?, dt)?;
         }
-        s.set_motion(pl.params(), at(x, k, "x")?, at(v, k, "v")?);
-        pl.step(&mut s, at(u, k, "u")?, dt)?;
+        self.correct(pl, &mut s, to)?;
+        Ok(s)
     }
-    s.set_motion(pl.params(), at(x, to, "x")?, at(v, to, "v")?);
-    Ok(s)
+
+    fn correct(&self, pl: &AnyPlant, s: &mut AnyState, k: usize) -> Result<(), PneuError> {
+        s.set_motion(pl.params(), at(self.x, k, "x")?, at(self.v, k, "v")?);
+        if self.gain > 0.0 {
+            let e = at(self.p_v, k, "p_v")? - pl.truth(s).p_v;
+            s.shift_pressures(self.gain * e);
+        }
+        Ok(())
+    }
 }
 
 /// The windows of a log (as [`open_loop_windows`](super::open_loop_windows): `window`
 /// samples of `u` from each of `starts`, the true `x`, `p_v`, `p_a` after each step),
 /// each started from the kinematic replay's state at its start (see the module), with the
-/// chamber pressure moved by `offsets[i]` (Pa; none when `offsets` is empty). `x`, `v`:
-/// the logged (smoothed) position and velocity, one per sample of `u` and one more; `init`:
-/// the replay's start states `(x, v, p_a, p_l)` (one for [`Replay::Continuous`], one per
-/// window for [`Replay::BurnIn`]).
+/// chamber pressure moved by `offsets[i]` (Pa; none when `offsets` is empty). `x`, `v`,
+/// `p_v`: the logged (smoothed) position and velocity and the logged valve-port pressure,
+/// one per sample of `u` and one more; `tau`: the time constant (s) of the replay's
+/// pressure correction toward the logged `p_v` (0: none); `init`: the replay's start
+/// states `(x, v, p_a, p_l)` (one for [`Replay::Continuous`], one per window for
+/// [`Replay::BurnIn`]).
 #[allow(clippy::too_many_arguments)]
 pub fn line_state_windows(
     plant: &AnyPlant,
     u: &[f64],
     x: &[f64],
     v: &[f64],
+    p_v: &[f64],
+    tau: f64,
     starts: &[usize],
     window: usize,
     init: &[(f64, f64, f64, f64)],
@@ -81,14 +109,24 @@ pub fn line_state_windows(
     cancel: &AtomicBool,
 ) -> Result<WindowColumns, PneuError> {
     let n = u.len();
-    if x.len() != n + 1 || v.len() != n + 1 {
+    if x.len() != n + 1 || v.len() != n + 1 || p_v.len() != n + 1 {
         return Err(ParameterError::other(
-            "x, v",
-            format!("{} and {} samples", x.len(), v.len()),
+            "x, v, p_v",
+            format!("{}, {} and {} samples", x.len(), v.len(), p_v.len()),
             format!("one more sample than u ({})", n + 1),
         )
         .into());
     }
+    if !(tau == 0.0 || (tau.is_finite() && tau >= dt)) {
+        return Err(ParameterError::other("tau", format!("{tau}"), "0 or >= dt s").into());
+    }
+    let follow = Follow {
+        u,
+        x,
+        v,
+        p_v,
+        gain: if tau > 0.0 { dt / tau } else { 0.0 },
+    };
     if window == 0 {
         return Err(ParameterError::other("window", "0", "at least 1 step").into());
     }
@@ -132,7 +170,7 @@ pub fn line_state_windows(
             let mut s = plant.start_state(init.first().copied(), 0.0)?;
             let mut k0 = 0;
             for &k in starts {
-                s = kinematic(plant, s, u, x, v, k0, k, dt, cancel)?;
+                s = follow.replay(plant, s, k0, k, dt, cancel)?;
                 s0.push(s.clone());
                 k0 = k;
             }
@@ -140,7 +178,7 @@ pub fn line_state_windows(
         Replay::BurnIn(b) => {
             for (&k, &st) in starts.iter().zip(init) {
                 let s = plant.start_state(Some(st), 0.0)?;
-                s0.push(kinematic(plant, s, u, x, v, k.saturating_sub(b), k, dt, cancel)?);
+                s0.push(follow.replay(plant, s, k.saturating_sub(b), k, dt, cancel)?);
             }
         }
     }

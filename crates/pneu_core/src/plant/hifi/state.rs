@@ -53,6 +53,16 @@ impl HiFiState {
         }
     }
 
+    /// Adds `dp` (Pa) to the chamber and every node pressure (the line's mean level moved,
+    /// its waves kept).
+    pub(crate) fn shift_pressures(&mut self, dp: f64) {
+        if let Some(p) = self.y.get_mut(2..3 + self.n) {
+            for v in p {
+                *v += dp;
+            }
+        }
+    }
+
     /// Piston position `x`, m.
     #[inline]
     pub fn x(&self) -> f64 {
