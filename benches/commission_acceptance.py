@@ -22,8 +22,6 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-
 import pneumri
 from pneumri import PlantParams, tune
 
@@ -80,7 +78,13 @@ def main(argv=None) -> int:
             cells, sat, du, ok_all = [], 0.0, 0.0, True
             runs = pneumri.simulate_many(
                 [
-                    dict(reference=ref, plant=plant, params=truth, model=est, gains=com.gains)
+                    {
+                        "reference": ref,
+                        "plant": plant,
+                        "params": truth,
+                        "model": est,
+                        "gains": com.gains,
+                    }
                     for _, ref, _ in refs
                 ]
             )

@@ -115,11 +115,14 @@ class CommissionResult:
     def summary(self) -> str:
         """The fitted fields beside the start model's, with their standard errors, the rig
         time and the closest approach to an end stop."""
-        lines = [
+        head = (
             f"commissioned on {self.settings['plant']} model, "
             f"{self.settings['rig_time']:.1f} s of rig time "
             f"(approach {self.settings['approach']:.1f} s), closest to an end stop "
-            f"{self.min_stop_distance * 1e3:.1f} mm",
+            f"{self.min_stop_distance * 1e3:.1f} mm"
+        )
+        lines = [
+            head,
             f"{'field':>8} {'start':>12} {'identified':>12} {'std err':>10}",
         ]
         for f in self.identification.fields:
@@ -348,11 +351,11 @@ def commission(
         raise stop("interrupted (Ctrl-C)") from None
     except CommissionError:
         raise
-    except Exception as exc:  # noqa: BLE001 - a rig's own failure, reported as the reason
+    except Exception as exc:
         raise stop(f"the rig raised {type(exc).__name__}: {exc}") from exc
     try:
         call(rig.step, NEUTRAL_U)
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:
         raise stop(f"the rig failed after the excitation: {exc}", answering=False) from exc
     if pool is not None:
         pool.shutdown(wait=False)
