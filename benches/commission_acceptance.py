@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     for plant in args.plants.split(","):
         print(f"\n### {plant} plant\n")
         print(
-            "| rig | b % | F_f % | d_f N | A_max % | "
+            "| rig | b % | F_f % | p_b A_b + d_f N | A_max % | "
             + " | ".join(f"{n} max/steady mm" for n, _, _ in refs)
             + " | worst sat % | worst du V/s | pass |"
         )
@@ -69,12 +69,11 @@ def main(argv=None) -> int:
                 continue
             el = time.perf_counter() - t0
             est = com.params
-            e = {
-                f: (getattr(est, f) - getattr(truth, f))
-                if f == "d_f"
-                else 100 * (getattr(est, f) / getattr(truth, f) - 1)
-                for f in ("b", "F_f", "d_f", "A_max")
-            }
+            e = {f: 100 * (getattr(est, f) / getattr(truth, f) - 1) for f in ("b", "F_f", "A_max")}
+            # d_f and p_b are one constant force on the piston (p_b A_b + d_f: all a log
+            # sees of either); the commissioning fits d_f with the model's p_b, so the
+            # column is the error of that force, N.
+            e["d_f"] = (est.d_f + est.p_b * est.A_b) - (truth.d_f + truth.p_b * truth.A_b)
             cells, sat, du, ok_all = [], 0.0, 0.0, True
             runs = pneumri.simulate_many(
                 [

@@ -288,9 +288,15 @@ def identify(
                     start[f],
                     "a field the log determines: the log's predictions do not depend on it",
                 )
-        for i, f in enumerate(fields):
+        # The start's linearization says what the log determines only where the start
+        # explains the log (its residuals within ADEQUACY_FACTOR of their scale): far
+        # from the data (a rig's friction 5x the start's, say) its sensitivities are those
+        # of a different motion, and the check after the fit decides.
+        r_start = sh.residual(params, final_channels, offsets)
+        near = bool(np.sqrt(np.mean(r_start**2)) <= ADEQUACY_FACTOR)
+        for i, f in enumerate(fields if near else ()):
             _check_corr(f, i, list(fields), cov0, max_corr, start[f], None)
-        for i, f in enumerate(fields):
+        for i, f in enumerate(fields if near else ()):
             rel = se0[i] * scale[f] / typical[f]
             if not rel <= max_rel_se:
                 raise error(
