@@ -33,7 +33,7 @@ it.
 """
 
 from .._core import ParameterError
-from .design import EXCITATION_KINDS, Excitation, excitation, simulate_log
+from .design import EXCITATION_KINDS, MAX_SAMPLES, Excitation, excitation, simulate_log
 from .fit import (
     ADEQUACY_FACTOR,
     DEFAULT_FIELDS,
@@ -51,6 +51,7 @@ __all__ = [
     "DEFAULT_WEIGHTS",
     "EXCITATION_KINDS",
     "LOG_COLUMNS",
+    "MAX_SAMPLES",
     "VALVE_LINE_FIELDS",
     "Excitation",
     "IdentificationResult",

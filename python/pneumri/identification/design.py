@@ -37,6 +37,10 @@ EXCITATION_KINDS: dict[str, str] = {
 #: Half the stroke of the default cylinder, m (``PlantParams().L_c / 2``).
 _HALF_STROKE = PlantParams().L_c / 2
 
+#: The most samples an excitation may have: one hour at 1 kHz (3.6 million) and some, a
+#: few tens of MB per column; more is refused before anything is allocated.
+MAX_SAMPLES = 4_000_000
+
 
 @dataclass
 class Excitation:
@@ -150,7 +154,10 @@ def _multisine(t: np.ndarray, f_lo: float, f_hi: float, n: int, rng) -> np.ndarr
     """Unit-peak multisine: ``n`` log-spaced tones in ``[f_lo, f_hi]``, random phases."""
     freqs = np.geomspace(f_lo, f_hi, n)
     phases = rng.uniform(0, 2 * np.pi, n)
-    s = np.sum(np.sin(2 * np.pi * freqs[:, None] * t[None, :] + phases[:, None]), axis=0)
+    # One tone at a time: memory of one signal, not tones x samples.
+    s = np.zeros_like(t)
+    for f, ph in zip(freqs, phases):
+        s += np.sin(2 * np.pi * f * t + ph)
     peak = float(np.max(np.abs(s))) if s.size else 1.0
     return s / (peak if peak > 0 else 1.0)
 
@@ -217,6 +224,9 @@ def excitation(
     the default ``closed-loop`` reference on the lumped plant, within about 10 mm on the
     high-fidelity one) and ``dither`` small (0.1-0.3 V).
 
+    At most :data:`MAX_SAMPLES` samples (``duration / dt``; one hour at 1 kHz fits): a
+    longer signal is refused before anything is allocated.
+
     Returns an :class:`Excitation`. Bad arguments are a :class:`pneumri.ParameterError`
     naming the argument, its value and what is allowed."""
     if not isinstance(kind, str) or kind not in EXCITATION_KINDS:
@@ -230,6 +240,14 @@ def excitation(
     n = round(duration / dt)
     if n < 2:
         raise error("duration", duration, f"at least 2 samples of dt = {dt} s")
+    if n > MAX_SAMPLES:
+        # Refused before anything is allocated (a few arrays of n floats each).
+        raise error(
+            "duration",
+            duration,
+            f"at most {MAX_SAMPLES:,} samples (MAX_SAMPLES) of dt = {dt:g} s: a duration "
+            f"<= {MAX_SAMPLES * dt:g} s at this dt, or a longer dt",
+        )
     t = np.arange(n) * dt
     f_min = real("f_min", f_min, "a frequency in (0, 500] Hz")
     f_max = real("f_max", f_max, "a frequency in (f_min, 500] Hz")
