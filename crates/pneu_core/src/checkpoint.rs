@@ -26,11 +26,17 @@ use crate::controller::{Controller, ControllerKind, ControllerState, FrameState,
 use crate::error::ParameterError;
 use crate::plant::PlantState;
 
-/// Tag and version of a checkpoint of the DSC or the comparison law (format 05: kind and
-/// `dt` in the header, a CRC-32C at the end).
-pub const DSC_MAGIC: [u8; 8] = *b"PNEUCS05";
-/// Tag and version of a checkpoint of the line-preview law (02: with a CRC-32C).
-pub const LINE_PREVIEW_MAGIC: [u8; 8] = *b"PNEULP02";
+/// Tag and version of a checkpoint of the DSC or the comparison law (format 06: kind and
+/// `dt` in the header, the plausibility monitoring and the trusted estimates after the
+/// frame's tail, a CRC-32C at the end).
+pub const DSC_MAGIC: [u8; 8] = *b"PNEUCS06";
+/// Tag and version of a checkpoint of the line-preview law (03: with the plausibility
+/// monitoring and the trusted estimates, a CRC-32C).
+pub const LINE_PREVIEW_MAGIC: [u8; 8] = *b"PNEULP03";
+/// The DSC format 05 (a CRC-32C, no plausibility monitoring), still read.
+pub const DSC_V05_MAGIC: [u8; 8] = *b"PNEUCS05";
+/// The line-preview format 02 (a CRC-32C, no plausibility monitoring), still read.
+pub const LINE_PREVIEW_V02_MAGIC: [u8; 8] = *b"PNEULP02";
 /// The legacy DSC format 03 (no checksum), still read: older releases wrote it.
 pub const DSC_LEGACY_MAGIC: [u8; 8] = *b"PNEUCS03";
 /// The legacy line-preview format 01 (no checksum), still read.
@@ -103,14 +109,21 @@ pub fn check_checksum(bytes: &[u8], field: &str) -> Result<(), ParameterError> {
 /// Header of a controller checkpoint: tag, kind, `dt`.
 const HEADER_BYTES: usize = 8 + 8 + 8;
 /// Length of a legacy (03) checkpoint of the DSC or the comparison law, bytes.
-pub const DSC_LEGACY_BYTES: usize = HEADER_BYTES + 8 * (FrameState::WORDS + DscState::WORDS);
+pub const DSC_LEGACY_BYTES: usize =
+    HEADER_BYTES + 8 * (FrameState::LEGACY_WORDS + DscState::LEGACY_WORDS);
+/// Length of a format-05 checkpoint of the DSC or the comparison law, bytes.
+pub const DSC_V05_BYTES: usize = DSC_LEGACY_BYTES + CHECKSUM_BYTES;
 /// Length of a checkpoint of the DSC or the comparison law, bytes.
-pub const DSC_BYTES: usize = DSC_LEGACY_BYTES + CHECKSUM_BYTES;
+pub const DSC_BYTES: usize =
+    HEADER_BYTES + 8 * (FrameState::WORDS + DscState::WORDS) + CHECKSUM_BYTES;
 /// Length of a legacy (01) checkpoint of the line-preview law, bytes.
 pub const LINE_PREVIEW_LEGACY_BYTES: usize =
-    HEADER_BYTES + 8 * (FrameState::WORDS + LinePreviewState::WORDS);
+    HEADER_BYTES + 8 * (FrameState::LEGACY_WORDS + LinePreviewState::LEGACY_WORDS);
+/// Length of a format-02 checkpoint of the line-preview law, bytes.
+pub const LINE_PREVIEW_V02_BYTES: usize = LINE_PREVIEW_LEGACY_BYTES + CHECKSUM_BYTES;
 /// Length of a checkpoint of the line-preview law, bytes.
-pub const LINE_PREVIEW_BYTES: usize = LINE_PREVIEW_LEGACY_BYTES + CHECKSUM_BYTES;
+pub const LINE_PREVIEW_BYTES: usize =
+    HEADER_BYTES + 8 * (FrameState::WORDS + LinePreviewState::WORDS) + CHECKSUM_BYTES;
 /// The longest controller checkpoint, bytes (a buffer this long holds any kind's).
 pub const CONTROLLER_BYTES_MAX: usize = if DSC_BYTES > LINE_PREVIEW_BYTES {
     DSC_BYTES
@@ -160,13 +173,24 @@ pub fn controller_format(kind: ControllerKind) -> ([u8; 8], usize) {
     }
 }
 
-/// The legacy tag and length (no checksum) of a controller kind's checkpoint.
-fn controller_legacy_format(kind: ControllerKind) -> ([u8; 8], usize) {
+/// One format a checkpoint may have: its tag, its length and whether it ends in a
+/// checksum.
+type Format = ([u8; 8], usize, bool);
+
+/// The formats a controller kind reads, the current one first: then the one before the
+/// plausibility monitoring (with a checksum) and the legacy one (without).
+fn controller_formats(kind: ControllerKind) -> [Format; 3] {
     match kind {
-        ControllerKind::Dsc | ControllerKind::NoLineCompensation => {
-            (DSC_LEGACY_MAGIC, DSC_LEGACY_BYTES)
-        }
-        ControllerKind::LinePreview => (LINE_PREVIEW_LEGACY_MAGIC, LINE_PREVIEW_LEGACY_BYTES),
+        ControllerKind::Dsc | ControllerKind::NoLineCompensation => [
+            (DSC_MAGIC, DSC_BYTES, true),
+            (DSC_V05_MAGIC, DSC_V05_BYTES, true),
+            (DSC_LEGACY_MAGIC, DSC_LEGACY_BYTES, false),
+        ],
+        ControllerKind::LinePreview => [
+            (LINE_PREVIEW_MAGIC, LINE_PREVIEW_BYTES, true),
+            (LINE_PREVIEW_V02_MAGIC, LINE_PREVIEW_V02_BYTES, true),
+            (LINE_PREVIEW_LEGACY_MAGIC, LINE_PREVIEW_LEGACY_BYTES, false),
+        ],
     }
 }
 
@@ -345,34 +369,45 @@ fn check_header(
     Ok(())
 }
 
-/// Checks a checkpoint in the current format (`magic`, `len`, checksum) or the legacy
-/// one (`legacy`, without a checksum), and returns the length of its body (the bytes
-/// before the checksum). A tag of neither names both.
+/// Checks a checkpoint in one of `formats` (the current one first): tag, length and,
+/// for a format with one, the checksum. Returns the index of its format and the length of
+/// its body (the bytes before the checksum). A tag of none names them all.
 fn check_format(
     bytes: &[u8],
-    (magic, len): ([u8; 8], usize),
-    (legacy, legacy_len): ([u8; 8], usize),
+    formats: &[Format],
     what: &str,
-) -> Result<usize, ParameterError> {
+) -> Result<(usize, usize), ParameterError> {
     let tag = bytes.get(..8).unwrap_or(&[]);
-    if tag == &legacy[..] {
-        check_header(bytes, &legacy, legacy_len, what)?;
-        return Ok(legacy_len);
-    }
-    if tag != &magic[..] && !OLD_CONTROLLER_MAGICS.iter().any(|m| tag == &m[..]) {
-        return Err(ParameterError::other(
-            "checkpoint",
-            format!("tag {}", tag_text(tag)),
-            format!(
-                "a {what} checkpoint tagged {} (or the legacy {}, without a checksum)",
-                tag_text(&magic),
-                tag_text(&legacy)
-            ),
-        ));
-    }
+    let current = formats.first().map_or(*b"????????", |f| f.0);
+    let found = formats.iter().position(|f| tag == &f.0[..]);
+    let (index, (magic, len, sealed)) = match found.and_then(|i| Some((i, *formats.get(i)?))) {
+        Some(hit) => hit,
+        // An old tag gets the message saying it is no longer read.
+        None if OLD_CONTROLLER_MAGICS.iter().any(|m| tag == &m[..]) => {
+            return check_header(bytes, &current, 0, what).map(|()| (0, 0));
+        }
+        None => {
+            let names: Vec<String> = formats.iter().map(|f| tag_text(&f.0)).collect();
+            let (head, rest) = names
+                .split_first()
+                .map_or((String::new(), &[][..]), |(h, r)| (h.clone(), r));
+            return Err(ParameterError::other(
+                "checkpoint",
+                format!("tag {}", tag_text(tag)),
+                format!(
+                    "a {what} checkpoint tagged {head} (or the older {}, still read)",
+                    rest.join(", ")
+                ),
+            ));
+        }
+    };
     check_header(bytes, &magic, len, what)?;
-    check_checksum(bytes, "checkpoint")?;
-    Ok(len - CHECKSUM_BYTES)
+    if sealed {
+        check_checksum(bytes, "checkpoint")?;
+        Ok((index, len - CHECKSUM_BYTES))
+    } else {
+        Ok((index, len))
+    }
 }
 
 fn kind_code(kind: ControllerKind) -> u64 {
@@ -393,21 +428,36 @@ fn kind_from_code(code: u64) -> Option<ControllerKind> {
 }
 
 /// Visits the slots of a controller state in checkpoint order: the frame's head, the
-/// law's words, the frame's tail.
+/// law's words, the frame's tail, and (`ext`: the current formats) the frame's
+/// plausibility monitoring and the law's trusted estimates.
 fn visit(
     state: &mut ControllerState,
+    ext: bool,
     mut f: impl FnMut(&'static str, Slot<'_>) -> Result<(), ParameterError>,
 ) -> Result<(), ParameterError> {
     let ControllerState { frame, law } = state;
-    let mut frame_slots = frame.slots().into_iter();
-    for (name, slot) in frame_slots.by_ref().take(FrameState::HEAD) {
-        f(name, slot)?;
+    {
+        let mut frame_slots = frame.slots().into_iter();
+        for (name, slot) in frame_slots.by_ref().take(FrameState::HEAD) {
+            f(name, slot)?;
+        }
+        match law {
+            LawState::Dsc(s) => s.slots().into_iter().try_for_each(|(n, s)| f(n, s))?,
+            LawState::LinePreview(s) => s.slots().into_iter().try_for_each(|(n, s)| f(n, s))?,
+        }
+        frame_slots.try_for_each(|(n, s)| f(n, s))?;
     }
+    if !ext {
+        return Ok(());
+    }
+    frame
+        .ext_slots()
+        .into_iter()
+        .try_for_each(|(n, s)| f(n, s))?;
     match law {
-        LawState::Dsc(s) => s.slots().into_iter().try_for_each(|(n, s)| f(n, s))?,
-        LawState::LinePreview(s) => s.slots().into_iter().try_for_each(|(n, s)| f(n, s))?,
+        LawState::Dsc(s) => s.ext_slots().into_iter().try_for_each(|(n, s)| f(n, s)),
+        LawState::LinePreview(s) => s.ext_slots().into_iter().try_for_each(|(n, s)| f(n, s)),
     }
-    frame_slots.try_for_each(|(n, s)| f(n, s))
 }
 
 impl Controller {
@@ -432,7 +482,7 @@ impl Controller {
         w.u64(kind_code(self.kind()));
         w.f64(self.dt());
         let mut copy = *state;
-        let _ = visit(&mut copy, |_, slot| {
+        let _ = visit(&mut copy, true, |_, slot| {
             w.slot(slot);
             Ok(())
         });
@@ -446,16 +496,18 @@ impl Controller {
     /// (bit for bit), a state of another law, and any value out of its domain (non-finite,
     /// a pressure <= 0, a flag or an index out of range), naming the field.
     pub fn restore(&self, bytes: &[u8]) -> Result<ControllerState, ParameterError> {
-        let (magic, len) = controller_format(self.kind());
-        let (legacy, legacy_len) = controller_legacy_format(self.kind());
+        let formats = controller_formats(self.kind());
+        let magic = formats[0].0;
         let other = [
             DSC_MAGIC,
             LINE_PREVIEW_MAGIC,
+            DSC_V05_MAGIC,
+            LINE_PREVIEW_V02_MAGIC,
             DSC_LEGACY_MAGIC,
             LINE_PREVIEW_LEGACY_MAGIC,
         ]
         .into_iter()
-        .find(|m| *m != magic && *m != legacy && bytes.get(..8) == Some(&m[..]));
+        .find(|m| formats.iter().all(|f| f.0 != *m) && bytes.get(..8) == Some(&m[..]));
         if let Some(m) = other {
             return Err(ParameterError::other(
                 "checkpoint",
@@ -470,7 +522,7 @@ impl Controller {
                 ),
             ));
         }
-        let body = check_format(bytes, (magic, len), (legacy, legacy_len), "controller")?;
+        let (format, body) = check_format(bytes, &formats, "controller")?;
         let mut r = Reader {
             buf: bytes.get(..body).unwrap_or(&[]),
             at: 8,
@@ -498,7 +550,13 @@ impl Controller {
             ));
         }
         let mut state = self.initial_state(crate::scenario::OBSERVER_INIT)?;
-        visit(&mut state, |name, slot| r.slot(name, slot))?;
+        let current = format == 0;
+        visit(&mut state, current, |name, slot| r.slot(name, slot))?;
+        if !current {
+            // An older format has no plausibility monitoring: its counters start at
+            // rest, and the estimates it holds are the trusted ones.
+            state.law.guard(crate::controller::frame::Guard::Reset);
+        }
         Ok(state)
     }
 
@@ -507,7 +565,7 @@ impl Controller {
     /// checkpoint, the bindings and the hosts share.
     pub fn state_fields(&self, state: &ControllerState, mut f: impl FnMut(&'static str, &[f64])) {
         let mut copy = *state;
-        let _ = visit(&mut copy, |name, slot| {
+        let _ = visit(&mut copy, true, |name, slot| {
             match slot {
                 Slot::F64(v) | Slot::Pressure(v) => f(name, &[*v]),
                 Slot::Array(a) => f(name, a),
@@ -540,10 +598,12 @@ impl PlantState {
     /// Restores a state written by `to_bytes` (or a legacy `PNEUPS01` one, without a
     /// checksum); a wrong length, tag or checksum is an error.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, ParameterError> {
-        let body = check_format(
+        let (_, body) = check_format(
             bytes,
-            (PLANT_MAGIC, PLANT_BYTES),
-            (PLANT_LEGACY_MAGIC, PLANT_LEGACY_BYTES),
+            &[
+                (PLANT_MAGIC, PLANT_BYTES, true),
+                (PLANT_LEGACY_MAGIC, PLANT_LEGACY_BYTES, false),
+            ],
             "plant",
         )?;
         let mut r = Reader {
@@ -805,35 +865,92 @@ mod tests {
         let c = f.command;
         assert_eq!((c.q_d, c.a_u, c.u, c.saturated), (21.0, 22.0, 23.0, true));
         assert_eq!((f.fault, f.fault_count, f.gap, f.stale), (4, 7, 0, 2));
-        // And it is written back byte for byte, in format 05: the new tag, the checksum.
+        // Its estimates are the trusted ones; the plausibility counters start at rest.
+        assert_eq!(d.trust.trusted, [14.0, 15.0, 16.0]);
+        assert_eq!(d.trust.candidate, [14.0, 15.0, 16.0]);
+        assert_eq!((f.clean, f.p_stale, f.contra, f.rejoin_len), (0, 0, 0, 0));
+        // Format 05 is the same body with a CRC-32C: it loads to the same state.
+        let mut v05 = b.clone();
+        v05[..8].copy_from_slice(b"PNEUCS05");
+        v05.extend_from_slice(&crc32c(&v05).to_le_bytes());
+        assert_eq!(v05.len(), DSC_V05_BYTES);
+        assert_eq!(dsc.restore(&v05).unwrap(), s);
+        let mut bad = v05.clone();
+        bad[100] ^= 1;
+        assert!(dsc
+            .restore(&bad)
+            .unwrap_err()
+            .value
+            .contains("checksum mismatch"));
+        // And it is written back in format 06: the new tag, the old body byte for byte,
+        // the monitoring and the trusted estimates after it, the checksum.
         let again = dsc.checkpoint(&s);
-        assert_eq!(&again[..8], b"PNEUCS05");
+        assert_eq!(&again[..8], b"PNEUCS06");
         assert_eq!(&again[8..DSC_LEGACY_BYTES], &b[8..]);
-        assert_eq!(again.len(), DSC_LEGACY_BYTES + 4);
+        assert_eq!(again.len(), DSC_BYTES);
         assert_eq!(dsc.restore(&again).unwrap(), s);
+    }
+
+    /// A line-preview checkpoint of format 02 (and 01) loads: its words restore, its
+    /// estimator state becomes the trusted one, and it is written back as 03.
+    #[test]
+    fn line_preview_format_02_checkpoints_load() {
+        let lp = Controller::new(
+            PlantParams::default(),
+            LinePreviewGains::default(),
+            ControllerKind::LinePreview,
+            1e-3,
+        )
+        .unwrap();
+        let mut st = lp.initial_state(OBSERVER_INIT).unwrap();
+        for k in 0..300 {
+            let inp = ControllerInput {
+                x: 1e-4 * k as f64,
+                p_v: 2.8e5 + 50.0 * k as f64,
+                p_a: f64::NAN,
+                x_d: 1e-4 * k as f64,
+                dx_d: 0.1,
+                ddx_d: 0.0,
+            };
+            lp.step(&mut st, &inp);
+        }
+        let now = lp.checkpoint(&st);
+        // The old layout: the same words before the monitoring, its own tag and checksum.
+        let mut v02 = now[..LINE_PREVIEW_LEGACY_BYTES].to_vec();
+        v02[..8].copy_from_slice(b"PNEULP02");
+        let mut v01 = v02.clone();
+        v01[..8].copy_from_slice(b"PNEULP01");
+        v02.extend_from_slice(&crc32c(&v02).to_le_bytes());
+        for old in [v02, v01] {
+            let s = lp.restore(&old).unwrap();
+            let (l, o) = (s.line_preview().unwrap(), st.line_preview().unwrap());
+            assert_eq!((l.b_hat, l.info, l.history), (o.b_hat, o.info, o.history));
+            assert_eq!(l.trust.trusted[..3], [o.b_hat, o.F_f_hat, o.d_f_hat]);
+            assert_eq!(s.frame.steps, st.frame.steps);
+            assert_eq!(lp.checkpoint(&s).len(), LINE_PREVIEW_BYTES);
+        }
     }
 
     /// The word counts the layouts are sized by are those of the states' field lists.
     #[test]
     fn layouts_match_the_field_lists() {
+        fn words(slots: &[(&str, Slot<'_>)]) -> usize {
+            slots.iter().map(|(_, s)| s.words()).sum()
+        }
         let mut f = FrameState::new();
-        assert_eq!(
-            f.slots().iter().map(|(_, s)| s.words()).sum::<usize>(),
-            FrameState::WORDS
-        );
+        assert_eq!(words(&f.slots()), FrameState::LEGACY_WORDS);
+        assert_eq!(words(&f.ext_slots()), FrameState::EXT_WORDS);
         let mut d = DscState::new(&DscGains::default(), 2e5);
-        assert_eq!(
-            d.slots().iter().map(|(_, s)| s.words()).sum::<usize>(),
-            DscState::WORDS
-        );
+        assert_eq!(words(&d.slots()), DscState::LEGACY_WORDS);
+        assert_eq!(words(&d.ext_slots()), DscState::EXT_WORDS);
         let mut l = LinePreviewState::new(&LinePreviewGains::default());
-        assert_eq!(
-            l.slots().iter().map(|(_, s)| s.words()).sum::<usize>(),
-            LinePreviewState::WORDS
-        );
+        assert_eq!(words(&l.slots()), LinePreviewState::LEGACY_WORDS);
+        assert_eq!(words(&l.ext_slots()), LinePreviewState::EXT_WORDS);
         assert_eq!(DSC_LEGACY_BYTES, 264);
-        assert_eq!(DSC_BYTES, 268);
-        assert_eq!(LINE_PREVIEW_BYTES, LINE_PREVIEW_LEGACY_BYTES + 4);
+        assert_eq!(DSC_V05_BYTES, 268);
+        assert_eq!(DSC_BYTES, 388);
+        assert_eq!(LINE_PREVIEW_V02_BYTES, 924);
+        assert_eq!(LINE_PREVIEW_BYTES, 1188);
         assert_eq!(PLANT_BYTES, 52);
     }
 

@@ -182,7 +182,18 @@ impl PyController {
             let set = match values {
                 [v] if matches!(
                     name,
-                    "steps" | "fault" | "fault_count" | "gap" | "stale" | "head"
+                    "steps"
+                        | "fault"
+                        | "fault_count"
+                        | "gap"
+                        | "stale"
+                        | "head"
+                        | "clean"
+                        | "p_stale"
+                        | "contra"
+                        | "contra_hold"
+                        | "rejoin_step"
+                        | "rejoin_len"
                 ) =>
                 {
                     d.set_item(name, *v as u64)

@@ -56,6 +56,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     flags.set_item("REF_OUT_OF_RANGE", core::fault::REF_OUT_OF_RANGE)?;
     flags.set_item("NUMERIC", core::fault::NUMERIC)?;
     flags.set_item("X_STALE", core::fault::X_STALE)?;
+    flags.set_item("P_STUCK", core::fault::P_STUCK)?;
+    flags.set_item("X_CONTRADICTS", core::fault::X_CONTRADICTS)?;
     flags.set_item("STATE_KIND", core::fault::STATE_KIND)?;
     m.add("FAULT_FLAGS", flags)?;
     m.add_function(wrap_pyfunction!(controller::_restore_controller, m)?)?;

@@ -26,6 +26,8 @@ pub(crate) trait LawStep {
     ) -> f64;
     /// Whether the values `st` carries to the next step are finite.
     fn finite(st: &Self::State) -> bool;
+    /// Applies `action` to the law's trusted estimates (`Trusted`).
+    fn guard(st: &mut Self::State, action: Guard);
     /// Whether the step runs on the state in place with a backup for the rollback (a
     /// large state: one copy per step) rather than on a local copy committed when finite
     /// (a small state the compiler keeps in registers: the faster of the two there).
@@ -58,17 +60,42 @@ pub struct FrameState {
     pub gap: u64,
     /// Consecutive samples with an unchanged position reading while the reference moved.
     pub stale: u64,
+    /// Healthy steps since the last fault or rejoin (the estimators learn from
+    /// `fault::SETTLE_TIME` on).
+    pub clean: u64,
+    /// Consecutive samples with an unchanged pressure reading since one contradicted the
+    /// valve's command (`fault::P_STUCK`).
+    pub p_stale: u64,
+    /// Steps the valve command has stayed on the side `contra_side` (`fault::X_CONTRADICTS`).
+    pub contra: u64,
+    /// That side: +1 supply, -1 exhaust, 0 neither.
+    pub contra_side: f64,
+    /// The position when the command took that side, m.
+    pub contra_x: f64,
+    /// Steps `X_CONTRADICTS` stays raised.
+    pub contra_hold: u64,
+    /// The rejoin's shift of the reference at its start, m (0: no rejoin).
+    pub rejoin_offset: f64,
+    /// Steps into the rejoin.
+    pub rejoin_step: u64,
+    /// The rejoin's length, steps.
+    pub rejoin_len: u64,
 }
 
 impl FrameState {
-    /// Words of the state in a checkpoint.
-    pub const WORDS: usize = 18;
+    /// Words of the state in a checkpoint: `LEGACY_WORDS`, then `EXT_WORDS`.
+    pub const WORDS: usize = Self::LEGACY_WORDS + Self::EXT_WORDS;
+    /// Words of the state in the checkpoint formats before the plausibility monitoring
+    /// (`PNEUCS03/05`, `PNEULP01/02`).
+    pub const LEGACY_WORDS: usize = 18;
+    /// Words of the plausibility monitoring, written after the frame's tail.
+    pub const EXT_WORDS: usize = 9;
     /// Words of the state's head (counters and filters), written before the law's.
     pub(crate) const HEAD: usize = 10;
 
     /// The one list of the state's fields, by name, in checkpoint order: the head (the
     /// first `HEAD`), then, after the law's words, the valve command and the faults.
-    pub(crate) fn slots(&mut self) -> [(&'static str, Slot<'_>); Self::WORDS] {
+    pub(crate) fn slots(&mut self) -> [(&'static str, Slot<'_>); Self::LEGACY_WORDS] {
         [
             ("steps", Slot::U64(&mut self.steps)),
             ("started", Slot::Bool(&mut self.started)),
@@ -91,6 +118,21 @@ impl FrameState {
         ]
     }
 
+    /// The plausibility monitoring's fields, in checkpoint order (after everything else).
+    pub(crate) fn ext_slots(&mut self) -> [(&'static str, Slot<'_>); Self::EXT_WORDS] {
+        [
+            ("clean", Slot::U64(&mut self.clean)),
+            ("p_stale", Slot::U64(&mut self.p_stale)),
+            ("contra", Slot::U64(&mut self.contra)),
+            ("contra_side", Slot::F64(&mut self.contra_side)),
+            ("contra_x", Slot::F64(&mut self.contra_x)),
+            ("contra_hold", Slot::U64(&mut self.contra_hold)),
+            ("rejoin_offset", Slot::F64(&mut self.rejoin_offset)),
+            ("rejoin_step", Slot::U64(&mut self.rejoin_step)),
+            ("rejoin_len", Slot::U64(&mut self.rejoin_len)),
+        ]
+    }
+
     /// The state before the first step: valve neutral, filters not started.
     pub fn new() -> Self {
         Self {
@@ -108,6 +150,15 @@ impl FrameState {
             fault_count: 0,
             gap: 0,
             stale: 0,
+            clean: 0,
+            p_stale: 0,
+            contra: 0,
+            contra_side: 0.0,
+            contra_x: 0.0,
+            contra_hold: 0,
+            rejoin_offset: 0.0,
+            rejoin_step: 0,
+            rejoin_len: 0,
         }
     }
 
@@ -118,6 +169,7 @@ impl FrameState {
         self.gap += 1;
         self.fault = faults;
         self.fault_count += 1;
+        self.clean = 0;
         self.command.a_u = 0.0;
         self.command.u = ValveCommand::NEUTRAL.u;
         self.command.saturated = false;
@@ -128,6 +180,67 @@ impl FrameState {
 impl Default for FrameState {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+/// What the frame asks of a law's trusted estimates (`LawStep::guard`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Guard {
+    /// Back from a fault: the estimates return to the trusted ones.
+    Restore,
+    /// A clean window has passed: the snapshot becomes trusted, the present estimates the
+    /// new snapshot.
+    Commit,
+    /// The start (or a checkpoint without them): the present estimates are trusted.
+    Reset,
+}
+
+/// A law's trusted estimates (`N` words: its estimates and whatever they are computed
+/// from): the snapshot of a clean window becomes trusted after the next one is clean too
+/// (`fault::TRUST_WINDOW`); a fault restores the trusted values. Plain data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trusted<const N: usize> {
+    /// The trusted values.
+    pub trusted: [f64; N],
+    /// The snapshot of the last clean window, trusted after the next one.
+    pub candidate: [f64; N],
+}
+
+impl<const N: usize> Trusted<N> {
+    /// Both at `now`.
+    pub fn new(now: [f64; N]) -> Self {
+        Self {
+            trusted: now,
+            candidate: now,
+        }
+    }
+
+    /// Applies `action` with the present estimates `now`; returns the estimates to run
+    /// with.
+    pub(crate) fn apply(&mut self, action: Guard, now: [f64; N]) -> [f64; N] {
+        match action {
+            Guard::Restore => {
+                self.candidate = self.trusted;
+                self.trusted
+            }
+            Guard::Commit => {
+                self.trusted = self.candidate;
+                self.candidate = now;
+                now
+            }
+            Guard::Reset => {
+                *self = Self::new(now);
+                now
+            }
+        }
+    }
+
+    /// Whether every value is finite.
+    pub(crate) fn finite(&self) -> bool {
+        self.trusted
+            .iter()
+            .chain(&self.candidate)
+            .all(|v| v.is_finite())
     }
 }
 
@@ -156,6 +269,9 @@ pub(crate) struct Sample {
     pub p_prev: f64,
     /// The orifice area commanded over the last period, m^2.
     pub a_u_prev: f64,
+    /// Whether the estimators may learn from this sample (no fault, no rejoin, no
+    /// suspicion for `fault::SETTLE_TIME`).
+    pub learn: bool,
 }
 
 /// The frame's immutable part: the input ranges, the frozen-sensor limit, and the position
@@ -174,6 +290,14 @@ pub(crate) struct Frame {
     notch: Option<Notch>,
     /// Samples of an unchanged reading that make it stale (0: detection off).
     stale_limit: u64,
+    /// Supply and exhaust pressures, Pa (`fault::P_STUCK`).
+    p_s: f64,
+    p_0: f64,
+    /// `fault::SETTLE_TIME`, `TRUST_WINDOW`, `CONTRA_TIME` and `CONTRA_HOLD` in steps.
+    settle: u64,
+    window: u64,
+    contra_limit: u64,
+    contra_hold: u64,
 }
 
 /// The frame's settings a law's gains carry.
@@ -201,11 +325,18 @@ impl Frame {
             velocity: VelocityEstimator::new(g.omega_v, dt)?,
             notch: Notch::new(g.notch_freq, g.notch_q, dt)?,
             stale_limit: (g.stale_time / dt).round() as u64,
+            p_s: params.p_s,
+            p_0: params.p_0,
+            settle: steps(fault::SETTLE_TIME, dt),
+            window: steps(fault::TRUST_WINDOW, dt),
+            contra_limit: steps(fault::CONTRA_TIME, dt),
+            contra_hold: steps(fault::CONTRA_HOLD, dt),
         })
     }
 
-    /// Classifies an input sample and counts an unchanged position reading; 0 when the
-    /// sample can be used. The pressure checked is the one the kind reads.
+    /// Classifies an input sample and counts the plausibility checks' evidence (an
+    /// unchanged position or pressure reading, a position moving against the command); 0
+    /// when the sample can be used. The pressure checked is the one the kind reads.
     #[inline(always)]
     pub(crate) fn check(&self, f: &mut FrameState, inp: &ControllerInput) -> u32 {
         let half = self.half;
@@ -221,22 +352,105 @@ impl Frame {
         }
         if !(inp.x_d.is_finite() && inp.dx_d.is_finite() && inp.ddx_d.is_finite()) {
             faults |= fault::REF_NON_FINITE;
-        } else if inp.x_d.abs() > half + 0.005 || inp.dx_d.abs() > 10.0 || inp.ddx_d.abs() > 1e4 {
+        } else if inp.x_d.abs() > half
+            || inp.dx_d.abs() > fault::REF_SPEED_MAX
+            || inp.ddx_d.abs() > fault::REF_ACCEL_MAX
+        {
             faults |= fault::REF_OUT_OF_RANGE;
         }
+        // A piston resting on an end stop legitimately reads the same value.
+        let on_stop = inp.x.abs() >= half - 5e-4;
         if faults == 0 && self.stale_limit > 0 {
-            // A piston resting on an end stop legitimately reads the same value.
-            let on_stop = inp.x.abs() >= half - 5e-4;
             if f.started && !on_stop && inp.x == f.x_prev && inp.dx_d.abs() > fault::STALE_SPEED {
                 f.stale += 1;
             } else {
                 f.stale = 0;
             }
             if f.stale >= self.stale_limit {
-                faults = fault::X_STALE;
+                faults |= fault::X_STALE;
+            }
+            // An open valve moves the port pressure unless it is at the supply or the
+            // exhaust: an unchanged reading against the command of the last period is
+            // stuck (and stays stuck until it changes).
+            let u = f.command.u;
+            let neutral = ValveCommand::NEUTRAL.u;
+            let contradicts = (u > neutral + fault::VALVE_OPEN
+                && p < (1.0 - fault::P_STUCK_BAND) * self.p_s)
+                || (u < neutral - fault::VALVE_OPEN && p > (1.0 + fault::P_STUCK_BAND) * self.p_0);
+            if f.started && p.to_bits() == f.p_prev.to_bits() && (contradicts || f.p_stale > 0) {
+                f.p_stale += 1;
+            } else {
+                f.p_stale = 0;
+            }
+            if f.p_stale >= self.stale_limit {
+                faults |= fault::P_STUCK;
             }
         }
+        if faults & (fault::X_NON_FINITE | fault::X_OUT_OF_RANGE) == 0 {
+            faults |= self.contradiction(f, inp.x, on_stop);
+        }
         faults
+    }
+
+    /// Counts a position reading `x` moving against the valve's command of the last
+    /// period; `X_CONTRADICTS` while it is raised.
+    #[inline(always)]
+    fn contradiction(&self, f: &mut FrameState, x: f64, on_stop: bool) -> u32 {
+        let u = f.command.u;
+        let neutral = ValveCommand::NEUTRAL.u;
+        let side = if u > neutral + fault::VALVE_OPEN {
+            1.0
+        } else if u < neutral - fault::VALVE_OPEN {
+            -1.0
+        } else {
+            0.0
+        };
+        if !f.started || on_stop || side == 0.0 || side != f.contra_side {
+            f.contra_side = side;
+            f.contra = 0;
+            f.contra_x = x;
+        } else {
+            f.contra += 1;
+            if f.contra >= self.contra_limit && side * (x - f.contra_x) < -fault::CONTRA_DISTANCE {
+                f.contra_hold = self.contra_hold;
+                f.contra = 0;
+                f.contra_side = 0.0;
+            }
+        }
+        if f.contra_hold > 0 {
+            f.contra_hold -= 1;
+            fault::X_CONTRADICTS
+        } else {
+            0
+        }
+    }
+
+    /// The reference the law tracks: the input's, shifted during a rejoin by the blend
+    /// `offset phi(t/T)` (a quintic from 1 to 0 with no slope or curvature at either
+    /// end) and its derivatives. Advances the rejoin.
+    #[inline(always)]
+    fn rejoined(&self, f: &mut FrameState, inp: &ControllerInput) -> ControllerInput {
+        if f.rejoin_len == 0 {
+            return *inp;
+        }
+        let n = f.rejoin_len as f64;
+        let s = (f.rejoin_step as f64 / n).min(1.0);
+        let t = n * self.dt;
+        let s2 = s * s;
+        let phi = 1.0 - s2 * s * (10.0 - 15.0 * s + 6.0 * s2);
+        let dphi = -30.0 * s2 * (1.0 - s) * (1.0 - s) / t;
+        let ddphi = -60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / (t * t);
+        let off = f.rejoin_offset;
+        f.rejoin_step += 1;
+        if f.rejoin_step > f.rejoin_len {
+            (f.rejoin_offset, f.rejoin_step, f.rejoin_len) = (0.0, 0, 0);
+        }
+        ControllerInput {
+            x_d: inp.x_d + off * phi,
+            dx_d: inp.dx_d + off * dphi,
+            ddx_d: inp.ddx_d + off * ddphi,
+            ..*inp
+        }
     }
 
     /// Starts a healthy step: counts it, conditions the position (notch, velocity over the
@@ -271,6 +485,28 @@ impl Frame {
         } else {
             self.velocity.step(&mut f.velocity, x_fb);
         }
+        if f.started && f.gap > 0 {
+            // Back from a fault with the piston away from the reference: rejoin it.
+            let e = x - inp.x_d;
+            let d = e.abs();
+            if d > fault::REJOIN_ERROR {
+                let t = (1.875 * d / fault::REJOIN_SPEED)
+                    .max((5.7735 * d / fault::REJOIN_ACCEL).sqrt());
+                (f.rejoin_offset, f.rejoin_step, f.rejoin_len) = (e, 0, steps(t, self.dt).max(1));
+            } else {
+                (f.rejoin_offset, f.rejoin_step, f.rejoin_len) = (0.0, 0, 0);
+            }
+        }
+        // The estimators learn from the start, and again a settling time after a fault
+        // or a rejoin, while no plausibility check is counting evidence.
+        f.clean = if first {
+            self.settle
+        } else if f.rejoin_len > 0 {
+            0
+        } else {
+            f.clean.saturating_add(1)
+        };
+        let learn = f.clean >= self.settle && f.stale == 0 && f.p_stale == 0 && f.contra_hold == 0;
         let sample = Sample {
             x,
             x_fb,
@@ -282,6 +518,7 @@ impl Frame {
             x_prev: f.x_prev,
             p_prev: f.p_prev,
             a_u_prev: f.command.a_u,
+            learn,
         };
         f.x_prev = x;
         f.p_prev = p;
@@ -303,10 +540,25 @@ impl Frame {
         inp: &ControllerInput,
     ) -> f64 {
         let mut f = *frame;
+        let back = f.started && f.gap > 0;
         let sample = self.begin(&mut f, inp);
+        let reference = self.rejoined(&mut f, inp);
+        let commit = sample.learn && (f.clean - self.settle) % self.window.max(1) == 0;
+        let step = |st: &mut L::State, f: &mut FrameState| {
+            if back {
+                L::guard(st, Guard::Restore);
+            }
+            let u = law.step(st, &mut f.command, &sample, &reference);
+            if sample.first {
+                L::guard(st, Guard::Reset);
+            } else if commit {
+                L::guard(st, Guard::Commit);
+            }
+            u
+        };
         if L::IN_PLACE {
             let backup = *state;
-            let u = law.step(state, &mut f.command, &sample, inp);
+            let u = step(state, &mut f);
             if Self::finite(&f) && L::finite(state) {
                 *frame = f;
                 u
@@ -316,7 +568,7 @@ impl Frame {
             }
         } else {
             let mut s = *state;
-            let u = law.step(&mut s, &mut f.command, &sample, inp);
+            let u = step(&mut s, &mut f);
             if Self::finite(&f) && L::finite(&s) {
                 (*frame, *state) = (f, s);
                 u
@@ -326,9 +578,15 @@ impl Frame {
         }
     }
 
-    /// Whether what the frame carries over from a step is finite.
+    /// Whether what the frame carries over from a step is finite (the rejoin's shift
+    /// is made of finite positions).
     #[inline(always)]
     pub(crate) fn finite(f: &FrameState) -> bool {
         f.command.u.is_finite() && f.command.q_d.is_finite() && f.velocity.v_hat.is_finite()
     }
+}
+
+/// `time` in control periods of `dt`, rounded (at least 0).
+fn steps(time: f64, dt: f64) -> u64 {
+    (time / dt).round() as u64
 }

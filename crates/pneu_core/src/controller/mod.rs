@@ -184,8 +184,9 @@ pub mod fault {
     pub const P_INVALID: u32 = 4;
     /// The reference was not finite.
     pub const REF_NON_FINITE: u32 = 8;
-    /// The reference was outside the stroke (5 mm margin) or faster than 10 m/s or
-    /// 10^4 m/s^2.
+    /// The reference was outside the envelope a rig can follow: beyond the end stops
+    /// (`|x_d| > L_c/2`), faster than `REF_SPEED_MAX` or accelerating harder than
+    /// `REF_ACCEL_MAX`.
     pub const REF_OUT_OF_RANGE: u32 = 16;
     /// The step produced a non-finite command or estimate (the step is undone).
     pub const NUMERIC: u32 = 32;
@@ -198,6 +199,56 @@ pub mod fault {
     pub const X_STALE: u32 = 64;
     /// Reference speed above which an unchanging position reading counts as stale, m/s.
     pub const STALE_SPEED: f64 = 0.005;
+    /// The pressure reading has not changed (bit for bit) for the gains' `stale_time`
+    /// while the valve's command contradicts it: the valve open to the supply (`u > 5 +
+    /// VALVE_OPEN`) with the reading below `(1 - P_STUCK_BAND) p_s`, or open to the
+    /// exhaust (`u < 5 - VALVE_OPEN`) with it above `(1 + P_STUCK_BAND) p_0`: an open
+    /// valve moves the port pressure unless it sits at the supply or the exhaust. Raised
+    /// until the reading changes. (At an end stop the lumped plant's `p_v` settles at
+    /// exactly `p_s` with the valve open to the supply: that is no contradiction.)
+    pub const P_STUCK: u32 = 256;
+    /// The position has moved against the valve's command: the command has stayed on one
+    /// side (`|u - 5| > VALVE_OPEN`) for `CONTRA_TIME` while the position reading moved
+    /// the other way by more than `CONTRA_DISTANCE` since the command took that side, off
+    /// the end stops. Raised for `CONTRA_HOLD`, then the law retries.
+    pub const X_CONTRADICTS: u32 = 512;
+    /// The envelope of `REF_OUT_OF_RANGE`: the largest reference speed, m/s (5 times the
+    /// paper's and the benchmark's 0.2 m/s, twice the fastest excitation's 0.5 m/s).
+    pub const REF_SPEED_MAX: f64 = 1.0;
+    /// The largest reference acceleration, m/s^2: above the nominal plant's largest
+    /// pressure-driven acceleration (`(p_s A_a - p_b A_b - p_0 A_r)/m`, 81 m/s^2); the
+    /// paper's and the benchmark's references stay within 1 m/s^2, the excitations within
+    /// 50.
+    pub const REF_ACCEL_MAX: f64 = 100.0;
+    /// The valve counts as open to the supply or the exhaust beyond `5 +- VALVE_OPEN` V.
+    pub const VALVE_OPEN: f64 = 0.5;
+    /// Relative band around `p_s` and `p_0` within which a stuck reading agrees with a
+    /// valve open to that side (`P_STUCK`).
+    pub const P_STUCK_BAND: f64 = 0.01;
+    /// Time the command stays on one side before a position moving against it counts
+    /// (`X_CONTRADICTS`), s.
+    pub const CONTRA_TIME: f64 = 0.3;
+    /// Distance against the command that contradicts it (`X_CONTRADICTS`), m.
+    pub const CONTRA_DISTANCE: f64 = 0.01;
+    /// Time `X_CONTRADICTS` stays raised (neutral valve) before the law retries, s.
+    pub const CONTRA_HOLD: f64 = 0.5;
+    /// Time after a fault (or a rejoin) before the estimators learn again, s: the
+    /// filters restarted on their inputs settle meanwhile.
+    pub const SETTLE_TIME: f64 = 0.25;
+    /// The trusted estimates: a snapshot taken every `TRUST_WINDOW` of clean steps
+    /// becomes trusted once the next window has been clean too (so the trusted values
+    /// are `TRUST_WINDOW` to twice that old, older than any detection delay). A fault
+    /// restores them.
+    pub const TRUST_WINDOW: f64 = 0.5;
+    /// After a fault, an error `|x - x_d|` above `REJOIN_ERROR` is not fed to the law
+    /// at once: the law tracks the reference shifted to the measured position, the shift
+    /// blended to 0 by a quintic over the time it takes at `REJOIN_SPEED` and
+    /// `REJOIN_ACCEL` (the paper's envelope: a bumpless return), m.
+    pub const REJOIN_ERROR: f64 = 0.005;
+    /// Peak speed of the rejoin's shift, m/s.
+    pub const REJOIN_SPEED: f64 = 0.2;
+    /// Peak acceleration of the rejoin's shift, m/s^2.
+    pub const REJOIN_ACCEL: f64 = 2.0;
 }
 
 /// The active law's mutable state. Plain data without a heap allocation (so that a state
@@ -210,6 +261,16 @@ pub enum LawState {
     Dsc(DscState),
     /// The line-preview law's state.
     LinePreview(LinePreviewState),
+}
+
+impl LawState {
+    /// Applies `action` to the active law's trusted estimates.
+    pub(crate) fn guard(&mut self, action: frame::Guard) {
+        match self {
+            Self::Dsc(s) => s.guard(action),
+            Self::LinePreview(s) => s.guard(action),
+        }
+    }
 }
 
 /// Mutable state of the controller: the frame's (counters, filters, valve command, faults)

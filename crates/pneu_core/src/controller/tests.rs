@@ -43,9 +43,11 @@ fn notch_removes_its_frequency_from_the_feedback_only() {
         for k in 0..3000 {
             let t = k as f64 * 1e-3;
             let x = 0.01 + 0.002 * (2.0 * std::f64::consts::PI * f0 * t).sin();
+            // A live sensor's reading changes (an unchanged one against an open valve
+            // is stuck: `P_STUCK`).
             let inp = ControllerInput {
                 x,
-                p_v: 2.8e5,
+                p_v: 2.8e5 + (k % 3) as f64,
                 p_a: f64::NAN,
                 x_d: 0.01,
                 dx_d: 0.0,
@@ -72,7 +74,7 @@ fn a_non_finite_step_is_undone() {
     let c = controller(ControllerKind::Dsc);
     let inp = |k: usize| ControllerInput {
         x: 0.01 + 1e-5 * k as f64,
-        p_v: 3.0e5,
+        p_v: 3.0e5 + k as f64,
         p_a: f64::NAN,
         x_d: 0.012,
         dx_d: 0.01,
@@ -96,6 +98,12 @@ fn a_non_finite_step_is_undone() {
             gap: f.gap + 1,
             fault: fault::NUMERIC,
             fault_count: f.fault_count + 1,
+            clean: 0,
+            // The plausibility checks' evidence is counted before the step.
+            p_stale: st.frame.p_stale,
+            contra: st.frame.contra,
+            contra_side: st.frame.contra_side,
+            contra_x: st.frame.contra_x,
             command: crate::valve::ValveCommand {
                 a_u: 0.0,
                 u: U_NEUTRAL,
@@ -115,6 +123,8 @@ fn a_non_finite_step_is_undone() {
     };
     c.step(&mut other, &bad);
     other.frame.fault = fault::NUMERIC;
+    // (An unusable position is not counted as evidence against the command.)
+    other.frame.contra = st.frame.contra;
     assert_eq!(other, st);
 }
 
@@ -126,7 +136,7 @@ fn line_preview_steps_roll_back_and_hold_on_faults() {
     let c = controller(ControllerKind::LinePreview);
     let inp = |k: usize| ControllerInput {
         x: 0.01 + 1e-5 * k as f64,
-        p_v: 3.0e5,
+        p_v: 3.0e5 + k as f64,
         p_a: f64::NAN,
         x_d: 0.012,
         dx_d: 0.01,

@@ -124,7 +124,7 @@ impl DscLaw {
         let (v, restart) = (s.v, s.restart);
         // Steps 1-2 (Eq. 11-20): virtual velocity, adaptation, virtual chamber pressure.
         let x2d = self.virtual_velocity(st, s.x_fb, inp.x_d, inp.dx_d, inp.ddx_d, restart);
-        let sd = self.virtual_chamber_pressure(st, v, x2d, inp.ddx_d, restart);
+        let sd = self.virtual_chamber_pressure(st, v, x2d, inp.ddx_d, restart, s.learn);
         // Steps 3-4 (Eq. 21-25): the wanted valve flow through the line, or into the one
         // volume of section 7, and the pressure the valve works against.
         let v_a = self.params.chamber_volume(s.x);
@@ -169,7 +169,8 @@ impl DscLaw {
     /// `s_1 = v^ - x2d`, `sbar` of Eq. 15 from the estimates before this step's update,
     /// then the estimates' update (`adapt`) and the filter `tau_2 sd' + sd = sbar` (Eq.
     /// 20). `v` is the velocity estimate, m/s; `ddx_d` the reference acceleration (only for
-    /// `friction_ref`). Sets `s1` and the estimates; returns `(sd, sd')`, Pa and Pa/s.
+    /// `friction_ref`); the estimates adapt only when `learn` (the frame's plausibility
+    /// gate). Sets `s1` and the estimates; returns `(sd, sd')`, Pa and Pa/s.
     #[inline(always)]
     fn virtual_chamber_pressure(
         &self,
@@ -178,6 +179,7 @@ impl DscLaw {
         (x2d, dx2d): Filtered,
         ddx_d: f64,
         first: bool,
+        learn: bool,
     ) -> Filtered {
         let g = &self.gains;
         st.s1 = v - x2d;
@@ -197,7 +199,9 @@ impl DscLaw {
         let sbar = ((self.load + st.b_hat * v + st.F_f_hat * s_f + st.d_f_hat) * self.inv_m + dx2d
             - (g.k2 + self.robust) * st.s1)
             * self.inv_a_bar;
-        self.adapt(st, v, s_f_v);
+        if learn {
+            self.adapt(st, v, s_f_v);
+        }
         filter(&mut st.sd, sbar, self.f2, self.r2, first)
     }
 
@@ -293,6 +297,10 @@ impl LawStep for DscLaw {
     #[inline(always)]
     fn finite(st: &DscState) -> bool {
         st.finite()
+    }
+
+    fn guard(st: &mut DscState, action: crate::controller::frame::Guard) {
+        st.guard(action);
     }
 }
 

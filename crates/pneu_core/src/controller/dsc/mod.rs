@@ -11,6 +11,7 @@ pub use self::gains::{DscGains, PRESETS};
 pub(crate) use self::law::DscLaw;
 use self::observer::ObserverState;
 use crate::checkpoint::Slot;
+use crate::controller::frame::{Guard, Trusted};
 
 /// The DSC law's mutable state: the observer's estimates, the DSC filters, the adaptive
 /// estimates and the surface errors of the last step. Plain data.
@@ -40,11 +41,17 @@ pub struct DscState {
     pub s2: f64,
     /// See `e1`.
     pub s3: f64,
+    /// The trusted estimates `[b^, F^_f, d^_f]` (restored after a fault).
+    pub trust: Trusted<3>,
 }
 
 impl DscState {
-    /// Words of the state in a checkpoint.
-    pub const WORDS: usize = 12;
+    /// Words of the state in a checkpoint: `LEGACY_WORDS`, then `EXT_WORDS`.
+    pub const WORDS: usize = Self::LEGACY_WORDS + Self::EXT_WORDS;
+    /// Words in the formats before the trusted estimates (`PNEUCS03/05`).
+    pub const LEGACY_WORDS: usize = 12;
+    /// Words of the trusted estimates, written after the frame's.
+    pub const EXT_WORDS: usize = 6;
 
     /// The state before the first step: the a-priori estimates of `gains`, the observer
     /// at `observer_init` Pa (both pressures).
@@ -64,11 +71,12 @@ impl DscState {
             s1: 0.0,
             s2: 0.0,
             s3: 0.0,
+            trust: Trusted::new([gains.b_hat0, gains.F_f_hat0, gains.d_f_hat0]),
         }
     }
 
     /// The one list of the state's fields, by name, in checkpoint order (format 03's).
-    pub(crate) fn slots(&mut self) -> [(&'static str, Slot<'_>); Self::WORDS] {
+    pub(crate) fn slots(&mut self) -> [(&'static str, Slot<'_>); Self::LEGACY_WORDS] {
         [
             ("p_a_hat", Slot::Pressure(&mut self.observer.p_a)),
             ("p_l_hat", Slot::Pressure(&mut self.observer.p_l)),
@@ -83,6 +91,20 @@ impl DscState {
             ("s2", Slot::F64(&mut self.s2)),
             ("s3", Slot::F64(&mut self.s3)),
         ]
+    }
+
+    /// The trusted estimates' fields, in checkpoint order (after the frame's).
+    pub(crate) fn ext_slots(&mut self) -> [(&'static str, Slot<'_>); 2] {
+        [
+            ("trusted", Slot::Array(&mut self.trust.trusted)),
+            ("candidate", Slot::Array(&mut self.trust.candidate)),
+        ]
+    }
+
+    /// Applies `action` to the trusted estimates.
+    pub(crate) fn guard(&mut self, action: Guard) {
+        let now = [self.b_hat, self.F_f_hat, self.d_f_hat];
+        [self.b_hat, self.F_f_hat, self.d_f_hat] = self.trust.apply(action, now);
     }
 
     /// Whether the values a step carries over are finite.
@@ -100,5 +122,6 @@ impl DscState {
         ]
         .iter()
         .all(|v| v.is_finite())
+            && self.trust.finite()
     }
 }

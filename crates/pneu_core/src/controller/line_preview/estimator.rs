@@ -57,9 +57,17 @@ mod solve_tests {
 impl LinePreviewLaw {
     /// The estimator's step (part 3): reconstructs the chamber pressure `est_delay` ago
     /// from the measured `p_v` and the valve flow of the command held over the last
-    /// period, and updates the estimates of `b`, `F_f` and the load.
+    /// period, and updates the estimates of `b`, `F_f` and the load when `learn` (the
+    /// frame's plausibility gate: the filters run either way).
     #[inline(always)]
-    pub(super) fn estimate(&self, st: &mut LinePreviewState, p_v: f64, v_now: f64, a_u: f64) {
+    pub(super) fn estimate(
+        &self,
+        st: &mut LinePreviewState,
+        p_v: f64,
+        v_now: f64,
+        a_u: f64,
+        learn: bool,
+    ) {
         let p = &self.params;
         let g = &self.gains;
         let q_v = self.valve.flow(a_u, p_v);
@@ -82,7 +90,7 @@ impl LinePreviewLaw {
         let [force, v_f, s_f] = st.lp2;
         // Inertia of the filtered velocity: its derivative is w (stage 1 - stage 2).
         let accel = (st.lp1[1] - v_f) * g.est_bandwidth;
-        if v_f.abs() < g.est_v_min {
+        if !learn || v_f.abs() < g.est_v_min {
             return;
         }
         let y = force - p.m * accel;
@@ -158,7 +166,7 @@ mod tests {
             let lag = k - delay as i64;
             let q = params.A_a * vel(lag) / rt;
             let p_v = p_a(lag) / (1.0 + law.z_c * q);
-            law.estimate(&mut st, p_v, vel(k), 0.0);
+            law.estimate(&mut st, p_v, vel(k), 0.0, true);
         }
         assert!((st.b_hat - b).abs() < 0.05 * b, "b^ = {}", st.b_hat);
         assert!((st.F_f_hat - f_f).abs() < 0.05 * f_f, "F^ = {}", st.F_f_hat);
@@ -167,11 +175,11 @@ mod tests {
         // nothing, even from a pressure the force balance cannot explain: no drift
         // without excitation.
         for _ in 0..2000 {
-            law.estimate(&mut st, (load + d) / params.A_a, 0.0, 0.0);
+            law.estimate(&mut st, (load + d) / params.A_a, 0.0, 0.0, true);
         }
         let held = (st.b_hat, st.F_f_hat, st.d_f_hat);
         for _ in 0..5000 {
-            law.estimate(&mut st, p_a(0) + 3e4, 0.0, 0.0);
+            law.estimate(&mut st, p_a(0) + 3e4, 0.0, 0.0, true);
         }
         assert_eq!(held, (st.b_hat, st.F_f_hat, st.d_f_hat));
     }

@@ -158,7 +158,7 @@ impl LinePreviewLaw {
         } else if s.restart {
             self.restart(st, p_v, s.v);
         }
-        self.estimate(st, p_v, s.v, s.a_u_prev);
+        self.estimate(st, p_v, s.v, s.a_u_prev, s.learn);
         let q_d = self.valve_flow(st, s.x_fb, p_v, s.v, inp, s.restart);
         *cmd = self.valve.command(q_d, p_v);
         cmd.u
@@ -249,6 +249,10 @@ impl LawStep for LinePreviewLaw {
     #[inline(always)]
     fn finite(st: &LinePreviewState) -> bool {
         st.finite()
+    }
+
+    fn guard(st: &mut LinePreviewState, action: crate::controller::frame::Guard) {
+        st.guard(action);
     }
 }
 

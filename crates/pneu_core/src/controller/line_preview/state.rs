@@ -2,6 +2,11 @@
 
 use super::LinePreviewGains;
 use crate::checkpoint::Slot;
+use crate::controller::frame::{Guard, Trusted};
+
+/// Words of the estimator's trusted state: the estimates, the information matrix and
+/// vector.
+pub const TRUSTED_WORDS: usize = 12;
 
 /// Capacity of the estimator's delay line, samples: `est_delay / dt` may not exceed it.
 pub const LINE_HISTORY: usize = 64;
@@ -50,11 +55,18 @@ pub struct LinePreviewState {
     pub f_fb: f64,
     /// The valve loop's low-passed `p_v` (`pv_filter`), Pa.
     pub p_v_filtered: f64,
+    /// The estimator's trusted state `[b^, F^_f, d^_f, info, info_vec]` (restored after
+    /// a fault).
+    pub trust: Trusted<TRUSTED_WORDS>,
 }
 
 impl LinePreviewState {
-    /// Words of the state in a checkpoint.
-    pub const WORDS: usize = LINE_HISTORY + 30;
+    /// Words of the state in a checkpoint: `LEGACY_WORDS`, then `EXT_WORDS`.
+    pub const WORDS: usize = Self::LEGACY_WORDS + Self::EXT_WORDS;
+    /// Words in the formats before the trusted estimates (`PNEULP01/02`).
+    pub const LEGACY_WORDS: usize = LINE_HISTORY + 30;
+    /// Words of the trusted estimates, written after the frame's.
+    pub const EXT_WORDS: usize = 2 * TRUSTED_WORDS;
 
     /// The state before the first step (the estimates are set from the model and the
     /// measured pressure at the first valid step).
@@ -78,7 +90,40 @@ impl LinePreviewState {
             p_src: 0.0,
             f_fb: 0.0,
             p_v_filtered: 0.0,
+            trust: Trusted::new([0.0; TRUSTED_WORDS]),
         }
+    }
+
+    /// The trusted estimates' fields, in checkpoint order (after the frame's).
+    pub(crate) fn ext_slots(&mut self) -> [(&'static str, Slot<'_>); 2] {
+        [
+            ("trusted", Slot::Array(&mut self.trust.trusted)),
+            ("candidate", Slot::Array(&mut self.trust.candidate)),
+        ]
+    }
+
+    /// Applies `action` to the estimator's trusted state.
+    pub(crate) fn guard(&mut self, action: Guard) {
+        let i = &self.info;
+        let v = &self.info_vec;
+        let now = [
+            self.b_hat,
+            self.F_f_hat,
+            self.d_f_hat,
+            i[0],
+            i[1],
+            i[2],
+            i[3],
+            i[4],
+            i[5],
+            v[0],
+            v[1],
+            v[2],
+        ];
+        let [b, f, d, i0, i1, i2, i3, i4, i5, v0, v1, v2] = self.trust.apply(action, now);
+        (self.b_hat, self.F_f_hat, self.d_f_hat) = (b, f, d);
+        self.info = [i0, i1, i2, i3, i4, i5];
+        self.info_vec = [v0, v1, v2];
     }
 
     /// The one list of the state's fields, by name, in checkpoint order.
@@ -119,6 +164,7 @@ impl LinePreviewState {
             && [self.b_hat, self.F_f_hat, self.d_f_hat, self.p_a_rec]
                 .iter()
                 .all(|v| v.is_finite())
+            && self.trust.finite()
             && (self.force_i
                 + self.a_prev
                 + self.p_star
