@@ -19,7 +19,7 @@ import pneumri
 P = pneumri.PlantParams()
 FLAGS = pneumri.FAULT_FLAGS
 DT = 1e-3
-T0 = 3.0  # the probe's start: after the sine's first period (2 s) and 1 s of settling
+T0 = 4.0  # the probe's start: the last period before it (2-4 s) is past the start's transient
 PERIOD = 2.0  # the paper's sine, 0.5 Hz
 TARGET = 2.51e-3  # the paper's sine figure of the maximum error
 RECOVERY = 2.0
@@ -97,14 +97,16 @@ def test_each_probe_is_flagged_and_recovered_within_2_s(controller, probe):
 
 
 def test_a_drifting_position_reading_contradicts_the_command():
-    # The position reading runs away at 5 cm/s: the controller opens the valve to follow
-    # it back, the reading keeps moving against the command.
-    t, _, flags = run("line-preview", drift=-0.05, duration=T0 + 1.5)
+    # The position reading drifts down at 5 cm/s from the truth: the controller keeps the
+    # reading on the reference, so the piston climbs until it rests on the upper stop;
+    # there the valve is open to the supply while the reading keeps falling.
+    t, _, flags = run("line-preview", drift=-0.05, duration=T0 + 4.0)
     hit = np.nonzero(flags & FLAGS["X_CONTRADICTS"])[0]
     assert hit.size, np.unique(flags)
-    # Detected within CONTRA_TIME plus the time the drift takes to reach CONTRA_DISTANCE
-    # against the command (0.2 s), with a margin of 0.5 s.
-    assert t[hit[0]] - T0 < 0.3 + 0.2 + 0.5
+    assert not np.any(flags[t < T0])
+    # It stays raised CONTRA_HOLD (0.5 s) at a time: neutral valve.
+    first = hit[0]
+    assert np.all(flags[first : first + 490] & FLAGS["X_CONTRADICTS"])
 
 
 def test_estimates_are_restored_to_trusted_values_after_a_stuck_pressure():
@@ -131,7 +133,7 @@ def test_estimates_are_restored_to_trusted_values_after_a_stuck_pressure():
 
 
 @pytest.mark.parametrize("controller", ["line-preview", "dsc", "no-line-compensation"])
-@pytest.mark.parametrize("reference", ["sine", "multi-sine", "step"])
+@pytest.mark.parametrize("reference", ["sine", "smooth-square", "periodic-4s", "disturbance"])
 def test_no_flag_on_the_papers_references(controller, reference):
     if reference not in pneumri.scenarios.DURATIONS:
         pytest.skip(f"no reference {reference}")

@@ -12,9 +12,9 @@ use crate::error::{
 };
 
 /// Length of the longest controller checkpoint, bytes: a buffer this long holds any
-/// kind's (`pneu_controller_state_size` gives a controller's own: 268 bytes for the DSC and
-/// the comparison law, 924 for line-preview; each ends in a CRC-32C of the bytes before it).
-pub const PNEU_CONTROLLER_STATE_BYTES: usize = 924;
+/// kind's (`pneu_controller_state_size` gives a controller's own: 388 bytes for the DSC and
+/// the comparison law, 1188 for line-preview; each ends in a CRC-32C of the bytes before it).
+pub const PNEU_CONTROLLER_STATE_BYTES: usize = 1188;
 
 /// Fault flag: the position measurement was not finite.
 pub const PNEU_FAULT_X_NON_FINITE: u32 = 1;
@@ -24,8 +24,8 @@ pub const PNEU_FAULT_X_OUT_OF_RANGE: u32 = 2;
 pub const PNEU_FAULT_P_INVALID: u32 = 4;
 /// Fault flag: the reference was not finite.
 pub const PNEU_FAULT_REF_NON_FINITE: u32 = 8;
-/// Fault flag: the reference was outside the stroke (5 mm margin) or faster than 10 m/s
-/// or 10^4 m/s^2.
+/// Fault flag: the reference was outside the envelope a rig can follow: beyond the end
+/// stops (|x_d| > L_c/2), faster than 1 m/s or accelerating harder than 100 m/s^2.
 pub const PNEU_FAULT_REF_OUT_OF_RANGE: u32 = 16;
 /// Fault flag: the step produced a non-finite value and was undone.
 pub const PNEU_FAULT_NUMERIC: u32 = 32;
@@ -35,6 +35,13 @@ pub const PNEU_FAULT_X_STALE: u32 = 64;
 /// Fault flag: the state was not made by a controller of this kind (not reachable through
 /// this API, whose controllers own their state; listed for the core's flag set).
 pub const PNEU_FAULT_STATE_KIND: u32 = 128;
+/// Fault flag: the pressure reading has not changed for `stale_time` while the valve's
+/// command contradicts it (open to the supply with the reading below 0.99 p_s, or to the
+/// exhaust with it above 1.01 p_0): a stuck sensor; raised until the reading changes.
+pub const PNEU_FAULT_P_STUCK: u32 = 256;
+/// Fault flag: the position moved more than 10 mm against a valve command that stayed on
+/// one side for 0.3 s (off the end stops); raised for 0.5 s, then the law retries.
+pub const PNEU_FAULT_X_CONTRADICTS: u32 = 512;
 /// What `pneu_controller_fault` returns for a NULL controller (every bit set).
 pub const PNEU_FAULT_INVALID_HANDLE: u32 = 0xFFFF_FFFF;
 

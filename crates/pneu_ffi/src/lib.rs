@@ -35,9 +35,10 @@ pub use controller::{
     pneu_controller_fault, pneu_controller_free, pneu_controller_measures, pneu_controller_new,
     pneu_controller_reset, pneu_controller_restore, pneu_controller_save,
     pneu_controller_state_size, pneu_controller_step, PneuController, PNEU_CONTROLLER_STATE_BYTES,
-    PNEU_FAULT_INVALID_HANDLE, PNEU_FAULT_NUMERIC, PNEU_FAULT_P_INVALID, PNEU_FAULT_REF_NON_FINITE,
-    PNEU_FAULT_REF_OUT_OF_RANGE, PNEU_FAULT_STATE_KIND, PNEU_FAULT_X_NON_FINITE,
-    PNEU_FAULT_X_OUT_OF_RANGE, PNEU_FAULT_X_STALE,
+    PNEU_FAULT_INVALID_HANDLE, PNEU_FAULT_NUMERIC, PNEU_FAULT_P_INVALID, PNEU_FAULT_P_STUCK,
+    PNEU_FAULT_REF_NON_FINITE, PNEU_FAULT_REF_OUT_OF_RANGE, PNEU_FAULT_STATE_KIND,
+    PNEU_FAULT_X_CONTRADICTS, PNEU_FAULT_X_NON_FINITE, PNEU_FAULT_X_OUT_OF_RANGE,
+    PNEU_FAULT_X_STALE,
 };
 pub use error::{
     pneu_last_error, pneu_last_error_code, PNEU_ERR_ARGUMENT, PNEU_ERR_FIELD, PNEU_ERR_NON_FINITE,
@@ -69,6 +70,8 @@ mod tests {
                 PNEU_FAULT_NUMERIC,
                 PNEU_FAULT_X_STALE,
                 PNEU_FAULT_STATE_KIND,
+                PNEU_FAULT_P_STUCK,
+                PNEU_FAULT_X_CONTRADICTS,
             ],
             [
                 fault::X_NON_FINITE,
@@ -79,6 +82,8 @@ mod tests {
                 fault::NUMERIC,
                 fault::X_STALE,
                 fault::STATE_KIND,
+                fault::P_STUCK,
+                fault::X_CONTRADICTS,
             ]
         );
         let all = PNEU_FAULT_X_NON_FINITE
@@ -88,7 +93,9 @@ mod tests {
             | PNEU_FAULT_REF_OUT_OF_RANGE
             | PNEU_FAULT_NUMERIC
             | PNEU_FAULT_X_STALE
-            | PNEU_FAULT_STATE_KIND;
+            | PNEU_FAULT_STATE_KIND
+            | PNEU_FAULT_P_STUCK
+            | PNEU_FAULT_X_CONTRADICTS;
         assert_ne!(all, PNEU_FAULT_INVALID_HANDLE);
         // The codes follow the order of ControllerKind::NAMES.
         for (code, name) in ControllerKind::NAMES.iter().enumerate() {

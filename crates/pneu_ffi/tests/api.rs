@@ -342,6 +342,28 @@ fn faults_are_flags_not_errors() {
             PNEU_OK
         );
         assert_eq!(pneu_controller_fault(k), PNEU_FAULT_REF_OUT_OF_RANGE);
+        // A reference beyond the stated envelope: 9.99 m/s, 9,999 m/s^2.
+        for (dx_d, ddx_d) in [(9.99, 0.0), (0.0, 9999.0)] {
+            pneu_controller_step(k, 0.0, 3e5, 0.0, dx_d, ddx_d, &mut u);
+            assert_eq!(pneu_controller_fault(k), PNEU_FAULT_REF_OUT_OF_RANGE);
+            assert_eq!(u, 5.0);
+        }
+        // A pressure reading stuck at 3 bar while the controller, 40 mm short of its
+        // reference, opens the valve to the supply: flagged within stale_time (20 ms),
+        // the valve neutral, until the reading changes.
+        assert_eq!(pneu_controller_reset(k), PNEU_OK);
+        let mut flagged = None;
+        for i in 0..200 {
+            pneu_controller_step(k, 0.0, 3e5, 0.04, 0.0, 0.0, &mut u);
+            if pneu_controller_fault(k) == PNEU_FAULT_P_STUCK {
+                flagged = Some(i);
+                assert_eq!(u, 5.0);
+                break;
+            }
+        }
+        assert!(matches!(flagged, Some(i) if i <= 40), "{flagged:?}");
+        pneu_controller_step(k, 0.0, 3.001e5, 0.04, 0.0, 0.0, &mut u);
+        assert_eq!(pneu_controller_fault(k), 0);
         assert_eq!(pneu_controller_reset(k), PNEU_OK);
         pneu_controller_free(k);
     }
