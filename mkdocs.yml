@@ -13,6 +13,7 @@ nav:
   - Controllers and extensions: controllers.md
   - Identification: identification.md
   - Benchmark of rigs and references: benchmark.md
+  - Fault flags and plausibility monitoring: plausibility.md
   - Embedding (C API): embedding.md
   - Speed (measured figures): benchmarks.md
   - Gymnasium environment: gym.md
