@@ -16,9 +16,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-import test_plausibility as probes  # noqa: E402
+import test_plausibility as probes
 
-import pneumri  # noqa: E402
+import pneumri
 
 
 def main() -> None:
