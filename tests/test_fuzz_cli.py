@@ -11,22 +11,12 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
+from test_fuzz_api import _fuzz  # the suite's one fuzz setting (derandomized)
 
 import pneumri
 from pneumri.cli import main
-
-
-def _fuzz(n: int):
-    return settings(
-        max_examples=n,
-        deadline=None,
-        derandomize=True,
-        database=None,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
-    )
-
 
 NUMBERS = st.sampled_from(["0", "-1", "nan", "inf", "1e400", "x", "", "0.5", "1", "2.5e5"])
 SMALL_TIMES = st.sampled_from(["0.05", "0.2", "0", "-1", "nan", "x", "1e9"])
