@@ -1061,6 +1061,19 @@ def test_controller_state_and_reset():
         "fault_count",
         "gap",
         "stale",
+        # the plausibility monitoring (docs/plausibility.md)
+        "clean",
+        "p_stale",
+        "contra",
+        "contra_side",
+        "contra_x",
+        "contra_hold",
+        "rejoin_offset",
+        "rejoin_step",
+        "rejoin_len",
+        # the law's trusted estimates
+        "trusted",
+        "candidate",
     }
     dsc_keys = {
         "p_a_hat",
@@ -1207,8 +1220,9 @@ def test_the_default_observer_init_with_the_comparison_controller_is_fine():
 
 def test_fault_flags_exports_every_flag():
     flags = pneumri.FAULT_FLAGS
-    assert len(flags) == 8
-    assert sorted(flags.values()) == [1, 2, 4, 8, 16, 32, 64, 128]
+    assert len(flags) == 10
+    assert sorted(flags.values()) == [1, 2, 4, 8, 16, 32, 64, 128, 256, 512]
+    assert (flags["P_STUCK"], flags["X_CONTRADICTS"]) == (256, 512)
 
 
 def test_plant_params_line_geometry_is_consistent_and_immutable():

@@ -39,12 +39,14 @@ PROBES = {
 
 
 def run(controller, probe=None, *, drift=0.0, ref="sine", duration=None):
-    """Steps the nominal lumped plant under ``controller`` on ``ref``, the reading the
-    controller gets corrupted by ``probe`` from ``T0`` (or the position reading drifting
-    by ``drift`` m/s from ``T0``). Returns t, the true error x - x_d and the flags."""
+    """Steps the nominal lumped plant under ``controller`` on ``ref`` (a scenario's name or
+    a ``pneumri.Reference``), the reading the controller gets corrupted by ``probe`` from
+    ``T0`` (or the position reading drifting by ``drift`` m/s from ``T0``). Returns t, the
+    true error x - x_d and the flags."""
     what, value, length, _ = PROBES[probe] if probe else (None, None, 0.0, None)
     total = duration or T0 + length + AFTER
-    t, xd, dxd, ddxd = pneumri.Reference(ref).sample(total, DT)
+    reference = ref if isinstance(ref, pneumri.Reference) else pneumri.Reference(ref)
+    t, xd, dxd, ddxd = reference.sample(total, DT)
     plant = pneumri.Plant(P, dt=DT)
     ctl = pneumri.Controller(controller=controller, dt=DT)
     xm, pm = plant.measure()
@@ -96,14 +98,24 @@ def test_each_probe_is_flagged_and_recovered_within_2_s(controller, probe):
     assert not np.any(flags[t >= T0 + length + 0.1])
 
 
-def test_a_drifting_position_reading_contradicts_the_command():
-    # The position reading drifts down at 5 cm/s from the truth: the controller keeps the
-    # reading on the reference, so the piston climbs until it rests on the upper stop;
-    # there the valve is open to the supply while the reading keeps falling.
-    t, _, flags = run("line-preview", drift=-0.05, duration=T0 + 4.0)
+@pytest.mark.parametrize("controller", ["line-preview", "dsc"])
+def test_a_drifting_position_reading_contradicts_the_command(controller):
+    # Holding at mid-stroke, the position reading drifts down at 5 cm/s from the truth:
+    # the controller chases it, the piston climbs onto the upper stop (the reading then
+    # 75 mm below it), and there the valve drives the piston up while the reading
+    # keeps falling.
+    total = T0 + 3.0
+    hold = pneumri.Reference.from_arrays(
+        np.arange(round(total / DT)) * DT, np.zeros(round(total / DT))
+    )
+    t, _, flags = run(controller, drift=-0.05, ref=hold, duration=total)
     hit = np.nonzero(flags & FLAGS["X_CONTRADICTS"])[0]
     assert hit.size, np.unique(flags)
     assert not np.any(flags[t < T0])
+    # Detected within CONTRA_TIME (0.3 s) + the time the drift takes to put 10 mm against
+    # the valve (0.2 s) after the piston has reached the stop (at most the 1.5 s the
+    # drift takes to open 75 mm), with 0.5 s to spare.
+    assert t[hit[0]] - T0 < 1.5 + 0.3 + 0.2 + 0.5
     # It stays raised CONTRA_HOLD (0.5 s) at a time: neutral valve.
     first = hit[0]
     assert np.all(flags[first : first + 490] & FLAGS["X_CONTRADICTS"])

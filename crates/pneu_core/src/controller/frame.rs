@@ -293,6 +293,9 @@ pub(crate) struct Frame {
     /// Supply and exhaust pressures, Pa (`fault::P_STUCK`).
     p_s: f64,
     p_0: f64,
+    /// The chamber pressure that balances the load, `(p_b A_b + p_0 A_r)/A_a`, Pa
+    /// (`fault::X_CONTRADICTS`).
+    p_balance: f64,
     /// `fault::SETTLE_TIME`, `TRUST_WINDOW`, `CONTRA_TIME` and `CONTRA_HOLD` in steps.
     settle: u64,
     window: u64,
@@ -327,6 +330,7 @@ impl Frame {
             stale_limit: (g.stale_time / dt).round() as u64,
             p_s: params.p_s,
             p_0: params.p_0,
+            p_balance: (params.p_b * params.A_b + params.p_0 * params.A_r) / params.A_a,
             settle: steps(fault::SETTLE_TIME, dt),
             window: steps(fault::TRUST_WINDOW, dt),
             contra_limit: steps(fault::CONTRA_TIME, dt),
@@ -387,23 +391,28 @@ impl Frame {
             }
         }
         if faults & (fault::X_NON_FINITE | fault::X_OUT_OF_RANGE) == 0 {
-            faults |= self.contradiction(f, inp.x, on_stop);
+            faults |= self.contradiction(f, inp.x, p, on_stop);
         }
         faults
     }
 
-    /// Counts a position reading `x` moving against the valve's command of the last
-    /// period; `X_CONTRADICTS` while it is raised.
+    /// Counts a position reading `x` moving against the valve driving it (the command of
+    /// the last period, the pressure reading `p`); `X_CONTRADICTS` while it is raised.
     #[inline(always)]
-    fn contradiction(&self, f: &mut FrameState, x: f64, on_stop: bool) -> u32 {
-        let u = f.command.u;
-        let neutral = ValveCommand::NEUTRAL.u;
-        let side = if u > neutral + fault::VALVE_OPEN {
-            1.0
-        } else if u < neutral - fault::VALVE_OPEN {
-            -1.0
-        } else {
-            0.0
+    fn contradiction(&self, f: &mut FrameState, x: f64, p: f64, on_stop: bool) -> u32 {
+        // The valve drives the piston one way when it is open to that side and the
+        // pressure is `CONTRA_PRESSURE` beyond the one that balances the load: the net
+        // force then exceeds the friction, and a piston going the other way turns within
+        // millimetres (an open valve alone only sets the pressure's rate, which the
+        // motion's compression can oppose for a while).
+        let (u, neutral) = (f.command.u, ValveCommand::NEUTRAL.u);
+        let supply = u > neutral + fault::VALVE_OPEN && p > self.p_balance + fault::CONTRA_PRESSURE;
+        let exhaust =
+            u < neutral - fault::VALVE_OPEN && p < self.p_balance - fault::CONTRA_PRESSURE;
+        let side = match (supply, exhaust) {
+            (true, _) => 1.0,
+            (_, true) => -1.0,
+            _ => 0.0,
         };
         if !f.started || on_stop || side == 0.0 || side != f.contra_side {
             f.contra_side = side;

@@ -207,10 +207,13 @@ pub mod fault {
     /// until the reading changes. (At an end stop the lumped plant's `p_v` settles at
     /// exactly `p_s` with the valve open to the supply: that is no contradiction.)
     pub const P_STUCK: u32 = 256;
-    /// The position has moved against the valve's command: the command has stayed on one
-    /// side (`|u - 5| > VALVE_OPEN`) for `CONTRA_TIME` while the position reading moved
-    /// the other way by more than `CONTRA_DISTANCE` since the command took that side, off
-    /// the end stops. Raised for `CONTRA_HOLD`, then the law retries.
+    /// The position has moved against the valve driving it: for `CONTRA_TIME` the valve
+    /// has stayed open to one side (`|u - 5| > VALVE_OPEN`) with the measured pressure
+    /// more than `CONTRA_PRESSURE` beyond the one that balances the load (`(p_b A_b + p_0
+    /// A_r)/A_a`) that way, while the position reading moved the other way by more than
+    /// `CONTRA_DISTANCE`, off the end stops. (The net force then exceeds the friction: a
+    /// piston going the other way turns within millimetres.) Raised for `CONTRA_HOLD`,
+    /// then the law retries.
     pub const X_CONTRADICTS: u32 = 512;
     /// The envelope of `REF_OUT_OF_RANGE`: the largest reference speed, m/s (5 times the
     /// paper's and the benchmark's 0.2 m/s, twice the fastest excitation's 0.5 m/s).
@@ -225,11 +228,14 @@ pub mod fault {
     /// Relative band around `p_s` and `p_0` within which a stuck reading agrees with a
     /// valve open to that side (`P_STUCK`).
     pub const P_STUCK_BAND: f64 = 0.01;
-    /// Time the command stays on one side before a position moving against it counts
-    /// (`X_CONTRADICTS`), s.
+    /// Time the valve drives the piston one way before a position moving against it
+    /// counts (`X_CONTRADICTS`), s.
     pub const CONTRA_TIME: f64 = 0.3;
     /// Distance against the command that contradicts it (`X_CONTRADICTS`), m.
     pub const CONTRA_DISTANCE: f64 = 0.01;
+    /// Pressure beyond the load's balance that drives the piston (`X_CONTRADICTS`), Pa:
+    /// 1 bar is 7.9 N on the nominal piston, more than its friction at 0.2 m/s (4 N).
+    pub const CONTRA_PRESSURE: f64 = 1e5;
     /// Time `X_CONTRADICTS` stays raised (neutral valve) before the law retries, s.
     pub const CONTRA_HOLD: f64 = 0.5;
     /// Time after a fault (or a rejoin) before the estimators learn again, s: the

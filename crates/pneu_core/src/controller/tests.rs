@@ -124,7 +124,11 @@ fn a_non_finite_step_is_undone() {
     c.step(&mut other, &bad);
     other.frame.fault = fault::NUMERIC;
     // (An unusable position is not counted as evidence against the command.)
-    other.frame.contra = st.frame.contra;
+    (
+        other.frame.contra,
+        other.frame.contra_side,
+        other.frame.contra_x,
+    ) = (st.frame.contra, st.frame.contra_side, st.frame.contra_x);
     assert_eq!(other, st);
 }
 
@@ -442,4 +446,181 @@ fn kind_names_round_trip() {
         .allowed
         .contains("dsc"));
     let _ = controller(ControllerKind::NoLineCompensation);
+}
+
+/// A live input at `k`: the pressure reading changes every sample (a constant one against
+/// an open valve is stuck).
+fn live(x: f64, x_d: f64, k: usize) -> ControllerInput {
+    ControllerInput {
+        x,
+        p_v: 3.0e5 + (k % 5) as f64,
+        p_a: f64::NAN,
+        x_d,
+        dx_d: 0.0,
+        ddx_d: 0.0,
+    }
+}
+
+/// The envelope of `REF_OUT_OF_RANGE`: the stops, 1 m/s, 100 m/s^2, each side of each
+/// bound.
+#[test]
+fn the_reference_envelope_is_the_stated_one() {
+    let c = controller(ControllerKind::Dsc);
+    let half = 0.5 * PlantParams::default().L_c;
+    for (x_d, dx_d, ddx_d, flagged) in [
+        (half, 0.0, 0.0, false),
+        (half + 1e-6, 0.0, 0.0, true),
+        (-half - 1e-6, 0.0, 0.0, true),
+        (0.0, fault::REF_SPEED_MAX, 0.0, false),
+        (0.0, -1.001 * fault::REF_SPEED_MAX, 0.0, true),
+        (0.0, 9.99, 0.0, true),
+        (0.0, 0.0, fault::REF_ACCEL_MAX, false),
+        (0.0, 0.0, 1.001 * fault::REF_ACCEL_MAX, true),
+        (0.0, 0.0, -9999.0, true),
+    ] {
+        let mut st = c.initial_state(2.8e5).unwrap();
+        let inp = ControllerInput {
+            x_d,
+            dx_d,
+            ddx_d,
+            ..live(0.0, 0.0, 0)
+        };
+        let u = c.step(&mut st, &inp);
+        assert_eq!(st.fault() == fault::REF_OUT_OF_RANGE, flagged, "{inp:?}");
+        if flagged {
+            assert_eq!(u, U_NEUTRAL);
+        }
+    }
+}
+
+/// `P_STUCK`: a pressure reading unchanged while the valve is open against it is flagged
+/// after `stale_time` (20 ms) and stays flagged, valve neutral, until it changes; the
+/// same unchanged reading at the supply with the valve open to the supply (a piston on
+/// its stop) is no fault.
+#[test]
+fn a_pressure_stuck_against_the_command_is_flagged() {
+    let c = controller(ControllerKind::Dsc);
+    let mut st = c.initial_state(2.8e5).unwrap();
+    // 40 mm short of the reference: the DSC opens the valve to the supply.
+    let stuck = |x_d: f64| ControllerInput {
+        p_v: 3.0e5,
+        ..live(0.0, x_d, 0)
+    };
+    let mut first = None;
+    for k in 0..100 {
+        c.step(&mut st, &stuck(0.04));
+        if st.fault() != 0 {
+            assert_eq!(st.fault(), fault::P_STUCK);
+            first.get_or_insert(k);
+        }
+    }
+    let first = first.expect("flagged");
+    assert!((19..=40).contains(&first), "{first}");
+    assert_eq!(st.frame.command.u, U_NEUTRAL);
+    // Raised on every step since (latched while the reading stays the same).
+    assert_eq!(st.frame.fault_count, 100 - first as u64);
+    // A reading that changes clears it.
+    c.step(&mut st, &live(0.0, 0.04, 1));
+    assert_eq!(st.fault(), 0);
+
+    // At the supply, with the valve open to the supply over the last period: an
+    // unchanged reading is no evidence (tests/test_plausibility.py drives the plant onto
+    // its stops).
+    let p_s = PlantParams::default().p_s;
+    let mut st = c.initial_state(2.8e5).unwrap();
+    for k in 0..50 {
+        c.step(&mut st, &live(0.0, 0.0, k));
+    }
+    st.frame.p_prev = p_s;
+    st.frame.command.u = 8.0;
+    let at_supply = ControllerInput {
+        p_v: p_s,
+        ..live(0.0, 0.0, 0)
+    };
+    c.step(&mut st, &at_supply);
+    assert_eq!((st.fault(), st.frame.p_stale), (0, 0));
+    // The same reading with the valve open to the exhaust counts.
+    st.frame.p_prev = p_s;
+    st.frame.command.u = 2.0;
+    c.step(&mut st, &at_supply);
+    assert_eq!(st.frame.p_stale, 1);
+}
+
+/// The trusted estimates: a restore returns the trusted values, a commit makes the last
+/// snapshot trusted and the present values the new snapshot, a reset trusts the present.
+#[test]
+fn trusted_estimates_follow_restore_commit_reset() {
+    use super::frame::{Guard, Trusted};
+    let mut t = Trusted::new([1.0, 2.0]);
+    assert_eq!(t.apply(Guard::Commit, [3.0, 4.0]), [3.0, 4.0]);
+    assert_eq!((t.trusted, t.candidate), ([1.0, 2.0], [3.0, 4.0]));
+    assert_eq!(t.apply(Guard::Commit, [5.0, 6.0]), [5.0, 6.0]);
+    assert_eq!((t.trusted, t.candidate), ([3.0, 4.0], [5.0, 6.0]));
+    // A fault: back to the values trusted a full window ago, not the newer snapshot.
+    assert_eq!(t.apply(Guard::Restore, [9.0, 9.0]), [3.0, 4.0]);
+    assert_eq!(t.candidate, [3.0, 4.0]);
+    assert_eq!(t.apply(Guard::Reset, [7.0, 8.0]), [7.0, 8.0]);
+    assert_eq!((t.trusted, t.candidate), ([7.0, 8.0], [7.0, 8.0]));
+}
+
+/// After a fault: the estimates return to the trusted ones, the DSC's adaptation stays
+/// frozen for `SETTLE_TIME` and the reference rejoins the piston: the law sees no error
+/// at the first step back, then the shift blends away monotonically to the true error.
+#[test]
+fn after_a_fault_estimates_are_restored_frozen_and_the_reference_rejoins() {
+    let c = controller(ControllerKind::Dsc);
+    let mut st = c.initial_state(2.8e5).unwrap();
+    // Two trust windows of clean steps tracking a moving position: the estimates adapt.
+    for k in 0..1200 {
+        let x = 0.01 * (k as f64 * 1e-3 * 3.0).sin();
+        c.step(&mut st, &live(x, x + 0.002, k));
+    }
+    let trusted = dsc(&st).trust.trusted;
+    assert_eq!(st.fault(), 0);
+    // A 50 ms outage, the piston 50 mm from the reference after it.
+    for _ in 0..50 {
+        let bad = ControllerInput {
+            p_v: f64::NAN,
+            ..live(0.0, 0.0, 0)
+        };
+        c.step(&mut st, &bad);
+    }
+    let (x, x_d) = (0.0, 0.05);
+    c.step(&mut st, &live(x, x_d, 1));
+    let d = dsc(&st);
+    assert_eq!(st.fault(), 0);
+    assert!(
+        d.e1.abs() < 1e-12,
+        "the rejoined reference starts at the piston: {}",
+        d.e1
+    );
+    assert_eq!([d.b_hat, d.F_f_hat, d.d_f_hat], trusted);
+    let settle = (fault::SETTLE_TIME / 1e-3).round() as usize;
+    // T = max(1.875 d / v, sqrt(5.7735 d / a)) of the rejoin's quintic for d = 50 mm.
+    let rejoin =
+        (1.875 * 0.05 / fault::REJOIN_SPEED).max((5.7735 * 0.05 / fault::REJOIN_ACCEL).sqrt());
+    let n = (rejoin / 1e-3).round() as usize;
+    let mut e_prev = d.e1;
+    for k in 0..n + settle {
+        c.step(&mut st, &live(x, x_d, k));
+        let d = dsc(&st);
+        if k < n {
+            // The error the law sees grows from 0 to the true one, never past it.
+            assert!(
+                d.e1 <= e_prev + 1e-15 && d.e1 >= x - x_d - 1e-15,
+                "{k}: {}",
+                d.e1
+            );
+            e_prev = d.e1;
+            // Frozen while rejoining and settling.
+            assert_eq!([d.b_hat, d.F_f_hat, d.d_f_hat], trusted, "{k}");
+        }
+    }
+    assert_eq!(dsc(&st).e1, x - x_d);
+    // Learning again once settled (with an error of 50 mm the adaptation moves).
+    let before = dsc(&st).d_f_hat;
+    for k in 0..20 {
+        c.step(&mut st, &live(x, x_d, k));
+    }
+    assert_ne!(dsc(&st).d_f_hat, before);
 }
