@@ -61,3 +61,23 @@ def test_simulate_log_under_line_preview_records_and_tracks():
     err = np.abs(log["x"] - ex.x_d)
     assert np.max(err) < 5e-3, np.max(err)
     assert np.ptp(log["x"]) > 0.01
+
+
+# Rows of issue 28's table that still failed when re-checked (issue 28, round c).
+
+
+def test_simulate_log_refuses_hifi_that_is_not_a_mapping():
+    ex = pneumri.excitation("steps", duration=0.5)
+    for bad in (3, "n_segments=40", [("n_segments", 40)]):
+        with pytest.raises(pneumri.ParameterError, match=r"^hifi = .*a dict of high-fidelity"):
+            pneumri.simulate_log(ex, hifi=bad)
+
+
+@pytest.mark.parametrize("speed", [1e-300, 5e-324, 1e-12, 1e-6])
+def test_tiny_closed_loop_speeds_keep_the_guarantee(speed):
+    # A move far below the float resolution of its duration divided by zero.
+    ex = pneumri.excitation("ramps", duration=2.0, speeds=[speed])
+    assert np.all(np.isfinite(ex.x_d)) and np.all(np.isfinite(ex.ddx_d))
+    # (the finite differences of the sampled path exceed the speed by a few ppm)
+    assert np.max(np.abs(ex.dx_d)) <= speed * (1 + 1e-4) + 1e-15
+    assert np.max(np.abs(ex.ddx_d)) <= 1.0 + 1e-9

@@ -113,8 +113,9 @@ def test_a_drifting_position_reading_contradicts_the_command(controller):
     assert hit.size, np.unique(flags)
     assert not np.any(flags[t < T0])
     # Detected within CONTRA_TIME (0.3 s) + the time the drift takes to put 10 mm against
-    # the valve (0.2 s) after the piston has reached the stop (at most the 1.5 s the
-    # drift takes to open 75 mm), with 0.5 s to spare.
+    # the valve (0.2 s) after the piston has reached the stop (the 1.5 s the drift takes
+    # to open 75 mm) and the pressure has risen 1 bar past the balance (line-preview's
+    # integrator: measured 2.26 s in all, the DSC 1.84 s), within 2.5 s.
     assert t[hit[0]] - T0 < 1.5 + 0.3 + 0.2 + 0.5
     # It stays raised CONTRA_HOLD (0.5 s) at a time: neutral valve.
     first = hit[0]

@@ -90,8 +90,9 @@
 #define PNEU_FAULT_P_STUCK 256
 
 /**
- * Fault flag: the position moved more than 10 mm against a valve command that stayed on
- * one side for 0.3 s (off the end stops); raised for 0.5 s, then the law retries.
+ * Fault flag: for 0.3 s the valve drove the piston one way (open to that side, the
+ * pressure 1 bar beyond the load's balance that way) while the position moved more than
+ * 10 mm the other way (off the end stops); raised for 0.5 s, then the law retries.
  */
 #define PNEU_FAULT_X_CONTRADICTS 512
 

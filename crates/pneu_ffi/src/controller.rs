@@ -39,8 +39,9 @@ pub const PNEU_FAULT_STATE_KIND: u32 = 128;
 /// command contradicts it (open to the supply with the reading below 0.99 p_s, or to the
 /// exhaust with it above 1.01 p_0): a stuck sensor; raised until the reading changes.
 pub const PNEU_FAULT_P_STUCK: u32 = 256;
-/// Fault flag: the position moved more than 10 mm against a valve command that stayed on
-/// one side for 0.3 s (off the end stops); raised for 0.5 s, then the law retries.
+/// Fault flag: for 0.3 s the valve drove the piston one way (open to that side, the
+/// pressure 1 bar beyond the load's balance that way) while the position moved more than
+/// 10 mm the other way (off the end stops); raised for 0.5 s, then the law retries.
 pub const PNEU_FAULT_X_CONTRADICTS: u32 = 512;
 /// What `pneu_controller_fault` returns for a NULL controller (every bit set).
 pub const PNEU_FAULT_INVALID_HANDLE: u32 = 0xFFFF_FFFF;

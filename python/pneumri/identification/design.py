@@ -18,6 +18,7 @@ from ..validation import (
     boolean,
     error,
     finite_samples,
+    hifi_options,
     integer,
     plant_params_arg,
     real,
@@ -130,7 +131,9 @@ def _smooth_path(points: list[tuple[float, float]], dt: float, accel: float):
         # Trapezoid of total time T: accelerate for ta at accel, cruise, decelerate.
         d = abs(dist)
         disc = T * T - 4.0 * d / accel
-        ta = T / 2.0 if disc <= 0 else (T - math.sqrt(disc)) / 2.0
+        # The smaller root of ta (T - ta) = d / accel, in the form without cancellation
+        # (T - sqrt(disc) is 0 in floats for a tiny move: a division by zero below).
+        ta = T / 2.0 if disc <= 0 else 2.0 * d / accel / (T + math.sqrt(disc))
         a = d / (ta * (T - ta))  # exact for the chosen ta (<= accel unless T is too short)
         vmax = a * ta
         s = np.where(
@@ -424,8 +427,9 @@ def simulate_log(
     rng = np.random.default_rng(seed)
     n = ex.t.size
     kw: dict[str, Any] = {"plant": plant, "dt": ex.dt}
+    hifi = hifi_options(hifi)
     if hifi is not None:
-        kw["hifi"] = dict(hifi)
+        kw["hifi"] = hifi
     hf = plant == "high-fidelity"
     if ex.closed_loop:
         assert ex.x_d is not None and ex.dx_d is not None and ex.ddx_d is not None
