@@ -38,11 +38,12 @@ PROBES = {
 }
 
 
-def run(controller, probe=None, *, drift=0.0, ref="sine", duration=None):
+def run(controller, probe=None, *, drift=0.0, ref="sine", duration=None, noise=False):
     """Steps the nominal lumped plant under ``controller`` on ``ref`` (a scenario's name or
     a ``pneumri.Reference``), the reading the controller gets corrupted by ``probe`` from
-    ``T0`` (or the position reading drifting by ``drift`` m/s from ``T0``). Returns t, the
-    true error x - x_d and the flags."""
+    ``T0`` (or the position reading drifting by ``drift`` m/s from ``T0``); ``noise``
+    adds the high-fidelity plant's sensor noise model (5 um Gaussian quantised to 1 um,
+    200 Pa) before the probe. Returns t, the true error x - x_d and the flags."""
     what, value, length, _ = PROBES[probe] if probe else (None, None, 0.0, None)
     total = duration or T0 + length + AFTER
     reference = ref if isinstance(ref, pneumri.Reference) else pneumri.Reference(ref)
@@ -53,8 +54,12 @@ def run(controller, probe=None, *, drift=0.0, ref="sine", duration=None):
     err = np.empty(t.size)
     flags = np.zeros(t.size, dtype=np.int64)
     held = None
+    rng = np.random.default_rng(0)
     for k in range(t.size):
         x, p, v, a = xm, pm, dxd[k], ddxd[k]
+        if noise:
+            x = round((x + rng.normal(0.0, 5e-6)) / 1e-6) * 1e-6
+            p += rng.normal(0.0, 200.0)
         if T0 <= t[k] < T0 + length:
             if what == "p":
                 p = value
@@ -83,11 +88,12 @@ def recovery_time(t, err, start, length):
     return (0.0 if bad.size == 0 else t[bad[-1]] + DT - end), bound
 
 
+@pytest.mark.parametrize("noise", [False, True], ids=["exact", "noisy"])
 @pytest.mark.parametrize("controller", ["line-preview", "dsc"])
 @pytest.mark.parametrize("probe", list(PROBES))
-def test_each_probe_is_flagged_and_recovered_within_2_s(controller, probe):
+def test_each_probe_is_flagged_and_recovered_within_2_s(controller, probe, noise):
     _, _, length, flag = PROBES[probe]
-    t, err, flags = run(controller, probe)
+    t, err, flags = run(controller, probe, noise=noise)
     during = (t >= T0) & (t < T0 + length)
     # Its named flag is raised during the probe, and nothing before it.
     assert np.any(flags[during] & FLAGS[flag]), np.unique(flags[during])

@@ -6,8 +6,12 @@
 //! control law and the control period it was written with, then the frame's words around
 //! the active law's: the frame's counters and filters, the law's state, the frame's valve
 //! command and fault bookkeeping. Each law has its own tag and version and so its own
-//! length: the DSC and the comparison law write format `PNEUCS05`, the line-preview law
-//! `PNEULP02`, the plant `PNEUPS02` (and the high-fidelity plant `PNEUHF02`). Every
+//! length: the DSC and the comparison law write format `PNEUCS06`, the line-preview law
+//! `PNEULP03` (their plausibility monitoring and trusted estimates after the frame's
+//! tail), the plant `PNEUPS02` (and the high-fidelity plant `PNEUHF02`). The controller
+//! formats before the monitoring, `PNEUCS05` and `PNEULP02` (with a checksum), still
+//! load: the monitoring's counters start at rest and the estimates become the trusted
+//! ones. Every
 //! checkpoint ends in a CRC-32C (Castagnoli, 4 bytes little-endian) of all the bytes
 //! before it: a checkpoint whose checksum does not match is refused (`checkpoint`: "a
 //! checksum mismatch: the bytes are corrupted"). The formats before the checksum still

@@ -93,7 +93,8 @@ named_fields! {
         notch_q = 0.7;
         /// Time an unchanged position reading may last while the reference moves before
         /// the sensor is taken as frozen (fault `X_STALE`: neutral valve until the reading
-        /// changes), s; 0 disables the check.
+        /// changes), and an unchanged pressure reading against the valve's command before
+        /// it is taken as stuck (`P_STUCK`), s; 0 disables both checks.
         stale_time = 0.02;
     }
 }

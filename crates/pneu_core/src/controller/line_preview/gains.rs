@@ -91,7 +91,9 @@ named_fields! {
         /// Quality factor of the notch.
         notch_q = 0.7;
         /// Time an unchanged position reading may last while the reference moves before
-        /// the sensor is taken as frozen, s (0: off; as `DscGains::stale_time`).
+        /// the sensor is taken as frozen, and an unchanged pressure reading against the
+        /// valve's command before it is taken as stuck, s (0: both off; as
+        /// `DscGains::stale_time`).
         stale_time = 0.02;
     }
 }
