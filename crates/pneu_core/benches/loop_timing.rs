@@ -32,10 +32,13 @@ fn controller_step(c: &mut Criterion) {
             b.iter(|| {
                 let r = reference.at(k % 10_000, 1e-3);
                 k += 1;
+                // A live pressure reading: a constant one against an open valve is a
+                // stuck sensor (`P_STUCK`), and the step would measure the fault path.
+                let p = 2.8e5 + 10.0 * (k % 7) as f64;
                 let input = ControllerInput {
                     x: r.x + 1e-4,
-                    p_v: 2.8e5,
-                    p_a: 2.8e5,
+                    p_v: p,
+                    p_a: p,
                     x_d: r.x,
                     dx_d: r.dx,
                     ddx_d: r.ddx,
@@ -43,6 +46,8 @@ fn controller_step(c: &mut Criterion) {
                 black_box(ctrl.step(&mut st, black_box(&input)))
             })
         });
+        // The healthy step was measured, not the fault path.
+        assert_eq!(st.frame.fault_count, 0, "{}: fault steps", kind.name());
     }
     g.finish();
 }
