@@ -82,16 +82,19 @@ def test_line_state_windows_refuses_bad_arguments():
 def test_identification_through_the_line_recovers_the_rig():
     """A 30 s closed-loop log of a high-fidelity rig away from the nominal one (low damping,
     a 14 m line, the valve's area 15 % off), recorded through the step API with the plant's
-    own sensor noise: identify(plant="high-fidelity") from the default model (the line's
-    length given) recovers b, F_f and A_max within 10 % and d_f within 0.4 N."""
+    own sensor noise: identify(plant="high-fidelity") from the default model with the line's
+    length 2 m off recovers b, F_f, A_max within 10 %, d_f within 0.4 N, and the line's
+    length (which the waves' delay determines) within 2 %."""
     truth = PlantParams().replace(b=2.0, F_f=0.8, d_f=-1.5, L_l=14.0, A_max=1.15e-6 * 2)
     log = _log(truth, "high-fidelity")
-    known = PlantParams().replace(L_l=14.0)
-    res = pneumri.identify(log, params=known, plant="high-fidelity")
+    known = PlantParams().replace(L_l=12.0)
+    fields = ("b", "F_f", "d_f", "A_max", "L_l")
+    res = pneumri.identify(log, fields=fields, params=known, plant="high-fidelity")
     got = res.params
     for f in ("b", "F_f", "A_max"):
         assert abs(getattr(got, f) / getattr(truth, f) - 1) < 0.10, (f, getattr(got, f))
     assert abs(got.d_f - truth.d_f) < 0.4
+    assert abs(got.L_l / truth.L_l - 1) < 0.02
     # The fit explains the log to about the sensor noise (5 um, 200 Pa).
     assert res.prediction.rms["p_v"] < 400.0 and res.prediction.rms["x"] < 1e-4
 

@@ -366,7 +366,11 @@ def commission(
     fit_log = {c: log[c].to_numpy()[n0:] for c in ("t", "u", "x", "p_v")}
     fit_log["t"] = fit_log["t"] - fit_log["t"][0]
     say(f"identifying {', '.join(fields) if not isinstance(fields, str) else fields} ...")
-    ident = identify(fit_log, fields=fields, params=model, plant=plant, workers=workers)
+    # The readings were guarded against the supply range, so they are absolute; the gauge
+    # heuristic (the model's force balance) would mistake an unknown load for gauge.
+    ident = identify(
+        fit_log, fields=fields, params=model, plant=plant, workers=workers, check_units=False
+    )
     return CommissionResult(
         params=ident.params,
         gains=LinePreviewGains(),

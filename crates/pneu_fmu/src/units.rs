@@ -59,6 +59,7 @@ pub fn unit(name: &str) -> Option<&'static str> {
         | "alpha_work"
         | "dead_band"
         | "laminar_band"
+        | "friction_lookahead"
         | "seed" => "",
         "spool_tau" => "s",
         "leakage_area" => "m2",

@@ -110,6 +110,7 @@ def identify(
     integrator=None,
     free_start: bool | None = None,
     start: str | float | None = None,
+    check_units: bool = True,
 ) -> IdentificationResult:
     """Fits the ``PlantParams`` ``fields`` of ``plant`` to ``log`` (see :func:`load_log`:
     a DataFrame, dict of arrays or CSV/Parquet path with ``t, u, x, p_v`` and optionally
@@ -124,13 +125,23 @@ def identify(
     :data:`DEFAULT_WEIGHTS`: 1e5 /m and 1e-3 /Pa), minimised by
     ``scipy.optimize.least_squares`` (trust region, at most ``max_nfev`` evaluations per
     stage; fields within a factor 10 of their start, friction from 0, ``d_f`` free). With
-    ``free_start=True`` (default) each window's start pressure is corrected by a fitted
+    ``free_start=True`` (the default with a measured start) each window's start pressure is corrected by a fitted
     offset (a sparse Jacobian block): the measured start pressure carries the sensor's
     noise, which otherwise drifts the piston within a window and biases ``b``. Only the
     logged ``u`` is replayed, so logs recorded open loop or under any controller work.
-    ``plant="high-fidelity"`` (options ``hifi``) starts each window from a uniform line at
-    the measured ``p_v``, which misses the waves in flight: not recommended
-    (docs/identification.md).
+
+    **Where the windows start** (``start``): ``"measured"`` (the default on the lumped
+    plant) from the state measured at the window's start (a uniform line at the measured
+    ``p_v`` on the high-fidelity plant, which misses the waves in flight); ``"replay"``
+    (the default on ``plant="high-fidelity"``, options ``hifi``) from the state of one
+    *kinematic replay* of the log: the model's line and chamber driven by the logged ``u``
+    with the piston moved along the logged ``x``, every pressure corrected toward the
+    logged ``p_v`` with a 50 ms time constant (an observer of the line's state; windows
+    start after its first 0.5 s); a number is a kinematic burn-in of that many seconds
+    before each window, from a uniform line. ``free_start`` defaults to True with a
+    measured start and False with the replay (whose start is not the sensor's).
+    docs/identification.md compares them. ``check_units=False`` skips the gauge-pressure
+    heuristic (for readings known to be absolute when the load is not known).
 
     **Staging** (``staged=True``): first the valve and line fields in ``fields``
     (:data:`VALVE_LINE_FIELDS`) from the pressure channels alone, then the others
@@ -166,7 +177,11 @@ def identify(
     data = load_log(log)
     fields = _fields(fields)
     params = plant_params_arg("params", params) or PlantParams()
-    if check:
+    # The gauge heuristic compares the log's median pressure with the force balance of
+    # ``params``: a caller whose readings are known to be absolute (``commission`` guards
+    # them against the supply range) and whose load is not known turns it off.
+    check_units = boolean("check_units", check_units)
+    if check and check_units:
         _check_gauge(data, params)
     if not isinstance(plant, str) or plant not in _core.PLANT_NAMES:
         raise error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
