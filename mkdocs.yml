@@ -12,6 +12,7 @@ nav:
   - Scenarios and metrics: scenarios.md
   - Controllers and extensions: controllers.md
   - Identification: identification.md
+  - Commissioning: commissioning.md
   - Benchmark of rigs and references: benchmark.md
   - Fault flags and plausibility monitoring: plausibility.md
   - Embedding (C API): embedding.md
@@ -26,6 +27,7 @@ nav:
       - pneumri.benchmark: api/benchmark.md
       - pneumri.tune: api/tune.md
       - pneumri.identification: api/identification.md
+      - pneumri.commission: api/commission.md
       - pneumri.reproduce: api/reproduce.md
 
 theme:

@@ -21,7 +21,7 @@ pytest.importorskip("pandas")
 
 import pneumri
 from pneumri import PlantParams, _core
-from pneumri.commission import STOP_MARGIN, STROKE_FRACTION, commissioning_gains
+from pneumri.commission import MAX_APPROACH, STOP_MARGIN, STROKE_FRACTION, commissioning_gains
 from pneumri.identification.shooting import _savgol
 
 
@@ -180,7 +180,7 @@ def test_commission_a_lumped_rig_and_use_the_result(tmp_path):
     assert abs(res.params.d_f - truth.d_f) < 0.4
     # Rig time as stated: the approach, the excitation, and the final neutral command.
     assert rig.steps == round(res.settings["rig_time"] / 1e-3)
-    assert res.settings["rig_time"] <= 15.0 + pneumri.commission.__globals__["MAX_APPROACH"]
+    assert res.settings["rig_time"] <= 15.0 + MAX_APPROACH + 1e-3
     assert rig.commands[-1] == 5.0
     half = truth.L_c / 2
     assert np.max(np.abs(res.log["x"])) < half - STOP_MARGIN

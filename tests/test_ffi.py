@@ -139,7 +139,14 @@ def test_c_and_python_run_the_same_loop_from_the_same_files(
     params = pneumri.load_params(params_file)
     lf = pneumri.load_gains(gains_file)
     assert params.L_l == 5.0 and lf.gains == gains
-    ctrl = pneumri.Controller(model=params, gains=lf.gains, controller=lf.controller)
+    _assert_same(c_rows, _python_rig_loop(params, lf.gains, lf.controller))
+    # The same files without the rig: another loop (the files took effect).
+    assert c_rows != _python_trace("line-preview")
+
+
+def _python_rig_loop(params, gains, controller) -> list:
+    """The C host's loop (``closed_loop --params --gains``) through the Python step API."""
+    ctrl = pneumri.Controller(model=params, gains=gains, controller=controller)
     plant = pneumri.Plant(params, state0=(-0.0625, 0.0, 2.807e5, 2.807e5))
     x, p_v = plant.measure()
     py_rows = []
@@ -149,9 +156,22 @@ def test_c_and_python_run_the_same_loop_from_the_same_files(
         u = ctrl.step(x, p_v, -0.0625 * c, 0.0625 * math.pi * s, 0.0625 * math.pi * math.pi * c)
         x, p_v = plant.step(u)
         py_rows.append((k, u, x, p_v))
-    _assert_same(c_rows, py_rows)
-    # The same files without the rig: another loop (the files took effect).
-    assert c_rows != _python_trace("line-preview")
+    return py_rows
+
+
+def test_a_rig_commissioned_from_python_runs_from_c(closed_loop: Path, tmp_path: Path) -> None:
+    """``pneumri.commission(...).save(path)`` writes what the C host loads: the commissioned
+    model in C and in Python run the same loop, bit for bit."""
+    truth = pneumri.PlantParams(b=4.0, F_f=1.5, d_f=-1.0)
+    res = pneumri.commission(pneumri.Plant(truth), plant="lumped", duration=8.0)
+    params_file = tmp_path / "rig.json"
+    res.save(params_file)
+    gains_file = tmp_path / "gains.json"
+    pneumri.save_gains(gains_file, "line-preview", res.gains)
+    args = ("--params", str(params_file), "--gains", str(gains_file), "--steps", str(STEPS))
+    c_rows = _c_trace(closed_loop, tmp_path, *args)
+    assert pneumri.load_params(params_file) == res.params
+    _assert_same(c_rows, _python_rig_loop(res.params, res.gains, "line-preview"))
 
 
 def test_c_refuses_an_inconsistent_line_and_a_foreign_gain(closed_loop: Path, tmp_path: Path):
