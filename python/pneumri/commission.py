@@ -368,8 +368,16 @@ def commission(
     say(f"identifying {', '.join(fields) if not isinstance(fields, str) else fields} ...")
     # The readings were guarded against the supply range, so they are absolute; the gauge
     # heuristic (the model's force balance) would mistake an unknown load for gauge.
+    # Windows from the replay of the line's state on either plant: on the lumped plant too
+    # it is 10-30x faster than the measured start and as accurate (docs/commissioning.md).
     ident = identify(
-        fit_log, fields=fields, params=model, plant=plant, workers=workers, check_units=False
+        fit_log,
+        fields=fields,
+        params=model,
+        plant=plant,
+        workers=workers,
+        check_units=False,
+        start="replay",
     )
     return CommissionResult(
         params=ident.params,
