@@ -19,9 +19,11 @@ def log():
     return pneumri.simulate_log(pneumri.excitation("closed-loop", duration=3, dither=0.1))
 
 
-@pytest.mark.parametrize("name", ["staged", "check", "free_start"])
+@pytest.mark.parametrize("name", ["staged", "check", "free_start", "check_units"])
 @pytest.mark.parametrize("value", ["no", 0, None, "False"])
 def test_identify_flags_must_be_bools(log, name, value):
+    if name == "free_start" and value is None:
+        pytest.skip("free_start=None is its documented default (by the window start)")
     with pytest.raises(pneumri.ParameterError, match=f"^{name} = .* True or False"):
         pneumri.identify(log, fields=["b"], **{name: value})
 
