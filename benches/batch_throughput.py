@@ -7,7 +7,12 @@ default controller on the lumped and the high-fidelity plant, on one and on two 
 Each batch varies the viscous friction ``b`` over the runs (so no two runs are equal) and is
 timed on 1 and 2 workers alternately, ``--rounds`` times; the results of the two worker
 counts are checked to be identical (determinism). Prints wall times, runs/s and the
-speed-up of two workers over one. It never asserts timings.
+speed-up of two workers over one, and beside them the process's CPU time per run and the
+cores it got (CPU time over wall time): on a shared machine two workers are only as fast
+as the cores the scheduler gives the process (with the kernel's autogroup scheduling, a
+session's threads share one session's share of the CPU whatever their number), while an
+unchanged CPU time per run shows that the runs do not slow each other down. It never
+asserts timings.
 """
 
 from __future__ import annotations
@@ -43,20 +48,29 @@ def main() -> None:
             continue
         runs = batch(n, plant)
         times: dict[int, list[float]] = {1: [], 2: []}
+        cpu: dict[int, list[float]] = {1: [], 2: []}
         metrics = {}
         for _ in range(args.rounds):
             for workers in (2, 1):
-                t0 = time.perf_counter()
+                c0, t0 = time.process_time(), time.perf_counter()
                 res = pneumri.simulate_many(runs, workers=workers)
                 times[workers].append(time.perf_counter() - t0)
+                cpu[workers].append(time.process_time() - c0)
                 metrics[workers] = [r.metrics for r in res]
+                print(
+                    f"  {plant}, {workers} worker(s): {times[workers][-1]:.2f} s, CPU "
+                    f"{cpu[workers][-1] / n * 1e3:.2f} ms per run, cores "
+                    f"{cpu[workers][-1] / times[workers][-1]:.2f}; load {os.getloadavg()[0]:.2f}"
+                )
         same = metrics[1] == metrics[2]
         t1, t2 = min(times[1]), min(times[2])
         print(
             f"{plant}: {n} runs, 1 worker {t1:.2f} s ({n / t1:.0f} runs/s), 2 workers "
             f"{t2:.2f} s ({n / t2:.0f} runs/s), speed-up {t1 / t2:.2f}x, results identical: "
             f"{same}; all times 1 worker {[round(t, 2) for t in times[1]]}, "
-            f"2 workers {[round(t, 2) for t in times[2]]}; load {os.getloadavg()[0]:.2f}"
+            f"2 workers {[round(t, 2) for t in times[2]]}; CPU per run 1 worker "
+            f"{min(cpu[1]) / n * 1e3:.2f} ms, 2 workers {min(cpu[2]) / n * 1e3:.2f} ms; "
+            f"load {os.getloadavg()[0]:.2f}"
         )
 
 
