@@ -5,10 +5,7 @@ of the bound for a sine."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,20 +17,9 @@ from pneumri.feasibility import GAMMA, reversal_bound, swing_time
 integrate = pytest.importorskip("scipy.integrate")
 
 
-def _load_reference():
-    """Import ``tests/reference_model.py`` whatever pytest's import mode puts on sys.path."""
-    if "reference_model" in sys.modules:
-        return sys.modules["reference_model"]
-    spec = importlib.util.spec_from_file_location(
-        "reference_model", Path(__file__).with_name("reference_model.py")
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-ref = _load_reference()
+# tests/ is on sys.path (pytest's default import mode, pyproject.toml): the independent
+# model of docs/model.md, written apart from the core.
+import reference_model as ref
 
 
 @pytest.mark.parametrize(("p_from", "p_to"), [(2.4e5, 1.24e5), (2.85e5, 4.0e5), (1.3e5, 5.5e5)])

@@ -300,15 +300,20 @@ pub(crate) fn open_loop_windows<'py>(
 ) -> PyResult<WindowArrays<'py>> {
     let pl = any_plant(py, plant, params, hifi, integrator)?;
     let u = u.as_slice()?.to_vec();
-    let (x, p_v, p_a) = interruptible(py, move |cancel| {
+    let columns = interruptible(py, move |cancel| {
         core::sim::open_loop_windows(&pl, &states, &u, &starts, window, dt, workers, cancel)
     })?
     .map_err(|e| to_py(py, &e, None))?;
-    Ok((
+    Ok(window_arrays(py, columns))
+}
+
+/// The three columns of a windows replay as float64 arrays.
+fn window_arrays(py: Python<'_>, (x, p_v, p_a): core::sim::WindowColumns) -> WindowArrays<'_> {
+    (
         x.into_pyarray(py),
         p_v.into_pyarray(py),
         p_a.into_pyarray(py),
-    ))
+    )
 }
 
 /// The windows of a log started from the kinematic replay's state (the model's line and
@@ -349,18 +354,14 @@ pub(crate) fn line_state_windows<'py>(
     );
     let replay = burn_in.map_or(core::sim::Replay::Continuous, core::sim::Replay::BurnIn);
     let offsets = offsets.unwrap_or_default();
-    let (x, p_v, p_a) = interruptible(py, move |cancel| {
+    let columns = interruptible(py, move |cancel| {
         core::sim::line_state_windows(
             &pl, &u, &x, &v, &p_v, tau, &starts, window, &init, replay, &offsets, dt, workers,
             cancel,
         )
     })?
     .map_err(|e| to_py(py, &e, None))?;
-    Ok((
-        x.into_pyarray(py),
-        p_v.into_pyarray(py),
-        p_a.into_pyarray(py),
-    ))
+    Ok(window_arrays(py, columns))
 }
 
 /// Two float64 arrays.
