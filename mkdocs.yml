@@ -27,7 +27,7 @@ nav:
       - pneumri.benchmark: api/benchmark.md
       - pneumri.tune: api/tune.md
       - pneumri.identification: api/identification.md
-      - pneumri.commission: api/commission.md
+      - pneumri.commissioning: api/commission.md
       - pneumri.reproduce: api/reproduce.md
 
 theme:

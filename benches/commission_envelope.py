@@ -1,13 +1,15 @@
 """The commissioning loop on the envelope: how close the piston comes to an end stop.
 
-The loop ``pneumri.commission`` runs (the line-preview law with
-``pneumri.commission.commissioning_gains()`` and the default model, the ``closed-loop``
-excitation within ``STROKE_FRACTION`` of the half stroke) on a 3 x 3 x 3 x 3 grid of the
+The loop ``pneumri.commission`` runs (``pneumri.commissioning.run_excitation``: the
+approach, then the ``closed-loop`` excitation within ``STROKE_FRACTION`` of the half
+stroke under the line-preview law with ``commissioning_gains()`` and the default model,
+the seeded dither on the command) on a simulated rig of each of a 3 x 3 x 3 x 3 grid of the
 envelope (b 0.5, 3, 15 N s/m; F_f 0.05, 0.5, 4.5 N; d_f -5, 0, 5 N; line 5, 10, 15 m), the
 tuner's corners (``pneumri.tune.DEFAULT_CORNERS``) and the nominal rig with lines of 6 and
 14 m: 92 rigs per plant. Prints, per plant and gain set, the largest |x| and the largest
 tracking error, with the rig that set it; ``--compare`` adds the default gains and two
-other fractions (the study that chose the commissioning gains).
+other fractions (the study that chose the commissioning gains: ``simulate`` of the
+excitation's reference, without the approach and the dither).
 
     python benches/commission_envelope.py [--compare] [--seed 0]
 """
@@ -21,7 +23,7 @@ import numpy as np
 
 import pneumri
 from pneumri import LinePreviewGains, PlantParams, tune
-from pneumri.commission import STOP_MARGIN, STROKE_FRACTION, commissioning_gains
+from pneumri.commissioning import STOP_MARGIN, STROKE_FRACTION, run_excitation
 
 
 def rigs() -> list[dict]:
@@ -42,7 +44,7 @@ def main(argv=None) -> None:
     ap.add_argument("--compare", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    sets = {"commissioning": commissioning_gains()}
+    sets: dict = {"commissioning (run_excitation, with the dither)": None}
     if args.compare:
         sets.update(
             {
@@ -62,6 +64,15 @@ def main(argv=None) -> None:
     print("|---|---|---|---|---|---|---|---|")
     for plant in ("lumped", "high-fidelity"):
         for name, g in sets.items():
+            if g is None:
+                xs, es = [], []
+                for r in rs:
+                    rig = pneumri.Plant(PlantParams().replace(**r), plant=plant)
+                    log, _ = run_excitation(rig, seed=args.seed, timeout=None)
+                    xs.append(float(np.max(np.abs(log["x"]))))
+                    es.append(float(np.max(np.abs(log["x"] - log["x_d"]))))
+                _row(plant, name, rs, np.array(xs), np.array(es), half)
+                continue
             runs = [
                 {
                     "reference": ex.reference,
@@ -77,13 +88,17 @@ def main(argv=None) -> None:
             res = pneumri.simulate_many(runs)
             xs = np.array([np.max(np.abs(s.x)) for s in res])
             es = np.array([np.max(np.abs(s.x - s.x_d)) for s in res])
-            i = int(np.argmax(xs))
-            print(
-                f"| {plant} | {name} | {len(rs)} | {int(np.sum(xs > half - STOP_MARGIN))} | "
-                f"{1e3 * xs[i]:.1f} | {1e3 * (half - xs[i]):.1f} | {1e3 * es.max():.1f} | "
-                f"{rs[i]} |",
-                flush=True,
-            )
+            _row(plant, name, rs, xs, es, half)
+
+
+def _row(plant, name, rs, xs, es, half) -> None:
+    i = int(np.argmax(xs))
+    print(
+        f"| {plant} | {name} | {len(rs)} | {int(np.sum(xs > half - STOP_MARGIN))} | "
+        f"{1e3 * xs[i]:.1f} | {1e3 * (half - xs[i]):.1f} | {1e3 * es.max():.1f} | "
+        f"{rs[i]} |",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ pytest.importorskip("pandas")
 
 import pneumri
 from pneumri import PlantParams, _core
-from pneumri.commission import MAX_APPROACH, STOP_MARGIN, STROKE_FRACTION, commissioning_gains
+from pneumri.commissioning import MAX_APPROACH, STOP_MARGIN, STROKE_FRACTION, run_excitation
 from pneumri.identification.shooting import _savgol
 
 
@@ -116,26 +116,25 @@ def _corners():
 
 @pytest.mark.parametrize("plant", ["lumped", "high-fidelity"])
 def test_the_commissioning_loop_keeps_away_from_the_stops_on_the_envelope_corners(plant):
-    """The guarantee: the commissioning loop (line-preview with the commissioning gains and
-    the default model, the excitation within STROKE_FRACTION of the half stroke) keeps the
+    """The guarantee: the commissioning loop (``run_excitation``, what ``commission`` runs
+    on the rig: line-preview with the commissioning gains and the default model, the
+    excitation within STROKE_FRACTION of the half stroke, the seeded dither) keeps the
     piston more than STOP_MARGIN from both end stops on all 16 corners of the envelope (b
     0.5-15 N s/m, F_f 0.05-4.5 N, d_f -5..5 N, line 5-15 m)."""
-    ex = pneumri.excitation("closed-loop", duration=30.0, seed=0, stroke_fraction=STROKE_FRACTION)
     half = PlantParams().L_c / 2
-    runs = [
-        {
-            "reference": ex.reference,
-            "plant": plant,
-            "params": PlantParams().replace(**c),
-            "model": PlantParams(),
-            "controller": "line-preview",
-            "gains": commissioning_gains(),
-            "duration": 30.0,
-        }
-        for c in _corners()
-    ]
-    for c, r in zip(_corners(), pneumri.simulate_many(runs)):
-        assert np.max(np.abs(r.x)) < half - STOP_MARGIN, (c, np.max(np.abs(r.x)))
+    for c in _corners():
+        rig = pneumri.Plant(PlantParams().replace(**c), plant=plant)
+        log, info = run_excitation(rig, timeout=None)
+        assert info["stroke_fraction"] == STROKE_FRACTION
+        assert np.max(np.abs(log["x"])) < half - STOP_MARGIN, (c, np.max(np.abs(log["x"])))
+
+
+def test_the_seed_draws_the_dither():
+    a, _ = run_excitation(pneumri.Plant(), duration=5.0, seed=1, timeout=None)
+    b, _ = run_excitation(pneumri.Plant(), duration=5.0, seed=2, timeout=None)
+    c, _ = run_excitation(pneumri.Plant(), duration=5.0, seed=1, timeout=None)
+    assert a.equals(c) and not a["u"].equals(b["u"])
+    assert np.array_equal(a["x_d"], b["x_d"])
 
 
 class _Rig:

@@ -83,7 +83,7 @@ __version__ = "0.1.0"
 # The submodules, available after ``import pneumri``. ``pneumri.sweep`` is the sweep
 # package and is callable: ``pneumri.sweep(space, ...)`` is ``pneumri.sweep.sweep(space, ...)``.
 from . import benchmark, identification, reproduce, scenarios, sweep, tune
-from .commission import CommissionError, CommissionResult, commission
+from .commissioning import CommissionError, CommissionResult, commission
 from .fmu import export_fmu
 from .gains_file import GainsFile, load_gains, save_gains
 from .identification import (

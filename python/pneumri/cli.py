@@ -318,7 +318,7 @@ COMMANDS: dict[str, str] = {
     "excitation": "pneumri.identification.cli:register_excitation",
     "rehearse": "pneumri.identification.cli:register_rehearse",
     "fmu": "pneumri.fmu:register",
-    "commission": "pneumri.commission:register",
+    "commission": "pneumri.commissioning:register",
 }
 
 DESCRIPTION = (

@@ -19,7 +19,7 @@ What it guarantees (docs/commissioning.md gives the measurements behind each):
   (10 mm) to an end stop aborts. Measured with the default model on a 3 x 3 x 3 x 3 grid of
   the envelope (b 0.5-15 N s/m, F_f 0.05-4.5 N, d_f -5..5 N, line 5-15 m), the tuner's
   corners and lines of 6 and 14 m, both plants (92 rigs each): the piston came no closer
-  than 27 mm to a stop (``benches/commission_envelope.py``; ``tests/test_commission.py``
+  than 27.2 mm to a stop (``benches/commission_envelope.py``; ``tests/test_commission.py``
   checks the envelope's 16 corners).
 - **Clean aborts**: Ctrl-C, a reading outside the stroke or the supply range (or not two
   finite numbers), a rig call that raises or answers after more than ``timeout`` s: the
@@ -56,6 +56,10 @@ MAX_APPROACH = 5.0
 APPROACH_SPEED = 0.02
 #: The excitation's reference stays within this fraction of the half stroke.
 STROKE_FRACTION = 0.5
+#: Peak of the seeded dither added to the commanded voltage during the excitation, V (a
+#: multisine of 5-40 Hz, 1 % of the valve's range: it excites the valve and the line
+#: above the loop's bandwidth; ``seed`` draws its phases).
+DITHER = 0.1
 #: The commissioning loop's gains: these fractions of the default line-preview gains.
 GAIN_FRACTIONS = {"kp": 0.2, "kd": 0.2, "ki": 0.05}
 #: A reading closer than this to an end stop aborts, m.
@@ -238,16 +242,70 @@ def commission(
     progress: Callable[[str], None] | None = None,
 ) -> CommissionResult:
     """Commissions ``rig`` (see the module): from ``model`` (default ``PlantParams()``;
-    give what you know: bore, stroke, line length and diameter, supply), runs the
-    ``closed-loop`` excitation (seeded by ``seed``, ``duration`` s, default 30, at most 60)
-    under the line-preview controller with that model, after a minimum-jerk approach from
-    where the piston rests, then ``identify(log, fields=fields, params=model, plant=plant)``
-    (the fit through the line on ``plant="high-fidelity"``, the default). ``dt``: the
-    rig's period (the controller's); ``timeout``: the longest a rig call may take, s
-    (None: no watchdog, calls run on this thread); ``progress``: called with a line of text
-    at each phase. Returns a :class:`CommissionResult`; raises :class:`CommissionError` on
-    an abort (see the module) and :class:`pneumri.ParameterError` for bad arguments
-    (before the rig is touched)."""
+    give what you know: bore, stroke, line length and diameter, supply), runs
+    :func:`run_excitation` (the ``closed-loop`` excitation, ``duration`` s, default 30, at
+    most 60, under the line-preview controller with that model, after a minimum-jerk
+    approach from where the piston rests; ``seed`` draws the dither's phases), then
+    ``identify(log, fields=fields, params=model, plant=plant)`` (the fit through the line
+    on ``plant="high-fidelity"``, the default). ``dt``: the rig's period (the
+    controller's); ``timeout``: the longest a rig call may take, s (None: no watchdog,
+    calls run on this thread); ``progress``: called with a line of text at each phase.
+    Returns a :class:`CommissionResult`; raises :class:`CommissionError` on an abort (see
+    the module) and :class:`pneumri.ParameterError` for bad arguments (before the rig is
+    touched)."""
+    if plant not in _core.PLANT_NAMES:
+        raise error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
+    model = plant_params_arg("model", model) or PlantParams()
+    log, info = run_excitation(
+        rig, model=model, duration=duration, seed=seed, dt=dt, timeout=timeout,
+        progress=progress,
+    )  # fmt: skip
+    say = progress or (lambda _msg: None)
+    # The fit uses the excitation only (the approach is a slow move, little information).
+    n0 = info["approach_samples"]
+    fit_log = {c: log[c].to_numpy()[n0:] for c in ("t", "u", "x", "p_v")}
+    fit_log["t"] = fit_log["t"] - fit_log["t"][0]
+    say(f"identifying {', '.join(fields) if not isinstance(fields, str) else fields} ...")
+    # The readings were guarded against the supply range, so they are absolute; the gauge
+    # heuristic (the model's force balance) would mistake an unknown load for gauge.
+    # Windows from the replay of the line's state on either plant: on the lumped plant too
+    # it is 10-30x faster than the measured start and as accurate (docs/commissioning.md).
+    ident = identify(
+        fit_log,
+        fields=fields,
+        params=model,
+        plant=plant,
+        workers=workers,
+        check_units=False,
+        start="replay",
+    )
+    return CommissionResult(
+        params=ident.params,
+        gains=LinePreviewGains(),
+        log=log,
+        identification=ident,
+        model=model,
+        excitation=info["excitation"],
+        settings={"plant": plant, **{k: v for k, v in info.items() if k != "excitation"}},
+    )
+
+
+def run_excitation(
+    rig: Any,
+    *,
+    model: PlantParams | Mapping[str, float] | None = None,
+    duration: float | None = None,
+    seed: int = 0,
+    dt: float = 1e-3,
+    timeout: float | None = 1.0,
+    progress: Callable[[str], None] | None = None,
+):
+    """The rig part of :func:`commission` alone (its arguments; no fit): the approach and
+    the excitation under the commissioning loop, with the seeded dither (:data:`DITHER`)
+    added to the command, every guard and abort of the module. Returns ``(log, info)``:
+    the log (DataFrame ``t, u, x, x_d, p_v``, ``u`` the applied voltage) and ``info``
+    (``excitation``, ``duration``, ``approach`` s, ``approach_samples``, ``rig_time``,
+    ``wall_time``, ``seed``, ``dt``, ``stroke_fraction``, ``stop_margin``)."""
     for name in ("measure", "step"):
         if not callable(getattr(rig, name, None)):
             raise error("rig", type(rig).__name__, "an object with measure() and step(u)")
@@ -260,8 +318,6 @@ def commission(
         f"an excitation of 5 to {MAX_DURATION:g} s of rig time",
     )
     seed = integer("seed", seed, 0)
-    if plant not in _core.PLANT_NAMES:
-        raise error("plant", plant, f"one of {', '.join(_core.PLANT_NAMES)}")
     dt = real_where("dt", dt, lambda v: 1e-4 <= v <= 1e-2, "a period in [1e-4, 1e-2] s")
     if timeout is not None:
         timeout = real_where("timeout", timeout, lambda v: v > 0, "None or a time > 0 s")
@@ -269,7 +325,14 @@ def commission(
     if progress is not None and not callable(progress):
         raise error("progress", progress, "None or a callable taking a str")
     half = 0.5 * model.L_c
-    ex = excitation("closed-loop", duration=duration, seed=seed, stroke_fraction=STROKE_FRACTION)
+    ex = excitation(
+        "closed-loop",
+        duration=duration,
+        seed=seed,
+        stroke_fraction=STROKE_FRACTION,
+        dither=DITHER,
+        dt=dt,
+    )
     ctl = _core.Controller(
         model=model, gains=commissioning_gains(), controller="line-preview", dt=dt
     )
@@ -320,6 +383,7 @@ def commission(
     x_d = np.concatenate([ax, ex.x_d])
     dx_d = np.concatenate([av, ex.dx_d])
     ddx_d = np.concatenate([aa, ex.ddx_d])
+    dither = np.concatenate([np.zeros(ax.size), ex.dither])
     # The stop guard: 10 mm from an end stop; a piston resting closer (at a stop) is
     # allowed back out, but never further in.
     limit = max(half - STOP_MARGIN, abs(x) + 0.002)
@@ -340,6 +404,7 @@ def commission(
             if abs(x) <= half - STOP_MARGIN:
                 limit = half - STOP_MARGIN
             u = ctl.step(x, p, float(x_d[k]), float(dx_d[k]), float(ddx_d[k]))
+            u = min(10.0, max(0.0, u + float(dither[k])))
             rows.append((k * dt, u, x, float(x_d[k]), p))
             try:
                 x, p = _reading(call(rig.step, u), "rig.step(u)")
@@ -360,44 +425,18 @@ def commission(
     if pool is not None:
         pool.shutdown(wait=False)
     wall = time.perf_counter() - t0
-    log = frame()
-    # The fit uses the excitation only (the approach is a slow move, little information).
-    n0 = ax.size
-    fit_log = {c: log[c].to_numpy()[n0:] for c in ("t", "u", "x", "p_v")}
-    fit_log["t"] = fit_log["t"] - fit_log["t"][0]
-    say(f"identifying {', '.join(fields) if not isinstance(fields, str) else fields} ...")
-    # The readings were guarded against the supply range, so they are absolute; the gauge
-    # heuristic (the model's force balance) would mistake an unknown load for gauge.
-    # Windows from the replay of the line's state on either plant: on the lumped plant too
-    # it is 10-30x faster than the measured start and as accurate (docs/commissioning.md).
-    ident = identify(
-        fit_log,
-        fields=fields,
-        params=model,
-        plant=plant,
-        workers=workers,
-        check_units=False,
-        start="replay",
-    )
-    return CommissionResult(
-        params=ident.params,
-        gains=LinePreviewGains(),
-        log=log,
-        identification=ident,
-        model=model,
-        excitation=ex,
-        settings={
-            "plant": plant,
-            "duration": duration,
-            "approach": approach,
-            "rig_time": (x_d.size + 1) * dt,
-            "wall_time": wall,
-            "seed": seed,
-            "dt": dt,
-            "stroke_fraction": STROKE_FRACTION,
-            "stop_margin": STOP_MARGIN,
-        },
-    )
+    return frame(), {
+        "excitation": ex,
+        "duration": duration,
+        "approach": approach,
+        "approach_samples": ax.size,
+        "rig_time": (x_d.size + 1) * dt,
+        "wall_time": wall,
+        "seed": seed,
+        "dt": dt,
+        "stroke_fraction": STROKE_FRACTION,
+        "stop_margin": STOP_MARGIN,
+    }
 
 
 # --------------------------------------------------------------------------- the CLI
