@@ -255,6 +255,12 @@ def test_cli_commission_writes_a_model_the_simulate_command_reads(tmp_path):
         capture_output=True, text=True, timeout=300, check=False,
     )  # fmt: skip
     assert bad.returncode == 2 and "duration" in bad.stderr and "Traceback" not in bad.stderr
+    missing = subprocess.run(
+        [sys.executable, "-m", "pneumri.cli", "commission", "--model-file",
+         str(tmp_path / "none.json"), "--out", str(out)],
+        capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert missing.returncode == 2 and "--model-file" in missing.stderr
 
 
 def test_cli_identify_through_the_line(tmp_path):

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
-from ._core import LinePreviewGains, PlantParams
+from ._core import LinePreviewGains, ParameterError, PlantParams
 from .identification import DEFAULT_FIELDS, IdentificationResult, excitation, identify
 from .identification.design import Excitation
 from .validation import error, integer, plant_params_arg, real_where
@@ -446,7 +446,7 @@ CLI_EPILOG = """examples:
   pneumri commission --plant high-fidelity --param b=2 --param F_f=1.2 --out rig.json
   pneumri commission --plant high-fidelity --param L_l=14 --model L_l=14 --out rig.json \\
       --log commission.csv --plot commission.png
-The --param fields make the simulated rig (the truth); --model/--params what is known of
+--params/--param make the simulated rig (the truth); --model-file/--model what is known of
 it before commissioning (default: PlantParams()). rig.json is a parameter file for
 pneumri simulate --params, pneumri.load_params and the C ABI's pneu_config_load_params."""
 
@@ -469,13 +469,17 @@ def register(sub):
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a PlantParams field of the simulated rig (repeatable)")  # fmt: skip
     p.add_argument("--params", default=None, metavar="FILE.json",
-                   help="the known model before commissioning, JSON (default PlantParams())")  # fmt: skip
+                   help="the simulated rig's PlantParams from a JSON file (--param on top)")  # fmt: skip
+    p.add_argument("--model-file", default=None, metavar="FILE.json",
+                   help="what is known of the rig before commissioning, JSON (default "
+                   "PlantParams())")  # fmt: skip
     p.add_argument("--model", action="append", default=[], metavar="NAME=VALUE",
-                   help="a field of the known model (repeatable; on top of --params)")  # fmt: skip
+                   help="a field of the known model (repeatable; on top of --model-file)")  # fmt: skip
     p.add_argument("--duration", type=float, default=DEFAULT_DURATION,
                    help=f"excitation, s of rig time (default {DEFAULT_DURATION:g}, at most "
                    f"{MAX_DURATION:g})")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0, help="the excitation's seed (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="the seed of the dither on the command (default 0)")  # fmt: skip
     p.add_argument("--fields", default=",".join(DEFAULT_FIELDS),
                    help=f"PlantParams fields to identify (default {','.join(DEFAULT_FIELDS)})")  # fmt: skip
     p.add_argument("--out", default="rig.json", help="the commissioned model, JSON")
@@ -496,8 +500,14 @@ def _cli(args) -> int:
         raise error("--out", args.out, "a file path in an existing, writable directory")
     if args.plot is not None:
         _check_plot(args.plot)
-    truth = plant_params(None, args.param) or PlantParams()
-    known = plant_params(args.params, []) or PlantParams()
+    truth = plant_params(args.params, args.param) or PlantParams()
+    try:
+        known = plant_params(args.model_file, []) or PlantParams()
+    except ParameterError as exc:
+        # load_params names its argument --params; here the file is --model-file.
+        if exc.field != "--params":
+            raise
+        raise error("--model-file", args.model_file, exc.allowed) from None
     extra = _pairs("--model", args.model, "a PlantParams field")
     if extra:
         known = known.replace(**extra)
