@@ -268,10 +268,10 @@ def identify(
         zg, offs = split(r.x, names)
         return r, to_params(zg, names, base), (offs if free_start else offsets)
 
-    def jacobian(names, base, channels, offsets) -> _Blocks:
+    def jacobian(names, base, channels, offsets) -> tuple[_Blocks, np.ndarray]:
         """The Jacobian in (fields, window offsets) by forward differences, in blocks:
         one column per field, and the offsets' derivative row by row (all offsets moved
-        at once: each moves only its own window)."""
+        at once: each moves only its own window); and the residual at ``base``."""
         z0 = np.array([getattr(base, f) / scale[f] for f in names])
         r0 = sh.residual(base, channels, offsets)
         cols = []
@@ -284,7 +284,7 @@ def identify(
         if free_start:
             h = 1e-3
             d = (sh.residual(base, channels, offsets + h * off_unit) - r0) / h
-        return _Blocks(np.column_stack(cols), d, sh.labels(channels), nw)
+        return _Blocks(np.column_stack(cols), d, sh.labels(channels), nw), r0
 
     all_channels = tuple(sh.channels)
     vl = [f for f in fields if f in VALVE_LINE_FIELDS]
@@ -292,7 +292,7 @@ def identify(
     final_channels = ("p_v", "p_a") if staged and not other else all_channels
     offsets = np.zeros(nw)
     if check:
-        blocks0 = jacobian(list(fields), params, final_channels, offsets)
+        blocks0, r_start = jacobian(list(fields), params, final_channels, offsets)
         JtJ0 = blocks0.JtJ
         cov0 = blocks0.cov(1.0)
         se0 = np.sqrt(np.where(np.isfinite(np.diag(cov0)), np.abs(np.diag(cov0)), np.inf))
@@ -307,7 +307,6 @@ def identify(
         # explains the log (its residuals within ADEQUACY_FACTOR of their scale): far
         # from the data (a rig's friction 5x the start's, say) its sensitivities are those
         # of a different motion, and the check after the fit decides.
-        r_start = sh.residual(params, final_channels, offsets)
         near = bool(np.sqrt(np.mean(r_start**2)) <= ADEQUACY_FACTOR)
         for i, f in enumerate(fields if near else ()):
             _check_corr(f, i, list(fields), cov0, max_corr, start[f], None)

@@ -14,7 +14,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use super::run::{replay_windows, WindowColumns};
+use super::run::{check_windows, replay_windows, window_workers, WindowColumns};
 use crate::error::{ParameterError, PneuError};
 use crate::plant::{AnyPlant, AnyState, Plant};
 
@@ -127,17 +127,7 @@ pub fn line_state_windows(
         p_v,
         gain: if tau > 0.0 { dt / tau } else { 0.0 },
     };
-    if window == 0 {
-        return Err(ParameterError::other("window", "0", "at least 1 step").into());
-    }
-    if let Some(i) = starts.iter().position(|&k| k.saturating_add(window) > n) {
-        return Err(ParameterError::other(
-            format!("starts[{i}]"),
-            format!("{}", starts.get(i).copied().unwrap_or(0)),
-            format!("a start with {window} samples of u after it ({n} in u)"),
-        )
-        .into());
-    }
+    check_windows(n, starts, window)?;
     if starts.windows(2).any(|w| w.first() >= w.get(1)) {
         return Err(ParameterError::other("starts", "not increasing", "increasing").into());
     }
@@ -185,11 +175,6 @@ pub fn line_state_windows(
     for (s, &d) in s0.iter_mut().zip(offsets) {
         s.add_chamber_pressure(d);
     }
-    let workers = match workers {
-        Some(0) => return Err(ParameterError::other("workers", "0", "None or an int >= 1").into()),
-        Some(w) => w,
-        None => std::thread::available_parallelism().map_or(1, |w| w.get()),
-    }
-    .min(starts.len().max(1));
+    let workers = window_workers(workers, starts.len())?;
     replay_windows(plant, &s0, u, starts, window, dt, workers, cancel)
 }

@@ -466,29 +466,8 @@ pub fn open_loop_windows(
         )
         .into());
     }
-    if window == 0 {
-        return Err(ParameterError::other("window", "0", "at least 1 step").into());
-    }
-    if let Some(i) = starts
-        .iter()
-        .position(|&k| k.saturating_add(window) > u.len())
-    {
-        return Err(ParameterError::other(
-            format!("starts[{i}]"),
-            format!("{}", starts.get(i).copied().unwrap_or(0)),
-            format!(
-                "a start with {window} samples of u after it ({} in u)",
-                u.len()
-            ),
-        )
-        .into());
-    }
-    let workers = match workers {
-        Some(0) => return Err(ParameterError::other("workers", "0", "None or an int >= 1").into()),
-        Some(n) => n,
-        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
-    }
-    .min(starts.len().max(1));
+    check_windows(u.len(), starts, window)?;
+    let workers = window_workers(workers, starts.len())?;
     let s0 = states
         .iter()
         .map(|&s| plant.start_state(Some(s), 0.0))
@@ -496,6 +475,34 @@ pub fn open_loop_windows(
     // The replay runs on the `AnyPlant`: its match per period is negligible beside a
     // period's substeps.
     replay_windows(plant, &s0, u, starts, window, dt, workers, cancel)
+}
+
+/// Checks the windows of a replay: `window` >= 1 samples of `u` (`n_u` of them) after
+/// every start.
+pub(super) fn check_windows(n_u: usize, starts: &[usize], window: usize) -> Result<(), PneuError> {
+    if window == 0 {
+        return Err(ParameterError::other("window", "0", "at least 1 step").into());
+    }
+    if let Some(i) = starts.iter().position(|&k| k.saturating_add(window) > n_u) {
+        return Err(ParameterError::other(
+            format!("starts[{i}]"),
+            format!("{}", starts.get(i).copied().unwrap_or(0)),
+            format!("a start with {window} samples of u after it ({n_u} in u)"),
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// The threads of a replay of `n` windows: `workers` (None: the cores), never more than
+/// windows; 0 is refused.
+pub(super) fn window_workers(workers: Option<usize>, n: usize) -> Result<usize, PneuError> {
+    let w = match workers {
+        Some(0) => return Err(ParameterError::other("workers", "0", "None or an int >= 1").into()),
+        Some(w) => w,
+        None => std::thread::available_parallelism().map_or(1, |w| w.get()),
+    };
+    Ok(w.min(n.max(1)))
 }
 
 /// The windows of [`open_loop_windows`] on `plant`, split into `workers` contiguous chunks.
