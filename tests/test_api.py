@@ -544,15 +544,24 @@ def test_reference_sampled_at_other_dt_refused():
 
 
 def test_reference_from_arrays_runs_like_named_sine():
-    # The sine sampled with its analytic derivatives is the named reference.
-    t = np.arange(3000) * DT
+    # The sine sampled with its analytic derivatives is the named reference (sampled past
+    # the run's end: the default controller reads the reference ahead; a sampled one is
+    # held at its last sample there).
+    t = np.arange(3200) * DT
     ref = Reference.from_arrays(t, sine_xd(t), sine_dxd(t), sine_ddxd(t))
-    a = simulate(ref)
+    a = simulate(ref, duration=3.0)
     b = simulate("sine", duration=3.0)
     assert np.array_equal(a.x, b.x)
     assert np.array_equal(a.u, b.u)
     with pytest.raises(ParameterError) as info:
         simulate(ref, duration=5.0)  # longer than the samples
+    # Held past its end: the last 0.2 s of a run as long as the samples preview a held
+    # reference and differ from the sine's continuation.
+    held = simulate(ref)
+    whole = simulate("sine", duration=3.2)
+    k = 3200 - round(0.2 / DT)
+    assert np.array_equal(held.u[:k], whole.u[:k])
+    assert not np.array_equal(held.u, whole.u)
     assert info.value.field == "duration"
 
 

@@ -119,8 +119,17 @@ def test_controller_unit_driven_by_a_recorded_trace_returns_its_u(
         [("x", ref.x_meas), (pressure, p), ("x_d", x_d), ("dx_d", dx_d), ("ddx_d", ddx_d)], ref.t
     )
     res = _run(units[unit], 3.0, input=inputs, output=["u", "fault"])
+    expected = ref.u
+    if controller == "line-preview":
+        # The unit is given the present reference only: it extrapolates it, as the step
+        # API does without `ahead` (simulate reads the reference ahead).
+        ctl = pneumri.Controller(controller=controller)
+        expected = np.array(
+            [ctl.step(*row) for row in zip(ref.x_meas, p, x_d, dx_d, ddx_d, strict=True)]
+        )
+        assert not np.array_equal(expected, ref.u)
     # u at t_{k+1} is the command computed from the inputs at t_k (held one period).
-    np.testing.assert_array_equal(res["u"][1:], ref.u)
+    np.testing.assert_array_equal(res["u"][1:], expected)
     assert res["u"][0] == 5.0  # the neutral valve before the first sample
     assert not res["fault"].any()
 

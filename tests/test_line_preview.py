@@ -164,14 +164,20 @@ def test_step_api_equals_the_batch_run_and_checkpoints_resume():
     run = pneumri.simulate("sine", controller="line-preview", duration=2.0)
     ctrl = pneumri.Controller(controller="line-preview")
     plant = pneumri.Plant(state0=(run.x[0], 0.0, NOMINAL.rest_pressure(), NOMINAL.rest_pressure()))
-    x_d, dx_d, ddx_d = pneumri._core.reference_samples("sine", len(run.t), scenarios.DT)
+    # Sampled past the run: the controller is given the reference ahead (as simulate is).
+    x_d, dx_d, ddx_d = pneumri._core.reference_samples("sine", len(run.t) + 200, scenarios.DT)
+    steps = ctrl.preview_steps
+
+    def ahead(k):
+        return tuple((x_d[k + n], dx_d[k + n], ddx_d[k + n]) for n in steps)
+
     x, p_v = plant.measure()
     u, readings = [], []
     saved = None
     for k in range(len(run.t)):
         if k == 700:
             saved = (ctrl.state_bytes(), plant.state_bytes(), (x, p_v))
-        u.append(ctrl.step(x, p_v, x_d[k], dx_d[k], ddx_d[k]))
+        u.append(ctrl.step(x, p_v, x_d[k], dx_d[k], ddx_d[k], ahead=ahead(k)))
         x, p_v = plant.step(u[-1])
         readings.append((x, p_v))
     assert np.array_equal(np.asarray(u), run.u)
@@ -185,7 +191,7 @@ def test_step_api_equals_the_batch_run_and_checkpoints_resume():
     x, p_v = saved[2]
     u_again, readings_again = [], []
     for k in range(700, len(run.t)):
-        u_again.append(again.step(x, p_v, x_d[k], dx_d[k], ddx_d[k]))
+        u_again.append(again.step(x, p_v, x_d[k], dx_d[k], ddx_d[k], ahead=ahead(k)))
         x, p_v = plant_again.step(u_again[-1])
         readings_again.append((x, p_v))
     assert len(u_again) >= 300
@@ -256,3 +262,70 @@ def test_feedback_that_follows_the_model_holds_a_low_damping_rig():
     with pytest.raises(pneumri.ParameterError) as e:
         pneumri.LinePreviewGains(model_scaling=-1.0)
     assert e.value.field == "model_scaling"
+
+
+def test_the_timing_follows_the_models_line_and_friction():
+    """The preview scales with the model's line transit `L_l / sqrt(1.4 R T_s)` and the
+    Coulomb switch's lead with its reversal swing: none without Coulomb friction."""
+    g = pneumri.LinePreviewGains()
+    dt = scenarios.DT
+    nominal = pneumri.Controller().preview_steps
+    assert nominal == (round(g.preview / dt), round((g.preview + g.friction_preview) / dt))
+    for length in (5.0, 14.0):
+        n_p, _ = pneumri.Controller(NOMINAL.replace(L_l=length)).preview_steps
+        assert n_p == round(g.preview * length / NOMINAL.L_l / dt)
+    n_p, n_f = pneumri.Controller(NOMINAL.replace(F_f=0.0)).preview_steps
+    assert n_f == n_p  # no friction: nothing to swing, no lead
+    # More friction swings further: a longer lead (the line's share unchanged).
+    steps = [pneumri.Controller(NOMINAL.replace(F_f=f)).preview_steps for f in (0.5, 2.0, 4.0)]
+    lead = [n_f - n_p for n_p, n_f in steps]
+    assert lead[0] < lead[1] < lead[2]
+    # The fixed gains (model_scaling = 0) keep the nominal timing on any model.
+    fixed = pneumri.Controller(NOMINAL.replace(L_l=14.0, F_f=4.0), gains={"model_scaling": 0.0})
+    assert fixed.preview_steps == nominal
+
+
+def test_the_reference_ahead_is_checked_and_refused_where_unused():
+    ctrl = pneumri.Controller()
+    p = NOMINAL.rest_pressure()
+    ok = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    for bad in ((0.0, 0.0, 0.0), ((0.0, 0.0), (0.0, 0.0, 0.0)), 3.0, ((0.0, 0.0, "a"),) * 2):
+        with pytest.raises(pneumri.ParameterError) as info:
+            ctrl.step(0.0, p, 0.0, 0.0, 0.0, ahead=bad)
+        assert info.value.field.startswith("ahead"), info.value.field
+    # A reference ahead that is not finite or beyond the stroke is a fault (5 V), as the
+    # present reference's would be.
+    for bad, flag in (
+        (((float("nan"), 0.0, 0.0), (0.0, 0.0, 0.0)), pneumri.FAULT_FLAGS["REF_NON_FINITE"]),
+        (((0.0, 0.0, 0.0), (1.0, 0.0, 0.0)), pneumri.FAULT_FLAGS["REF_OUT_OF_RANGE"]),
+    ):
+        c = pneumri.Controller()
+        assert c.step(0.0, p, 0.0, 0.0, 0.0, ahead=bad) == 5.0
+        assert c.fault & flag
+        assert c.step(0.0, p, 0.0, 0.0, 0.0, ahead=ok) is not None and c.fault == 0
+    dsc = pneumri.Controller(controller="dsc")
+    assert dsc.preview_steps is None
+    with pytest.raises(pneumri.ParameterError) as info:
+        dsc.step(0.0, p, 0.0, 0.0, 0.0, ahead=ok)
+    assert info.value.field == "ahead"
+
+
+def test_a_short_move_to_rest_is_not_taken_for_a_reversal():
+    """Given the reference ahead, a ramp-and-hold's short moves come to rest where they
+    should; extrapolated from the present sample (the step API without `ahead`), the
+    quintic's deceleration looks like a reversal 70 ms ahead and the piston stops short.
+    The benchmark's tuning-set ramp-and-hold on rig 4 (F_f 1.7 N), lumped plant."""
+    rig = pneumri.benchmark.rigs("tuning")[4]
+    ref = next(r for r in pneumri.benchmark.references("tuning") if r.kind == "ramp-hold")
+    given = pneumri.simulate(ref.reference, params=rig, record=True)
+    ctrl = pneumri.Controller(pneumri.PlantParams().replace(**rig))
+    p_eq = pneumri.PlantParams().replace(**rig).rest_pressure()
+    plant = pneumri.Plant(pneumri.PlantParams().replace(**rig), (ref.x[0], 0.0, p_eq, p_eq))
+    x, p_v = plant.measure()
+    xs = np.empty(len(given.t))
+    for k in range(len(given.t)):
+        xs[k] = plant.state[0]
+        x, p_v = plant.step(ctrl.step(x, p_v, ref.x[k], ref.dx[k], ref.ddx[k]))
+    e_given = np.max(np.abs(given.x - ref.x[: len(given.t)]))
+    e_extrapolated = np.max(np.abs(xs - ref.x[: len(given.t)]))
+    assert e_given < 0.75 * e_extrapolated, (e_given, e_extrapolated)

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from . import _core
+from ._ahead import reference_ahead
 from ._core import LinePreviewGains, ParameterError, PlantParams
 from .identification import DEFAULT_FIELDS, IdentificationResult, excitation, identify
 from .identification.design import Excitation
@@ -403,7 +404,8 @@ def run_excitation(
                 )
             if abs(x) <= half - STOP_MARGIN:
                 limit = half - STOP_MARGIN
-            u = ctl.step(x, p, float(x_d[k]), float(dx_d[k]), float(ddx_d[k]))
+            ahead = reference_ahead(ctl, x_d, dx_d, ddx_d, k)
+            u = ctl.step(x, p, float(x_d[k]), float(dx_d[k]), float(ddx_d[k]), ahead=ahead)
             u = min(10.0, max(0.0, u + float(dither[k])))
             rows.append((k * dt, u, x, float(x_d[k]), p))
             try:

@@ -61,6 +61,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import _core
+from ._ahead import reference_ahead
 from ._api import Reference
 from ._core import DscGains, LinePreviewGains, PlantParams
 from .scenarios import DT, OBSERVER_INIT
@@ -164,13 +165,15 @@ class TrackEnv(gymnasium.Env):
         if self.steps < 1:
             raise error("duration", duration, "a run of at least one control period")
         self.reference = reference
-        self._ref = self._reference_arrays(
-            reference, self.steps + 1 + int(self._offsets.max(initial=0))
-        )
         self._sensor_step = reference.sensor_step
         # A controller built once checks the arguments now (the model, the gains, dt); each
         # reset builds a fresh one.
         self._make_controller()
+        # The default controller reads the reference ahead (as simulate does); the arrays
+        # reach past the preview and the observation's horizon.
+        self._ahead = self._ctrl.preview_steps
+        reach = max(int(self._offsets.max(initial=0)), max(self._ahead or (0,)))
+        self._ref = self._reference_arrays(reference, self.steps + 1 + reach)
         self._make_plant(self.params, None)
         self.observation_space = spaces.Box(
             -np.inf, np.inf, shape=(_HEAD + len(self.preview),), dtype=np.float64
@@ -294,7 +297,8 @@ class TrackEnv(gymnasium.Env):
             p = self._p_meas
             if self._ctrl.measures != "p_v":
                 p = self._plant.state[2]  # the comparison law measures p_a at the cylinder
-            u = self._ctrl.step(self._x_meas, p, x_d[k], dx_d[k], ddx_d[k])
+            ahead = reference_ahead(self._ctrl, x_d, dx_d, ddx_d, k)
+            u = self._ctrl.step(self._x_meas, p, x_d[k], dx_d[k], ddx_d[k], ahead=ahead)
             u = min(max(u + a0, 0.0), 10.0)
         else:
             u = a0

@@ -78,7 +78,7 @@ pub use controller::estimator::{Notch, NotchState, VelocityEstimator, VelocitySt
 pub use controller::line_preview::{LinePreviewGains, LinePreviewState};
 pub use controller::{
     fault, Controller, ControllerInput, ControllerKind, ControllerState, FrameState, Gains,
-    LawState, MeasuredPressure,
+    LawState, MeasuredPressure, ReferenceAhead,
 };
 pub use error::{ParameterError, PneuError, SimulationError};
 pub use integrator::Integrator;

@@ -109,6 +109,35 @@ impl Valve {
         cd * self.c * p_u * self.phi(r)
     }
 
+    /// The least time, s, the valve fully open takes to move the pressure of `volume`,
+    /// m^3, from `p_from` to `p_to`, Pa, at the gas constant and temperature `rt = R T_s`
+    /// (J/kg): the integral of `volume dp / (1.4 rt A_max K_q)` (adiabatic filling, the
+    /// fastest case; the midpoint rule over 200 steps), fed from the supply to raise it
+    /// and exhausting to the atmosphere to lower it. Infinite where `p_to` is outside
+    /// `(p_0, p_s)`.
+    pub fn swing_time(&self, p_from: f64, p_to: f64, volume: f64, rt: f64) -> f64 {
+        const N: usize = 200;
+        if !(self.p_0 < p_to && p_to < self.p_s && self.p_0 < p_from && p_from < self.p_s) {
+            return f64::INFINITY;
+        }
+        let dp = (p_to - p_from) / N as f64;
+        let mut t = 0.0;
+        for i in 0..N {
+            let q = p_from + (i as f64 + 0.5) * dp;
+            let flow = self.a_max
+                * if dp > 0.0 {
+                    self.k_q(self.p_s, q)
+                } else {
+                    self.k_q(q, self.p_0)
+                };
+            if flow.is_nan() || flow <= 0.0 {
+                return f64::INFINITY;
+            }
+            t += volume * dp.abs() / (1.4 * rt * flow);
+        }
+        t
+    }
+
     /// `K_q` with its partial derivatives `(K_q, dK_q/dp_u, dK_q/dp_d)`.
     #[inline]
     pub fn k_q_with_slopes(&self, p_u: f64, p_d: f64) -> (f64, f64, f64) {

@@ -322,6 +322,38 @@ int pneu_controller_step(PneuController *k,
                          double *u);
 
 /**
+ * `pneu_controller_step` with the reference ahead: `ahead` points to six doubles, the
+ * reference `(x, dx, ddx)` `n_preview` control periods after this sample, then `n_friction`
+ * periods after it (`pneu_controller_preview_steps`); the line-preview law's feedforward
+ * reads them instead of extrapolating the present sample. A reference ahead that is not
+ * finite or outside the envelope is a fault like the present reference's. The laws that do
+ * not preview the reference refuse it: `PNEU_ERR_ARGUMENT`, nothing written. NULL `k`, `u`
+ * or `ahead`: `PNEU_ERR_NULL`. Never allocates, locks or blocks.
+ *
+ * # Safety
+ * As `pneu_controller_step`; `ahead` is NULL or points to six readable doubles.
+ */
+int pneu_controller_step_ahead(PneuController *k,
+                               double x,
+                               double p_v,
+                               double x_d,
+                               double dx_d,
+                               double ddx_d,
+                               const double *ahead,
+                               double *u);
+
+/**
+ * How far ahead the controller reads the reference (`pneu_controller_step_ahead`),
+ * control periods: writes them to `*n_preview` and `*n_friction` and returns `PNEU_OK`;
+ * for a law that does not preview the reference writes 0 to both and returns
+ * `PNEU_ERR_ARGUMENT`. NULL arguments: `PNEU_ERR_NULL`.
+ *
+ * # Safety
+ * `k` is NULL or a live controller; `n_preview`, `n_friction` NULL or writable.
+ */
+int pneu_controller_preview_steps(const PneuController *k, size_t *n_preview, size_t *n_friction);
+
+/**
  * The fault flags of the last step (`PNEU_FAULT_*` bits, 0 when healthy), or
  * `PNEU_FAULT_INVALID_HANDLE` (with the error set) for a NULL controller.
  *

@@ -4,7 +4,9 @@
 use std::ffi::{c_char, c_int};
 
 use pneu_core::checkpoint::controller_format;
-use pneu_core::{Controller, ControllerInput, ControllerState, MeasuredPressure};
+use pneu_core::{
+    Controller, ControllerInput, ControllerState, MeasuredPressure, RefSample, ReferenceAhead,
+};
 
 use crate::config::{config_ref, PneuConfig};
 use crate::error::{
@@ -144,6 +146,121 @@ pub unsafe extern "C" fn pneu_controller_step(
         // SAFETY: non-null and writable by the caller's contract.
         unsafe { u.write(volts) };
         Ok(())
+    })
+}
+
+/// `pneu_controller_step` with the reference ahead: `ahead` points to six doubles, the
+/// reference `(x, dx, ddx)` `n_preview` control periods after this sample, then `n_friction`
+/// periods after it (`pneu_controller_preview_steps`); the line-preview law's feedforward
+/// reads them instead of extrapolating the present sample. A reference ahead that is not
+/// finite or outside the envelope is a fault like the present reference's. The laws that do
+/// not preview the reference refuse it: `PNEU_ERR_ARGUMENT`, nothing written. NULL `k`, `u`
+/// or `ahead`: `PNEU_ERR_NULL`. Never allocates, locks or blocks.
+///
+/// # Safety
+/// As `pneu_controller_step`; `ahead` is NULL or points to six readable doubles.
+#[no_mangle]
+#[allow(clippy::too_many_arguments)]
+pub unsafe extern "C" fn pneu_controller_step_ahead(
+    k: *mut PneuController,
+    x: f64,
+    p_v: f64,
+    x_d: f64,
+    dx_d: f64,
+    ddx_d: f64,
+    ahead: *const f64,
+    u: *mut f64,
+) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let k = unsafe { controller_mut(k) }?;
+        if u.is_null() {
+            return Err(null("u"));
+        }
+        if ahead.is_null() {
+            return Err(null("ahead"));
+        }
+        if k.ctrl.preview_steps().is_none() {
+            return Err(fail(
+                PNEU_ERR_ARGUMENT,
+                format_args!(
+                    "ahead: controller {} does not preview the reference (use pneu_controller_step)",
+                    k.ctrl.kind().name()
+                ),
+            ));
+        }
+        // SAFETY: six readable doubles by the caller's contract.
+        let a = unsafe { std::slice::from_raw_parts(ahead, 6) };
+        let sample = |i: usize| RefSample {
+            x: a.get(i).copied().unwrap_or(f64::NAN),
+            dx: a.get(i + 1).copied().unwrap_or(f64::NAN),
+            ddx: a.get(i + 2).copied().unwrap_or(f64::NAN),
+        };
+        let ahead = ReferenceAhead {
+            preview: sample(0),
+            friction: sample(3),
+        };
+        let (p_v, p_a) = match k.ctrl.measured_pressure() {
+            MeasuredPressure::ValvePort => (p_v, f64::NAN),
+            MeasuredPressure::Chamber => (f64::NAN, p_v),
+        };
+        let input = ControllerInput {
+            x,
+            p_v,
+            p_a,
+            x_d,
+            dx_d,
+            ddx_d,
+        };
+        let volts = k.ctrl.step_ahead(&mut k.state, &input, &ahead);
+        // SAFETY: non-null and writable by the caller's contract.
+        unsafe { u.write(volts) };
+        Ok(())
+    })
+}
+
+/// How far ahead the controller reads the reference (`pneu_controller_step_ahead`),
+/// control periods: writes them to `*n_preview` and `*n_friction` and returns `PNEU_OK`;
+/// for a law that does not preview the reference writes 0 to both and returns
+/// `PNEU_ERR_ARGUMENT`. NULL arguments: `PNEU_ERR_NULL`.
+///
+/// # Safety
+/// `k` is NULL or a live controller; `n_preview`, `n_friction` NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn pneu_controller_preview_steps(
+    k: *const PneuController,
+    n_preview: *mut usize,
+    n_friction: *mut usize,
+) -> c_int {
+    status(|| {
+        // SAFETY: forwarded from the caller's contract.
+        let k = unsafe { controller_ref(k) }?;
+        if n_preview.is_null() {
+            return Err(null("n_preview"));
+        }
+        if n_friction.is_null() {
+            return Err(null("n_friction"));
+        }
+        let (np, nf, ok) = match k.ctrl.preview_steps() {
+            Some((np, nf)) => (np, nf, true),
+            None => (0, 0, false),
+        };
+        // SAFETY: non-null and writable by the caller's contract.
+        unsafe {
+            n_preview.write(np);
+            n_friction.write(nf);
+        }
+        if ok {
+            Ok(())
+        } else {
+            Err(fail(
+                PNEU_ERR_ARGUMENT,
+                format_args!(
+                    "controller {} does not preview the reference",
+                    k.ctrl.kind().name()
+                ),
+            ))
+        }
     })
 }
 

@@ -41,8 +41,9 @@ pub use config::{
 };
 pub use controller::{
     pneu_controller_fault, pneu_controller_free, pneu_controller_measures, pneu_controller_new,
-    pneu_controller_reset, pneu_controller_restore, pneu_controller_save,
-    pneu_controller_state_size, pneu_controller_step, PneuController, PNEU_CONTROLLER_STATE_BYTES,
+    pneu_controller_preview_steps, pneu_controller_reset, pneu_controller_restore,
+    pneu_controller_save, pneu_controller_state_size, pneu_controller_step,
+    pneu_controller_step_ahead, PneuController, PNEU_CONTROLLER_STATE_BYTES,
     PNEU_FAULT_INVALID_HANDLE, PNEU_FAULT_NUMERIC, PNEU_FAULT_P_INVALID, PNEU_FAULT_P_STUCK,
     PNEU_FAULT_REF_NON_FINITE, PNEU_FAULT_REF_OUT_OF_RANGE, PNEU_FAULT_STATE_KIND,
     PNEU_FAULT_X_CONTRADICTS, PNEU_FAULT_X_NON_FINITE, PNEU_FAULT_X_OUT_OF_RANGE,

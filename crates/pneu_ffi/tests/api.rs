@@ -501,3 +501,96 @@ fn observer_init_is_refused_for_a_controller_without_an_observer() {
         pneu_config_free(c);
     }
 }
+
+/// The reference ahead through C: the steps the core reports, a step that equals the core's
+/// `step_ahead` bit for bit, and the refusals (a law without a preview, NULL arguments).
+#[test]
+fn the_reference_ahead_is_given_through_c() {
+    let c = pneu_config_new();
+    // SAFETY: live config and controllers, valid pointers.
+    unsafe {
+        let k = pneu_controller_new(c, 1e-3);
+        assert!(!k.is_null());
+        let (mut np, mut nf) = (0usize, 0usize);
+        assert_eq!(pneu_controller_preview_steps(k, &mut np, &mut nf), PNEU_OK);
+        let core = pneu_core::Controller::new(
+            PlantParams::default(),
+            LinePreviewGains::default(),
+            ControllerKind::LinePreview,
+            1e-3,
+        )
+        .unwrap();
+        assert_eq!(core.preview_steps(), Some((np, nf)));
+        let mut st = core.initial_state(2e5).unwrap();
+        let p = PlantParams::default().rest_pressure();
+        for i in 0..50 {
+            let t = i as f64 * 1e-3;
+            let r = |s: f64| {
+                let w = std::f64::consts::PI;
+                (
+                    -0.05 * (w * s).cos(),
+                    0.05 * w * (w * s).sin(),
+                    0.05 * w * w * (w * s).cos(),
+                )
+            };
+            let (x_d, dx_d, ddx_d) = r(t);
+            let (a, b) = (r(t + np as f64 * 1e-3), r(t + nf as f64 * 1e-3));
+            let ahead = [a.0, a.1, a.2, b.0, b.1, b.2];
+            let mut u = f64::NAN;
+            let x = x_d + 1e-4;
+            assert_eq!(
+                pneu_controller_step_ahead(k, x, p, x_d, dx_d, ddx_d, ahead.as_ptr(), &mut u),
+                PNEU_OK
+            );
+            let sample = |v: (f64, f64, f64)| pneu_core::RefSample {
+                x: v.0,
+                dx: v.1,
+                ddx: v.2,
+            };
+            let want = core.step_ahead(
+                &mut st,
+                &pneu_core::ControllerInput {
+                    x,
+                    p_v: p,
+                    p_a: f64::NAN,
+                    x_d,
+                    dx_d,
+                    ddx_d,
+                },
+                &pneu_core::ReferenceAhead {
+                    preview: sample(a),
+                    friction: sample(b),
+                },
+            );
+            assert_eq!(u.to_bits(), want.to_bits(), "step {i}");
+        }
+        let ahead = [0.0; 6];
+        let mut u = 7.0;
+        assert_eq!(
+            pneu_controller_step_ahead(k, 0.0, p, 0.0, 0.0, 0.0, null(), &mut u),
+            PNEU_ERR_NULL
+        );
+        assert_eq!(u, 7.0);
+        pneu_controller_free(k);
+        // The DSC does not preview the reference: refused, nothing written.
+        assert_eq!(set(c, "controller", PNEU_CONTROLLER_DSC as f64), PNEU_OK);
+        let d = pneu_controller_new(c, 1e-3);
+        assert_eq!(
+            pneu_controller_step_ahead(d, 0.0, p, 0.0, 0.0, 0.0, ahead.as_ptr(), &mut u),
+            PNEU_ERR_ARGUMENT
+        );
+        assert!(
+            last_error().contains("does not preview"),
+            "{}",
+            last_error()
+        );
+        assert_eq!(u, 7.0);
+        assert_eq!(
+            pneu_controller_preview_steps(d, &mut np, &mut nf),
+            PNEU_ERR_ARGUMENT
+        );
+        assert_eq!((np, nf), (0, 0));
+        pneu_controller_free(d);
+        pneu_config_free(c);
+    }
+}

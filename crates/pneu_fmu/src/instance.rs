@@ -374,7 +374,19 @@ impl Unit {
             dx_d: r.dx,
             ddx_d: r.ddx,
         };
-        let u = c.step(cs, &input);
+        // The unit knows its reference: a law that previews it reads it ahead (as
+        // `pneumri.simulate` does).
+        let u = match c.preview_steps() {
+            Some((n_p, n_f)) => {
+                let reference = sc.reference();
+                let ahead = pneu_core::ReferenceAhead {
+                    preview: reference.at(k as usize + n_p, dt),
+                    friction: reference.at(k as usize + n_f, dt),
+                };
+                c.step_ahead(cs, &input, &ahead)
+            }
+            None => c.step(cs, &input),
+        };
         let fault = cs.fault();
         if !cs.frame.command.q_d.is_finite() || fault & pneu_core::fault::NUMERIC != 0 {
             return Err(format!(

@@ -107,7 +107,13 @@ impl PyController {
     /// arguments are converted before the controller is touched, so an argument whose
     /// `__float__` steps this same controller runs that step first; a controller in use by
     /// another thread raises `RuntimeError` saying so.
-    #[pyo3(signature = (x, p, x_d, dx_d, ddx_d=None))]
+    ///
+    /// `ahead`, for a law that previews the reference (`preview_steps` not None): the
+    /// reference `((x, dx, ddx), (x, dx, ddx))` that many control periods after this
+    /// sample (`preview_steps[0]`, then `preview_steps[1]`); the feedforward reads it
+    /// instead of extrapolating the present sample (what `simulate` does, knowing the
+    /// reference). Refused by the other laws.
+    #[pyo3(signature = (x, p, x_d, dx_d, ddx_d=None, *, ahead=None))]
     fn step(
         slf: &Bound<'_, Self>,
         x: &Bound<'_, PyAny>,
@@ -115,6 +121,7 @@ impl PyController {
         x_d: &Bound<'_, PyAny>,
         dx_d: &Bound<'_, PyAny>,
         ddx_d: Option<&Bound<'_, PyAny>>,
+        ahead: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<f64> {
         let py = slf.py();
         let (x, p, x_d, dx_d) = (
@@ -126,6 +133,10 @@ impl PyController {
         let ddx_d = match ddx_d {
             Some(v) => Some(real(py, "ddx_d", v)?),
             None => None,
+        };
+        let ahead = match ahead {
+            Some(a) if !a.is_none() => Some(ahead_arg(py, a)?),
+            _ => None,
         };
         let mut this = slf.try_borrow_mut().map_err(|_| {
             PyRuntimeError::new_err(
@@ -152,7 +163,28 @@ impl PyController {
             }
             None => 0.0,
         };
-        this.step_values(py, x, p, x_d, dx_d, ddx_d)
+        if ahead.is_some() && this.ctrl.preview_steps().is_none() {
+            return Err(parameter_error(
+                py,
+                &core::ParameterError::other(
+                    "ahead",
+                    "a reference ahead",
+                    format!(
+                        "None: controller {} does not preview the reference",
+                        kind.name()
+                    ),
+                ),
+            ));
+        }
+        this.step_values(py, x, p, x_d, dx_d, ddx_d, ahead.as_ref())
+    }
+
+    /// How far ahead the law reads the reference, control periods: `(preview,
+    /// friction)` for `step`'s `ahead` (the line-preview law, its timing scaled to the
+    /// model's line), or None for the laws that do not preview it.
+    #[getter]
+    fn preview_steps(&self) -> Option<(usize, usize)> {
+        self.ctrl.preview_steps()
     }
 
     /// The pressure `step` takes: `"p_v"` (valve port, the `dsc` law) or `"p_a"` (chamber,
@@ -315,6 +347,7 @@ impl PyController {
         })
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn step_values(
         &mut self,
         py: Python<'_>,
@@ -323,22 +356,24 @@ impl PyController {
         x_d: f64,
         dx_d: f64,
         ddx_d: f64,
+        ahead: Option<&core::ReferenceAhead>,
     ) -> PyResult<f64> {
         let (p_v, p_a) = match self.ctrl.measured_pressure() {
             core::MeasuredPressure::ValvePort => (p, f64::NAN),
             core::MeasuredPressure::Chamber => (f64::NAN, p),
         };
-        let u = self.ctrl.step(
-            &mut self.state,
-            &core::ControllerInput {
-                x,
-                p_v,
-                p_a,
-                x_d,
-                dx_d,
-                ddx_d,
-            },
-        );
+        let input = core::ControllerInput {
+            x,
+            p_v,
+            p_a,
+            x_d,
+            dx_d,
+            ddx_d,
+        };
+        let u = match ahead {
+            Some(a) => self.ctrl.step_ahead(&mut self.state, &input, a),
+            None => self.ctrl.step(&mut self.state, &input),
+        };
         let fault = self.state.fault();
         if self.strict && fault != 0 {
             let err = MeasurementError::new_err(format!(
@@ -378,4 +413,38 @@ pub(crate) fn _restore_controller(
     )?;
     c.state = c.ctrl.restore(state).map_err(|e| parameter_error(py, &e))?;
     Ok(c)
+}
+
+/// `step`'s `ahead`: two `(x, dx, ddx)` triples of reals, named in errors.
+fn ahead_arg(py: Python<'_>, a: &Bound<'_, PyAny>) -> PyResult<core::ReferenceAhead> {
+    let bad = || {
+        parameter_error(
+            py,
+            &core::ParameterError::other(
+                "ahead",
+                a.repr().map(|r| r.to_string()).unwrap_or_default(),
+                "two (x, dx, ddx) triples: the reference preview_steps[0] and \
+                 preview_steps[1] periods ahead",
+            ),
+        )
+    };
+    let pair: Vec<Bound<'_, PyAny>> = a.try_iter().map_err(|_| bad())?.collect::<PyResult<_>>()?;
+    let [p, f] = pair.as_slice() else {
+        return Err(bad());
+    };
+    let triple = |t: &Bound<'_, PyAny>, which: &str| -> PyResult<core::RefSample> {
+        let v: Vec<Bound<'_, PyAny>> = t.try_iter().map_err(|_| bad())?.collect::<PyResult<_>>()?;
+        let [x, dx, ddx] = v.as_slice() else {
+            return Err(bad());
+        };
+        Ok(core::RefSample {
+            x: real(py, &format!("ahead[{which}][0]"), x)?,
+            dx: real(py, &format!("ahead[{which}][1]"), dx)?,
+            ddx: real(py, &format!("ahead[{which}][2]"), ddx)?,
+        })
+    };
+    Ok(core::ReferenceAhead {
+        preview: triple(p, "0")?,
+        friction: triple(f, "1")?,
+    })
 }

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from .. import _core
+from .._ahead import reference_ahead
 from .._core import DscGains, PlantParams
 from ..validation import (
     boolean,
@@ -457,7 +458,10 @@ def simulate_log(
     for k in range(n):
         pa_log[k] = pl.state[2]
         if ex.closed_loop:
-            u = ctl.step(xm, pm, float(ex.x_d[k]), float(ex.dx_d[k]), float(ex.ddx_d[k]))
+            ahead = reference_ahead(ctl, ex.x_d, ex.dx_d, ex.ddx_d, k)
+            u = ctl.step(
+                xm, pm, float(ex.x_d[k]), float(ex.dx_d[k]), float(ex.ddx_d[k]), ahead=ahead
+            )
             if ex.dither is not None:
                 u = min(10.0, max(0.0, u + float(ex.dither[k])))
         else:

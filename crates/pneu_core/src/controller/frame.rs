@@ -4,10 +4,11 @@
 //! sees a checked, conditioned `Sample` and writes its own state and the valve command.
 
 use super::estimator::{Notch, NotchState, VelocityEstimator, VelocityState};
-use super::{fault, ControllerInput, MeasuredPressure};
+use super::{fault, ControllerInput, MeasuredPressure, ReferenceAhead};
 use crate::checkpoint::Slot;
 use crate::error::ParameterError;
 use crate::params::PlantParams;
+use crate::reference::RefSample;
 use crate::valve::ValveCommand;
 
 /// What the frame needs of a control law: one healthy step on a conditioned sample, and
@@ -272,6 +273,9 @@ pub(crate) struct Sample {
     /// Whether the estimators may learn from this sample (no fault, no rejoin, no
     /// suspicion for `fault::SETTLE_TIME`).
     pub learn: bool,
+    /// The reference ahead, when the caller gives it (shifted like the present
+    /// reference during a rejoin).
+    pub ahead: Option<ReferenceAhead>,
 }
 
 /// The frame's immutable part: the input ranges, the frozen-sensor limit, and the position
@@ -336,6 +340,23 @@ impl Frame {
             contra_limit: steps(fault::CONTRA_TIME, dt),
             contra_hold: steps(fault::CONTRA_HOLD, dt),
         })
+    }
+
+    /// The reference checks of [`Frame::check`] on the samples ahead: 0 when usable.
+    #[inline(always)]
+    pub(crate) fn check_ahead(&self, a: &ReferenceAhead) -> u32 {
+        let mut faults = 0;
+        for r in [&a.preview, &a.friction] {
+            if !(r.x.is_finite() && r.dx.is_finite() && r.ddx.is_finite()) {
+                faults |= fault::REF_NON_FINITE;
+            } else if r.x.abs() > self.half
+                || r.dx.abs() > fault::REF_SPEED_MAX
+                || r.ddx.abs() > fault::REF_ACCEL_MAX
+            {
+                faults |= fault::REF_OUT_OF_RANGE;
+            }
+        }
+        faults
     }
 
     /// Classifies an input sample and counts the plausibility checks' evidence (an
@@ -528,6 +549,7 @@ impl Frame {
             p_prev: f.p_prev,
             a_u_prev: f.command.a_u,
             learn,
+            ahead: None,
         };
         f.x_prev = x;
         f.p_prev = p;
@@ -547,11 +569,24 @@ impl Frame {
         frame: &mut FrameState,
         state: &mut L::State,
         inp: &ControllerInput,
+        ahead: Option<&ReferenceAhead>,
     ) -> f64 {
         let mut f = *frame;
         let back = f.started && f.gap > 0;
-        let sample = self.begin(&mut f, inp);
+        let mut sample = self.begin(&mut f, inp);
         let reference = self.rejoined(&mut f, inp);
+        // The rejoin's present shift moves the samples ahead too.
+        sample.ahead = ahead.map(|a| {
+            let shift = |r: RefSample| RefSample {
+                x: r.x + (reference.x_d - inp.x_d),
+                dx: r.dx + (reference.dx_d - inp.dx_d),
+                ddx: r.ddx + (reference.ddx_d - inp.ddx_d),
+            };
+            ReferenceAhead {
+                preview: shift(a.preview),
+                friction: shift(a.friction),
+            }
+        });
         let commit = sample.learn && (f.clean - self.settle) % self.window.max(1) == 0;
         let step = |st: &mut L::State, f: &mut FrameState| {
             if back {

@@ -29,6 +29,7 @@ use self::line_preview::LinePreviewLaw;
 pub use self::line_preview::{LinePreviewGains, LinePreviewState};
 use crate::error::ParameterError;
 use crate::params::PlantParams;
+use crate::reference::RefSample;
 use crate::scenario::OBSERVER_INIT;
 
 /// Which control law runs.
@@ -170,6 +171,19 @@ pub struct ControllerInput {
     /// derivatives of the reference beyond `dx_d`); the DSC's `friction_lead` and
     /// `ref_lead` extensions and the line-preview law's feedforward do.
     pub ddx_d: f64,
+}
+
+/// The reference ahead of the sampling instant, for a law that previews it (the
+/// line-preview law; [`Controller::preview_steps`] says how far): with it the law's
+/// feedforward reads the reference where its pressure will act instead of extrapolating
+/// the present sample (a short move that comes to rest is then not taken for a reversal).
+/// Checked like the present reference (`REF_NON_FINITE`, `REF_OUT_OF_RANGE`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceAhead {
+    /// The reference `preview_steps().0` control periods ahead (the feedforward's).
+    pub preview: RefSample,
+    /// The reference `preview_steps().1` control periods ahead (the Coulomb switch's).
+    pub friction: RefSample,
 }
 
 /// Fault flags of the last step (bit set). A faulty step commands the neutral valve and
@@ -472,14 +486,50 @@ impl Controller {
     /// Never allocates or panics; an unusable input returns the neutral voltage and sets
     /// `state.frame.fault` without touching any other state.
     pub fn step(&self, st: &mut ControllerState, inp: &ControllerInput) -> f64 {
-        let faults = self.frame.check(&mut st.frame, inp);
+        self.step_with(st, inp, None)
+    }
+
+    /// How far ahead the law reads the reference, control periods: `(preview, friction)`
+    /// for [`Controller::step_ahead`]'s [`ReferenceAhead`] (the line-preview law; `None`
+    /// for the laws that do not preview the reference).
+    pub fn preview_steps(&self) -> Option<(usize, usize)> {
+        match &self.law {
+            Law::LinePreview(l) => Some(l.preview_steps()),
+            Law::Dsc(_) => None,
+        }
+    }
+
+    /// [`Controller::step`] with the reference ahead (`ahead`, the samples
+    /// [`Controller::preview_steps`] periods later): the line-preview law's feedforward
+    /// reads them instead of extrapolating the present sample. The laws without a preview
+    /// check `ahead` and do not use it (the bindings refuse it for them).
+    pub fn step_ahead(
+        &self,
+        st: &mut ControllerState,
+        inp: &ControllerInput,
+        ahead: &ReferenceAhead,
+    ) -> f64 {
+        self.step_with(st, inp, Some(ahead))
+    }
+
+    #[inline(always)]
+    fn step_with(
+        &self,
+        st: &mut ControllerState,
+        inp: &ControllerInput,
+        ahead: Option<&ReferenceAhead>,
+    ) -> f64 {
+        let mut faults = self.frame.check(&mut st.frame, inp);
+        if let Some(a) = ahead {
+            faults |= self.frame.check_ahead(a);
+        }
         if faults != 0 {
             return st.frame.fault_step(faults);
         }
         match (&self.law, &mut st.law) {
-            (Law::Dsc(law), LawState::Dsc(s)) => self.frame.run(law, &mut st.frame, s, inp),
+            (Law::Dsc(law), LawState::Dsc(s)) => self.frame.run(law, &mut st.frame, s, inp, None),
             (Law::LinePreview(law), LawState::LinePreview(s)) => {
-                self.frame.run(law, &mut st.frame, s, inp)
+                self.frame.run(law, &mut st.frame, s, inp, ahead)
             }
             _ => st.frame.fault_step(fault::STATE_KIND),
         }

@@ -3,7 +3,7 @@
 use super::metrics::{MetricsAcc, PressureError};
 use super::{Metrics, RunSpec, Trace, Warnings};
 use crate::controller::line_preview::LINE_HISTORY;
-use crate::controller::{Controller, ControllerInput, ControllerKind, LawState};
+use crate::controller::{Controller, ControllerInput, ControllerKind, LawState, ReferenceAhead};
 use crate::error::{ParameterError, PneuError, SimulationError};
 use crate::integrator::Integrator;
 use crate::params::PlantParams;
@@ -121,6 +121,7 @@ pub fn run_loop_cancellable<P: Plant>(
     // The true p_a of the last samples, for the error of the line-preview law's
     // reconstruction (which estimates p_a `est_delay` ago).
     let rec_delay = ctrl.reconstruction_delay();
+    let ahead_steps = ctrl.preview_steps();
     let mut p_a_past = [f64::NAN; LINE_HISTORY + 1];
     let mut acc = MetricsAcc::new();
     let eps = 1e-9 * dt;
@@ -162,7 +163,17 @@ pub fn run_loop_cancellable<P: Plant>(
             dx_d: r.dx,
             ddx_d: r.ddx,
         };
-        let mut u = ctrl.step(&mut cs, &input);
+        // The reference is known: a law that previews it reads it ahead.
+        let mut u = match ahead_steps {
+            Some((n_p, n_f)) => {
+                let ahead = ReferenceAhead {
+                    preview: spec.reference.at(k + n_p, dt),
+                    friction: spec.reference.at(k + n_f, dt),
+                };
+                ctrl.step_ahead(&mut cs, &input, &ahead)
+            }
+            None => ctrl.step(&mut cs, &input),
+        };
         let cmd = cs.frame.command;
         if !cmd.q_d.is_finite() {
             return Err(non_finite(t, "q_d", cmd.q_d));

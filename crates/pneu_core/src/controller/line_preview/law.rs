@@ -4,7 +4,7 @@
 use super::state::{prior_info, LinePreviewState, LINE_HISTORY};
 use super::LinePreviewGains;
 use crate::controller::frame::{LawStep, Sample};
-use crate::controller::ControllerInput;
+use crate::controller::{ControllerInput, ReferenceAhead};
 use crate::error::ParameterError;
 use crate::params::{coulomb_shape, PlantParams};
 use crate::valve::{Valve, ValveCommand};
@@ -55,6 +55,11 @@ pub(crate) struct LinePreviewLaw {
     pub(super) kp: f64,
     pub(super) kd: f64,
     pub(super) ki: f64,
+    /// The feedforward's preview and the Coulomb switch's, s (`preview` scaled to the
+    /// model's line, `gains::model_timing`, and `tp` plus the switch's lead,
+    /// `gains::model_friction_preview`).
+    pub(super) tp: f64,
+    pub(super) tf: f64,
 }
 
 impl LinePreviewLaw {
@@ -63,16 +68,20 @@ impl LinePreviewLaw {
     pub(crate) fn new(params: &PlantParams, gains: &LinePreviewGains, dt: f64) -> Self {
         let rt = params.R * params.T_s;
         let (kp, kd, ki) = super::gains::model_feedback(params, gains);
+        let r = super::gains::model_timing(params, gains);
+        let tp = r * gains.preview;
         Self {
             kp,
             kd,
             ki,
+            tp,
+            tf: tp + super::gains::model_friction_preview(params, gains),
             valve: Valve::new(params),
             rt,
             z_c: (GAMMA_AIR * rt).sqrt() / params.A_l,
             k_a: params.line_conductance_coeff(),
             load: params.p_b * params.A_b + params.p_0 * params.A_r,
-            delay: ((gains.est_delay / dt).round() as usize).clamp(1, LINE_HISTORY),
+            delay: ((r * gains.est_delay / dt).round() as usize).clamp(1, LINE_HISTORY),
             lp_factor: -(-dt * gains.est_bandwidth).exp_m1(),
             forget: (-dt / gains.est_memory).exp(),
             prior_info: prior_info(gains),
@@ -131,6 +140,13 @@ impl LinePreviewLaw {
         st.lp2 = [f, v, s];
     }
 
+    /// How far ahead the feedforward and the Coulomb switch read the reference, control
+    /// periods (`tp`, `tf` rounded).
+    pub(crate) fn preview_steps(&self) -> (usize, usize) {
+        let n = |t: f64| (t / self.dt).round() as usize;
+        (n(self.tp), n(self.tf))
+    }
+
     /// The gains.
     pub(crate) fn gains(&self) -> &LinePreviewGains {
         &self.gains
@@ -159,15 +175,17 @@ impl LinePreviewLaw {
             self.restart(st, p_v, s.v);
         }
         self.estimate(st, p_v, s.v, s.a_u_prev, s.learn);
-        let q_d = self.valve_flow(st, s.x_fb, p_v, s.v, inp, s.restart);
+        let q_d = self.valve_flow(st, s.x_fb, p_v, s.v, inp, s.ahead.as_ref(), s.restart);
         *cmd = self.valve.command(q_d, p_v);
         cmd.u
     }
 
     /// Parts 1 and 2 and the feedback of part 3: the wanted valve flow, kg/s, for the
     /// feedback position `x`, m, valve pressure `p_v`, Pa, velocity estimate `v`, m/s, and
-    /// the reference of `inp`; `restart` on the first step after a start or a gap (no
-    /// jerk, no pressure rate yet). Sets `e` and the state's pressures and force.
+    /// the reference of `inp` (and `ahead`, when given); `restart` on the first step after
+    /// a start or a gap (no jerk, no pressure rate yet). Sets `e` and the state's pressures
+    /// and force.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn valve_flow(
         &self,
@@ -176,6 +194,7 @@ impl LinePreviewLaw {
         p_v: f64,
         v: f64,
         inp: &ControllerInput,
+        ahead: Option<&ReferenceAhead>,
         restart: bool,
     ) -> f64 {
         let (x_d, dx_d, ddx_d) = (inp.x_d, inp.dx_d, inp.ddx_d);
@@ -190,14 +209,21 @@ impl LinePreviewLaw {
             (ddx_d - st.a_prev) / dt
         };
         st.a_prev = ddx_d;
-        let tp = g.preview;
-        let x_p = x_d + tp * (dx_d + tp * (0.5 * ddx_d + tp * jerk / 6.0));
-        let v_p = dx_d + tp * (ddx_d + 0.5 * tp * jerk);
-        let a_p = ddx_d + tp * jerk;
-        // The Coulomb term switches `friction_preview` earlier still, over the velocity
-        // width `friction_width`.
-        let tf = tp + g.friction_preview;
-        let v_f = dx_d + tf * (ddx_d + 0.5 * tf * jerk);
+        // The reference where the pressure will act, `tp` ahead: given, or extrapolated
+        // from the present sample. The Coulomb term switches at `tf`, earlier still, over
+        // the velocity width `friction_width`.
+        let (x_p, v_p, a_p, v_f) = match ahead {
+            Some(a) => (a.preview.x, a.preview.dx, a.preview.ddx, a.friction.dx),
+            None => {
+                let (tp, tf) = (self.tp, self.tf);
+                (
+                    x_d + tp * (dx_d + tp * (0.5 * ddx_d + tp * jerk / 6.0)),
+                    dx_d + tp * (ddx_d + 0.5 * tp * jerk),
+                    ddx_d + tp * jerk,
+                    dx_d + tf * (ddx_d + 0.5 * tf * jerk),
+                )
+            }
+        };
         let shape = std::f64::consts::FRAC_2_PI * (v_f / g.friction_width).atan();
         let force = p.m * a_p + st.b_hat * v_p + st.F_f_hat * shape + st.d_f_hat;
         let p_star = (self.load + force + st.force_i) / p.A_a;
