@@ -165,6 +165,53 @@ def _multisine(t: np.ndarray, f_lo: float, f_hi: float, n: int, rng) -> np.ndarr
     return s / (peak if peak > 0 else 1.0)
 
 
+#: The share of a ``closed-loop`` excitation's duration given to its ramps and holds
+#: (the move back to the middle included); the multisine has the rest.
+_RAMP_SHARE = 0.6
+
+
+def _ramp_moves(sp, span, per_move, accel, ramp_time, back, strict):
+    """The ``(duration, target)`` moves and 0.2 s holds of the ramps: for each speed of
+    ``sp`` a move out and one back through the middle, passes repeated while the time
+    lasts. ``strict``: no move that would end after ``ramp_time - back`` (the ramps stay
+    within their share); otherwise whole passes until ``ramp_time`` is filled."""
+    pts: list[tuple[float, float]] = []
+    total, x_at = 0.0, 0.0
+    while total < ramp_time:
+        for s in sp:
+            a_s = min(span, 0.5 * s * per_move)
+            for target in (a_s, -a_s):
+                move = abs(target - x_at) / s + s / accel
+                if strict and total + move + 0.2 + back > ramp_time:
+                    return pts or [(move, target)]
+                pts += [(move, target), (0.2, target)]
+                total += move + 0.2
+                x_at = target
+    return pts
+
+
+def _position_multisine(m, dt, amp, band, tones, rng, speed, accel) -> np.ndarray:
+    """``m`` samples of a position multisine of peak ``amp`` (the tones of
+    :func:`_multisine` in ``band`` Hz, phases from ``rng``), faded in and out over up to 1 s with a
+    minimum-jerk window (zero speed and acceleration at both ends), scaled down where
+    needed to keep ``|v| <= speed`` and ``|a| <= accel``."""
+    tt = np.arange(1, m + 1) * dt
+    part = amp * _multisine(tt, band[0], band[1], tones, rng)
+    fade = min(1.0, 0.5 * m * dt)
+    for r in (tt / fade, (tt[-1] + dt - tt) / fade):
+        r = np.clip(r, 0.0, 1.0)
+        part *= r**3 * (10 - 15 * r + 6 * r * r)
+    if m > 2:
+        vp = np.gradient(part, dt)
+        ap = np.gradient(vp, dt)
+        part *= min(
+            1.0,
+            speed / max(float(np.max(np.abs(vp))), 1e-12),
+            accel / max(float(np.max(np.abs(ap))), 1e-12),
+        )
+    return part
+
+
 def excitation(
     kind: str,
     *,
@@ -212,10 +259,13 @@ def excitation(
       ones sweep a band around the middle, the fast ones up to ``+-stroke_fraction`` of
       the half stroke; repeated to fill ``duration``; acceleration limited to ``accel``
       m/s^2.
-    - ``"closed-loop"``: the ramps over 60 % of ``duration``, then a band-limited
-      multisine in position (``f_min`` .. ``min(f_max, 2)`` Hz, amplitude ``amplitude`` m,
-      default a third of the span, scaled down where needed to keep the speed and
-      acceleration limits) for velocities of every level and sign; ``dither`` (V, default 0)
+    - ``"closed-loop"``: the ramps and holds, and a move back to the middle, within the
+      first 60 % of ``duration`` (whole moves only: a pass through the speeds, repeated
+      while its moves fit), then for the rest a band-limited multisine in position
+      (``tones`` log-spaced tones in ``f_min`` .. ``min(f_max, 2)`` Hz, phases drawn from
+      ``seed``, faded in and out over 1 s, peak ``amplitude`` m, default a third of the
+      span, scaled down where needed to keep the speed and acceleration limits) for
+      velocities of every level and sign; ``dither`` (V, default 0)
       is a seeded multisine of that peak to add to the controller's output, which
       excites the valve and the line where the controller alone would hold it still.
 
@@ -310,47 +360,26 @@ def excitation(
         "accel", accel, lambda v: 0 < v <= 50, "an acceleration limit in (0, 50] m/s^2"
     )
     span = stroke_fraction * _HALF_STROKE
-    pts: list[tuple[float, float]] = []
-    total, x_at = 0.0, 0.0
-    ramp_time = duration if kind == "ramps" else 0.6 * duration
+    closed = kind == "closed-loop"
+    ramp_time = duration if not closed else _RAMP_SHARE * duration
+    # The move back to the middle after the ramps (closed-loop), within their share.
+    back = span / max(sp) + 1.0 if closed else 0.0
     # Each speed gets an equal share of the ramp time: slow speeds sweep a band around
     # the middle, fast ones the whole span (each move cruises at its speed).
-    per_move = max(ramp_time / (2 * len(sp)) - 0.2 - max(sp) / accel, 0.2)
-    while total < ramp_time:
-        for s in sp:
-            a_s = min(span, 0.5 * s * per_move)
-            for target in (a_s, -a_s):
-                d = abs(target - x_at)
-                move = d / s + s / accel
-                pts.append((move, target))
-                pts.append((0.2, target))
-                total += move + 0.2
-                x_at = target
+    per_move = max((ramp_time - back) / (2 * len(sp)) - 0.2 - max(sp) / accel, 0.2)
+    pts = _ramp_moves(sp, span, per_move, accel, ramp_time, back, closed)
     x, v, a = _smooth_path(pts, dt, accel)
-    # Back to the middle before the multisine (or at the end).
-    if x.size < n and kind == "closed-loop":
+    if closed:
+        # Back to the middle, then the multisine for the rest of the duration.
         xb, _, _ = _smooth_path([(abs(x[-1]) / max(sp) + 1.0, -x[-1])], dt, accel)
         x = np.concatenate([x, x[-1] + xb[1:]])
-    if x.size < n:
-        m_rest = n - x.size
-        if kind == "closed-loop":
+        if x.size < n:
             amp = _amplitude(amplitude, span / 3, span, "m")
-            tt = np.arange(1, m_rest + 1) * dt
-            ms = amp * _multisine(tt, f_min, min(f_max, 2.0), tones, rng)
-            ramp_in = np.clip(tt / 1.0, 0, 1) * np.clip((tt[-1] - tt) / 1.0, 0, 1)
-            part = ms * ramp_in
-            if part.size > 2:
-                # Within the stated speed and acceleration limits by construction.
-                vp = np.gradient(part, dt)
-                ap = np.gradient(vp, dt)
-                part *= min(
-                    1.0,
-                    max(sp) / max(float(np.max(np.abs(vp))), 1e-12),
-                    accel / max(float(np.max(np.abs(ap))), 1e-12),
-                )
-            x = np.concatenate([x, x[-1] + part])
-        else:
-            x = np.concatenate([x, np.full(m_rest, x[-1])])
+            band = (f_min, min(f_max, 2.0))
+            ms = _position_multisine(n - x.size, dt, amp, band, tones, rng, max(sp), accel)
+            x = np.concatenate([x, x[-1] + ms])
+    if x.size < n:
+        x = np.concatenate([x, np.full(n - x.size, x[-1])])
     x = np.clip(x[:n], -span, span)
     v = np.gradient(x, dt)
     a = np.gradient(v, dt)
