@@ -129,12 +129,16 @@ def test_the_commissioning_loop_keeps_away_from_the_stops_on_the_envelope_corner
         assert np.max(np.abs(log["x"])) < half - STOP_MARGIN, (c, np.max(np.abs(log["x"])))
 
 
-def test_the_seed_draws_the_dither():
-    a, _ = run_excitation(pneumri.Plant(), duration=5.0, seed=1, timeout=None)
+def test_the_seed_draws_the_dither_and_the_multisine():
+    a, info = run_excitation(pneumri.Plant(), duration=5.0, seed=1, timeout=None)
     b, _ = run_excitation(pneumri.Plant(), duration=5.0, seed=2, timeout=None)
     c, _ = run_excitation(pneumri.Plant(), duration=5.0, seed=1, timeout=None)
     assert a.equals(c) and not a["u"].equals(b["u"])
-    assert np.array_equal(a["x_d"], b["x_d"])
+    # The approach and the ramps are the seed's alike; the multisine (the excitation's
+    # last 40 %) is drawn from it.
+    t = a["t"].to_numpy() - info["approach"]
+    np.testing.assert_array_equal(a["x_d"][t < 2.0], b["x_d"][t < 2.0])
+    assert np.max(np.abs(a["x_d"][t > 3.5] - b["x_d"][t > 3.5])) > 1e-3
 
 
 class _Rig:

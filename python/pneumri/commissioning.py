@@ -245,7 +245,8 @@ def commission(
     give what you know: bore, stroke, line length and diameter, supply), runs
     :func:`run_excitation` (the ``closed-loop`` excitation, ``duration`` s, default 30, at
     most 60, under the line-preview controller with that model, after a minimum-jerk
-    approach from where the piston rests; ``seed`` draws the dither's phases), then
+    approach from where the piston rests; ``seed`` draws the phases of the excitation's
+    position multisine and of the dither), then
     ``identify(log, fields=fields, params=model, plant=plant)`` (the fit through the line
     on ``plant="high-fidelity"``, the default). ``dt``: the rig's period (the
     controller's); ``timeout``: the longest a rig call may take, s (None: no watchdog,
@@ -439,6 +440,232 @@ def run_excitation(
     }
 
 
+# --------------------------------------------------------------------------- acceptance
+
+#: The references of :func:`acceptance`: the paper's three (its figures the targets) and
+#: two held-out references of :mod:`pneumri.benchmark` (its lumped targets).
+ACCEPTANCE_REFERENCES = ("sine", "smooth-square", "periodic-4s", "multisine-0", "ramp-hold-1")
+#: A run of :func:`acceptance` passes within this factor of its targets ...
+ACCEPTANCE_FACTOR = 2.0
+#: ... with the valve saturated at most this fraction of the time ...
+MAX_SATURATION = 0.25
+#: ... and the command varying at most this much, V/s.
+MAX_VARIATION = 100.0
+#: The identified fields whose errors :func:`acceptance` reports (``d_f`` as the constant
+#: force ``p_b A_b + d_f``: all a log sees of ``d_f`` and ``p_b``).
+ACCEPTANCE_FIELDS = ("b", "F_f", "d_f", "A_max")
+
+
+def acceptance_rigs() -> dict[str, dict[str, float]]:
+    """The rigs of :func:`acceptance` (the truth, as fields on ``PlantParams()``): every
+    corner of ``pneumri.tune.DEFAULT_CORNERS`` (``"corner 0"`` ...) and the nominal rig
+    with lines of 6 and 14 m (``"line 6 m"``, ``"line 14 m"``)."""
+    from . import tune
+
+    rigs = {f"corner {i}": dict(c) for i, c in enumerate(tune.DEFAULT_CORNERS)}
+    rigs.update({"line 6 m": {"L_l": 6.0}, "line 14 m": {"L_l": 14.0}})
+    return rigs
+
+
+def _acceptance_targets(references) -> dict[str, tuple[Any, tuple[float, float]]]:
+    """``name -> (reference for simulate, (max, steady) target in m)``."""
+    from . import benchmark, tune
+
+    held = {r.name: r for r in benchmark.references("held-out")}
+    known = [*tune.PAPER_TARGETS, *held]
+    names = ACCEPTANCE_REFERENCES if references is None else references
+    if isinstance(names, str) or not isinstance(names, Sequence) or not names:
+        raise error("references", names, "a non-empty list of names of " + ", ".join(known))
+    out: dict[str, tuple[Any, tuple[float, float]]] = {}
+    for n in names:
+        if n in tune.PAPER_TARGETS:
+            out[n] = (n, tune.PAPER_TARGETS[n])
+        elif n in held:
+            out[n] = (held[n].reference, benchmark.targets("lumped"))
+        else:
+            raise error("references", n, "names of " + ", ".join(known))
+    return out
+
+
+def _acceptance_rig_list(rigs) -> dict[str, PlantParams]:
+    """``name -> truth`` from ``rigs`` (None, names of :func:`acceptance_rigs`, or a
+    mapping name -> PlantParams fields)."""
+    defaults = acceptance_rigs()
+    if rigs is None:
+        rigs = defaults
+    elif isinstance(rigs, Sequence) and not isinstance(rigs, str) and rigs:
+        for r in rigs:
+            if r not in defaults:
+                raise error("rigs", r, "names of " + ", ".join(defaults) + ", or a dict")
+        rigs = {r: defaults[r] for r in rigs}
+    if not isinstance(rigs, Mapping) or not rigs:
+        raise error("rigs", rigs, "None, names of the default rigs or a dict name -> fields")
+    out = {}
+    for name, fields in rigs.items():
+        if not isinstance(fields, Mapping):
+            raise error(f"rigs[{name!r}]", fields, "a dict of PlantParams fields")
+        out[str(name)] = PlantParams().replace(**dict(fields))
+    return out
+
+
+def acceptance(
+    plants: Sequence[str] | str = ("lumped", "high-fidelity"),
+    rigs: Sequence[str] | Mapping[str, Mapping[str, float]] | None = None,
+    references: Sequence[str] | None = None,
+    *,
+    duration: float | None = None,
+    seed: int = 0,
+    workers: int | None = None,
+    progress: Callable[[str], None] | None = None,
+):
+    """The commissioning acceptance: on each of ``plants``, each rig of ``rigs`` (default
+    :func:`acceptance_rigs`; names of those, or a dict name -> ``PlantParams`` fields of
+    the truth) is a ``pneumri.Plant`` of that kind (its own sensor noise on the
+    high-fidelity plant), commissioned with :func:`commission` (``duration``, ``seed``,
+    ``workers``) from ``PlantParams()`` with the rig's line length given (what a user
+    knows), then tracks each of ``references`` (default :data:`ACCEPTANCE_REFERENCES`;
+    names of the paper's references or of the benchmark's held-out ones) with the default
+    controller, the commissioned model and gains (``simulate_many``). A run passes when its
+    max and steady errors are within :data:`ACCEPTANCE_FACTOR` times its targets (the
+    paper's figures; the benchmark's lumped targets for held-out references), the valve
+    saturates at most :data:`MAX_SATURATION` of the time and the command varies at most
+    :data:`MAX_VARIATION` V/s.
+
+    Returns a ``pandas.DataFrame``, one row per plant x rig x reference: ``plant, rig,
+    reference``; the identification's ``b_error, F_f_error, A_max_error`` (relative),
+    ``force_error`` (N, of ``p_b A_b + d_f``) and the fitted ``b, F_f, d_f, A_max``; the
+    run's ``max_abs_error, steady_error`` (m), ``target_max, target_steady`` (m, before
+    the factor), ``valve_saturation`` (fraction), ``command_variation`` (V/s), ``passed``;
+    ``rig_time`` (s) and ``commission_error`` ("" or why commissioning failed; the run's
+    columns are then NaN and ``passed`` False). :func:`acceptance_markdown` prints it."""
+    import pandas as pd
+
+    from ._api import simulate_many
+
+    plant_list = [plants] if isinstance(plants, str) else plants
+    if not isinstance(plant_list, Sequence) or not plant_list:
+        raise error("plants", plants, f"a list of {', '.join(_core.PLANT_NAMES)}")
+    for p in plant_list:
+        if p not in _core.PLANT_NAMES:
+            raise error("plants", p, f"names of {', '.join(_core.PLANT_NAMES)}")
+    truths = _acceptance_rig_list(rigs)
+    refs = _acceptance_targets(references)
+    if progress is not None and not callable(progress):
+        raise error("progress", progress, "None or a callable taking a str")
+    say = progress or (lambda _msg: None)
+    nan = float("nan")
+    rows: list[dict[str, Any]] = []
+    for plant in plant_list:
+        for name, truth in truths.items():
+            say(f"{plant}: commissioning {name} ...")
+            base: dict[str, Any] = {"plant": plant, "rig": name}
+            try:
+                com = commission(
+                    _core.Plant(truth, plant=plant),
+                    model=PlantParams().replace(L_l=truth.L_l),
+                    duration=duration,
+                    seed=seed,
+                    plant=plant,
+                    workers=workers,
+                )
+            except (CommissionError, ValueError) as exc:
+                for ref in refs:
+                    rows.append(
+                        {**base, "reference": ref, "passed": False, "commission_error": str(exc)}
+                    )
+                continue
+            est = com.params
+            base.update({f"{f}_error": getattr(est, f) / getattr(truth, f) - 1
+                         for f in ("b", "F_f", "A_max")})  # fmt: skip
+            base["force_error"] = (est.d_f + est.p_b * est.A_b) - (
+                truth.d_f + truth.p_b * truth.A_b
+            )
+            base.update({f: getattr(est, f) for f in ACCEPTANCE_FIELDS})
+            base["rig_time"] = com.settings["rig_time"]
+            runs = simulate_many(
+                [
+                    {"reference": r, "plant": plant, "params": truth, "model": est,
+                     "gains": com.gains}
+                    for r, _ in refs.values()
+                ],
+                workers=workers,
+            )  # fmt: skip
+            for (ref, (_, (t_max, t_ss))), res in zip(refs.items(), runs):
+                m = res.metrics
+                ok = (
+                    m["max_abs_error"] <= ACCEPTANCE_FACTOR * t_max
+                    and m["steady_error"] <= ACCEPTANCE_FACTOR * t_ss
+                    and m["valve_saturation"] <= MAX_SATURATION
+                    and m["command_variation"] <= MAX_VARIATION
+                )
+                rows.append({**base, "reference": ref,
+                             **{k: m[k] for k in ("max_abs_error", "steady_error",
+                                                  "valve_saturation", "command_variation")},
+                             "target_max": t_max, "target_steady": t_ss,
+                             "passed": bool(ok), "commission_error": ""})  # fmt: skip
+    columns = ["plant", "rig", "reference", "b_error", "F_f_error", "A_max_error",
+               "force_error", *ACCEPTANCE_FIELDS, "max_abs_error", "steady_error",
+               "target_max", "target_steady", "valve_saturation", "command_variation",
+               "passed", "rig_time", "commission_error"]  # fmt: skip
+    df = pd.DataFrame(rows, columns=columns)
+    num = [c for c in columns if c not in ("plant", "rig", "reference", "passed",
+                                           "commission_error")]  # fmt: skip
+    df[num] = df[num].astype(float).fillna(nan)
+    df["passed"] = df["passed"].astype(bool)
+    return df
+
+
+def acceptance_markdown(df) -> list[str]:
+    """The table of :func:`acceptance` as markdown lines: per plant, a row per rig (the
+    identified errors: b, F_f, A_max in %, the constant force in N; max / steady error in
+    mm per reference, ``x`` where the run fails; the worst saturation and command
+    variation; whether every run passes), then a line counting the passing runs."""
+    lines: list[str] = []
+    refs = list(dict.fromkeys(df["reference"]))
+    for plant, by_plant in df.groupby("plant", sort=False):
+        lines += [
+            "",
+            f"{plant} plant:",
+            "",
+            "| rig | b % | F_f % | p_b A_b + d_f N | A_max % | "
+            + " | ".join(f"{r} max / steady mm" for r in refs)
+            + " | worst sat % | worst du V/s | pass |",
+            "|---" * (8 + len(refs)) + "|",
+        ]
+        for rig, g in by_plant.groupby("rig", sort=False):
+            first = g.iloc[0]
+            if first["commission_error"]:
+                lines.append(f"| {rig} | commissioning failed: {first['commission_error']} |")
+                continue
+            cells = []
+            for r in refs:
+                row = g[g["reference"] == r].iloc[0]
+                cells.append(
+                    f"{1e3 * row['max_abs_error']:.2f} / {1e3 * row['steady_error']:.2f}"
+                    + ("" if row["passed"] else " x")
+                )
+            lines.append(
+                f"| {rig} | {100 * first['b_error']:+.1f} | {100 * first['F_f_error']:+.1f} | "
+                f"{first['force_error']:+.2f} | {100 * first['A_max_error']:+.1f} | "
+                + " | ".join(cells)
+                + f" | {100 * g['valve_saturation'].max():.1f} | "
+                f"{g['command_variation'].max():.0f} | {'yes' if g['passed'].all() else 'no'} |"
+            )
+        rigs_ok = sum(bool(g["passed"].all()) for _, g in by_plant.groupby("rig"))
+        n_rigs, n_ok = by_plant["rig"].nunique(), int(by_plant["passed"].sum())
+        lines.append("")
+        lines.append(
+            f"{plant}: {rigs_ok} of {n_rigs} rigs pass every run; {n_ok} of {len(by_plant)} runs."
+        )
+    lines.append("")
+    lines.append(
+        f"{int(df['passed'].sum())} of {len(df)} runs pass (within {ACCEPTANCE_FACTOR:g}x the "
+        f"targets, saturation <= {100 * MAX_SATURATION:g} %, command variation <= "
+        f"{MAX_VARIATION:g} V/s)."
+    )
+    return lines
+
+
 # --------------------------------------------------------------------------- the CLI
 
 #: ``pneumri commission --help``'s epilog.
@@ -479,7 +706,7 @@ def register(sub):
                    help=f"excitation, s of rig time (default {DEFAULT_DURATION:g}, at most "
                    f"{MAX_DURATION:g})")  # fmt: skip
     p.add_argument("--seed", type=int, default=0,
-                   help="the seed of the dither on the command (default 0)")  # fmt: skip
+                   help="the seed of the excitation's multisine and of the dither (default 0)")  # fmt: skip
     p.add_argument("--fields", default=",".join(DEFAULT_FIELDS),
                    help=f"PlantParams fields to identify (default {','.join(DEFAULT_FIELDS)})")  # fmt: skip
     p.add_argument("--out", default="rig.json", help="the commissioned model, JSON")
