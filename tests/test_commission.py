@@ -287,3 +287,62 @@ def test_cli_identify_through_the_line(tmp_path):
         capture_output=True, text=True, timeout=300, check=False,
     )  # fmt: skip
     assert bad.returncode == 2 and "--start" in bad.stderr
+
+
+# ------------------------------------------------------------------ the acceptance table
+
+
+def test_acceptance_one_rig_one_reference_is_the_commissioned_runs_own_metrics():
+    """``acceptance`` on one rig of the lumped plant and one reference: the identified
+    fields near the truth (the rig is corner 4 of the tuner's corners), the run's metrics
+    those of ``simulate`` with the identified model (rebuilt here from the row), and
+    ``passed`` the issue's rule (2x the paper's sine figures, saturation <= 25 %, command
+    variation <= 100 V/s) applied to them."""
+    from pneumri import tune
+    from pneumri.commissioning import acceptance, acceptance_markdown
+
+    df = acceptance(plants="lumped", rigs=["corner 4"], references=["sine"], duration=10.0)
+    assert len(df) == 1
+    row = df.iloc[0]
+    assert (row["plant"], row["rig"], row["reference"], row["commission_error"]) == (
+        "lumped", "corner 4", "sine", ""
+    )  # fmt: skip
+    truth = PlantParams().replace(**tune.DEFAULT_CORNERS[4])
+    for f in ("b", "F_f", "A_max"):
+        assert abs(row[f] / getattr(truth, f) - 1) < 0.02, f
+        assert row[f"{f}_error"] == row[f] / getattr(truth, f) - 1
+    model = PlantParams().replace(**{f: float(row[f]) for f in ("b", "F_f", "d_f", "A_max")})
+    m = pneumri.simulate("sine", plant="lumped", params=truth, model=model).metrics
+    for k in ("max_abs_error", "steady_error", "valve_saturation", "command_variation"):
+        assert row[k] == m[k], k
+    rule = (
+        m["max_abs_error"] <= 2 * 2.51e-3
+        and m["steady_error"] <= 2 * 0.96e-3
+        and m["valve_saturation"] <= 0.25
+        and m["command_variation"] <= 100.0
+    )
+    assert bool(row["passed"]) == rule
+    md = "\n".join(acceptance_markdown(df))
+    assert f"| corner 4 | {100 * row['b_error']:+.1f} |" in md
+    assert f"{1e3 * m['max_abs_error']:.2f} / {1e3 * m['steady_error']:.2f}" in md
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"plants": ["lumpy"]}, "plants"),
+        ({"plants": []}, "plants"),
+        ({"rigs": ["corner 99"]}, "rigs"),
+        ({"rigs": {"mine": {"b": -1.0}}}, "b"),
+        ({"rigs": {"mine": 3.0}}, "rigs['mine']"),
+        ({"references": ["sine", "nope"]}, "references"),
+        ({"references": "sine"}, "references"),
+        ({"progress": 3}, "progress"),
+    ],
+)
+def test_acceptance_refuses_bad_arguments_before_running(kwargs, field):
+    from pneumri.commissioning import acceptance
+
+    with pytest.raises(pneumri.ParameterError) as exc:
+        acceptance(**kwargs)
+    assert exc.value.field == field

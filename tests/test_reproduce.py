@@ -49,10 +49,14 @@ PAPER_MM = {
 }
 
 
+#: The commissioning section, cheaply: one rig, the lumped plant, one reference, 10 s.
+ACCEPT = {"plants": ["lumped"], "rigs": ["corner 4"], "references": ["sine"], "duration": 10.0}
+
+
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
-    res = reproduce.run(out, duration_scale=SCALE, progress=False)
+    res = reproduce.run(out, duration_scale=SCALE, progress=False, commissioning=ACCEPT)
     return out, res
 
 
@@ -195,9 +199,12 @@ def test_gains_are_used_and_progress_goes_to_stderr(tmp_path, capsys):
 
 
 def test_progress_false_is_silent(tmp_path, capsys):
-    reproduce.run(tmp_path, duration_scale=0.05, progress=False)
+    res = reproduce.run(tmp_path, duration_scale=0.05, progress=False)
     captured = capsys.readouterr()
     assert captured.err == "" and captured.out == ""
+    # The commissioning acceptance is opt-in: no section without it.
+    assert "commissioning" not in json.loads(Path(res["report_json"]).read_text("utf-8"))
+    assert "Commissioning acceptance" not in Path(res["report_md"]).read_text("utf-8")
 
 
 def test_figures_of_the_second_process_equal_one_process_drawing_all(tmp_path, monkeypatch, capsys):
@@ -337,6 +344,40 @@ def test_report_has_the_benchmark_of_rigs_per_plant_and_controller(report, resul
         assert r["median"] <= r["p90"] <= r["worst"]
     md = Path(result[1]["report_md"]).read_text(encoding="utf-8")
     assert "## The benchmark of rigs and references (held-out set)" in md
+
+
+def test_report_has_the_commissioning_acceptance_table(report, result):
+    """``commissioning=`` writes the acceptance into report.json and report.md: the rows of
+    ``pneumri.commissioning.acceptance`` with the same arguments, called here directly
+    (deterministic: the same numbers to the bit), and its markdown table."""
+    from pneumri.commissioning import acceptance, acceptance_markdown
+
+    df = acceptance(**ACCEPT)
+    rows = report["commissioning"]
+    assert len(rows) == len(df) == 1
+    for k, v in df.iloc[0].items():
+        assert rows[0][k] == v, k
+    assert rows[0]["plant"] == "lumped" and rows[0]["rig"] == "corner 4"
+    md = Path(result[1]["report_md"]).read_text(encoding="utf-8")
+    assert "## Commissioning acceptance" in md
+    for line in acceptance_markdown(df):
+        assert line in md.splitlines()
+    assert report["settings"]["command"].endswith("--commissioning")
+
+
+def test_commissioning_is_opt_in_and_its_arguments_are_checked(tmp_path):
+    """A bad value or an unknown keyword of ``commissioning`` is refused before anything
+    runs or is written (test_progress_false_is_silent: no section without it)."""
+    for bad, named in (("yes", "commissioning"), ({"rig": ["corner 4"]}, "commissioning")):
+        with pytest.raises(pneumri.ParameterError) as exc:
+            reproduce.run(tmp_path / "b", duration_scale=0.05, commissioning=bad)
+        assert exc.value.field == named
+    assert not (tmp_path / "b").exists()
+    help_text = subprocess.run(
+        [sys.executable, "-m", "pneumri.cli", "reproduce", "--help"],
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    assert "--commissioning" in help_text and "not in the default run" in help_text
 
 
 def test_missing_matplotlib_fails_before_any_run(tmp_path):

@@ -8,13 +8,18 @@ import argparse
 from pathlib import Path
 
 from .experiments import QUICK_SCALE
+
+#: What ``--commissioning`` costs, minutes on the two-core development machine
+#: (docs/scenarios.md gives the measurement).
+ACCEPTANCE_MINUTES = "TBD"
 from .job import run
 
 
-def execute(out: str | Path = "out", quick: bool = False) -> int:
+def execute(out: str | Path = "out", quick: bool = False, commissioning: bool = False) -> int:
     """Body of ``pneumri reproduce``: full-length runs, or ``duration_scale = 0.3`` when
-    ``quick``; prints the report's path and returns the exit code."""
-    res = run(out, duration_scale=QUICK_SCALE if quick else 1.0)
+    ``quick``; with ``commissioning``, the commissioning acceptance too; prints the report's
+    path and returns the exit code."""
+    res = run(out, duration_scale=QUICK_SCALE if quick else 1.0, commissioning=commissioning)
     print(res["report_md"])
     return 0
 
@@ -29,6 +34,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             f"a smoke test: runs shortened to {QUICK_SCALE:g} of their length, half the "
             "closed-loop frequencies, 2 x 2 benchmark cases per row (about a third of the "
             "full run's time; the figures, the same in both, set the floor)"
+        ),
+    )
+    parser.add_argument(
+        "--commissioning",
+        action="store_true",
+        help=(
+            "add the commissioning acceptance to the report (pneumri.commissioning."
+            "acceptance: 11 rigs x 2 plants commissioned, then 5 references each; "
+            f"about {ACCEPTANCE_MINUTES} min on two cores, not shortened by --quick, so "
+            "not in the default run)"
         ),
     )
 
@@ -50,14 +65,15 @@ def run_command(args: argparse.Namespace) -> int:
     """The body of ``pneumri reproduce``: the exit status (2 after a one-line error)."""
     from ..cli import report_errors
 
-    return report_errors("pneumri", lambda a: execute(a.out, a.quick), args)
+    return report_errors("pneumri", lambda a: execute(a.out, a.quick, a.commissioning), args)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m pneumri.reproduce [--out DIR] [--quick]``; returns the exit code."""
+    """``python -m pneumri.reproduce [--out DIR] [--quick] [--commissioning]``; returns the
+    exit code."""
     parser = argparse.ArgumentParser(
         prog="pneumri reproduce", description="reproduce the paper's Fig. 4-9 in simulation"
     )
     add_arguments(parser)
     args = parser.parse_args(argv)
-    return execute(args.out, args.quick)
+    return execute(args.out, args.quick, args.commissioning)

@@ -17,11 +17,17 @@ from .. import __version__, tune
 from .. import benchmark as bench
 from .._api import simulate_many
 from .._core import CONTROLLER_NAMES, DscGains, PlantParams
+from ..commissioning import acceptance
 from ..scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT, REFERENCES
+from ..validation import error
 from . import experiments, figures, line_preview, report
 from .experiments import CONTROLLERS, PAPER, PLANT, PRESET_NAMES
 from .figures import FIGURES
 from .report import SI_UNITS
+
+#: The keywords of :func:`pneumri.commissioning.acceptance` that ``run(commissioning=...)``
+#: passes on.
+ACCEPTANCE_KEYWORDS = ("plants", "rigs", "references", "duration", "seed", "workers")
 
 
 def _log(progress: bool, msg: str) -> None:
@@ -69,6 +75,7 @@ def run(
     duration_scale: float = 1.0,
     progress: bool = True,
     robustness_plants: int | None = None,
+    commissioning: bool | Mapping[str, Any] = False,
 ) -> dict[str, Any]:
     """Runs the 8 simulations (4 references x 2 controllers) in one batch, writes the figures,
     ``report.json`` and ``report.md`` to ``out_dir`` (created if needed), and returns
@@ -78,22 +85,46 @@ def run(
     ``gains`` is used by both controllers (default: the shipped default preset);
     ``duration_scale`` < 1 shortens every run (tests). The robustness section runs the
     gains on ``robustness_plants`` random plants (default 24, or 4 when shortened) with
-    the tuned-on and held-out references of ``pneumri.tune``."""
+    the tuned-on and held-out references of ``pneumri.tune``.
+
+    ``commissioning``: False (default) or True, the commissioning acceptance
+    (:func:`pneumri.commissioning.acceptance`: every rig on both plants, minutes) as a
+    section of the report and ``report.json["commissioning"]``; a dict is its keyword
+    arguments (``plants``, ``rigs``, ``references``, ``duration``, ``seed``, ``workers``)
+    for a smaller table. ``duration_scale`` does not shorten it; it runs first, so its
+    bad arguments are refused before the other runs."""
+    if not isinstance(commissioning, (bool, Mapping)):
+        raise error(
+            "commissioning", commissioning, "True, False or a dict of acceptance() keywords"
+        )
+    if isinstance(commissioning, Mapping):
+        unknown = set(commissioning) - set(ACCEPTANCE_KEYWORDS)
+        if unknown:
+            raise error(
+                "commissioning", sorted(unknown), "keywords " + ", ".join(ACCEPTANCE_KEYWORDS)
+            )
     t_start = time.perf_counter()
     _require_matplotlib()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     worker = _figure_worker()
     try:
-        return _run(out, gains, duration_scale, progress, robustness_plants, t_start, worker)
+        return _run(
+            out, gains, duration_scale, progress, robustness_plants, t_start, worker, commissioning
+        )
     finally:
         if worker is not None:
             worker.shutdown(cancel_futures=True)
 
 
-def _run(out, gains, duration_scale, progress, robustness_plants, t_start, worker):
+def _run(out, gains, duration_scale, progress, robustness_plants, t_start, worker, commissioning):
     """:func:`run` after its checks, with the figures' second process (or None)."""
     gains = experiments.resolve_gains(gains)
+    accept = None
+    if commissioning is not False:
+        opts = dict(commissioning) if isinstance(commissioning, Mapping) else {}
+        _log(progress, "commissioning acceptance: commission each rig, then track...")
+        accept = acceptance(**opts, progress=(lambda m: _log(True, m)) if progress else None)
     kwargs = experiments.run_kwargs(gains, duration_scale)
     params = PlantParams()
 
@@ -218,7 +249,9 @@ def _run(out, gains, duration_scale, progress, robustness_plants, t_start, worke
         "gains_label": experiments.gains_label(gains),
         "params": params.to_dict(),
         "pneumri_version": __version__,
-        "command": "pneumri reproduce --out DIR" + (" --quick" if duration_scale != 1.0 else ""),
+        "command": "pneumri reproduce --out DIR"
+        + (" --quick" if duration_scale != 1.0 else "")
+        + (" --commissioning" if commissioning is not False else ""),
     }
     rows = report.table(metrics, extra)
     findings = report.findings(metrics, runs, extra, params)
@@ -267,6 +300,7 @@ def _run(out, gains, duration_scale, progress, robustness_plants, t_start, worke
         "fig4_verdict_high_fidelity": report.fig4_verdict(hifi_rows),
         "line_preview": {"comparison": lp_rows, "model_mismatch": lp_mismatch},
         "benchmark": bench_rows,
+        **({} if accept is None else {"commissioning": report.commissioning_json(accept)}),
         "figures": list(FIGURES),
         "elapsed_s": elapsed,
     }
@@ -276,6 +310,8 @@ def _run(out, gains, duration_scale, progress, robustness_plants, t_start, worke
     extra_lines += report.tradeoff_md(trade)
     extra_lines += line_preview.markdown(lp_rows, lp_mismatch)
     extra_lines += _benchmark_md(bench_rows, duration_scale)
+    if accept is not None:
+        extra_lines += report.commissioning_md(accept)
     report_md.write_text(
         report.markdown(settings, rows, findings, FIGURES, elapsed, extra_lines), encoding="utf-8"
     )

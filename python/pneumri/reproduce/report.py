@@ -20,11 +20,21 @@ from ..scenarios import (
     TRACKING,
 )
 from .experiments import CONTROLLERS, PAPER
-from .report_sections import fig4_verdict, hifi_md, line_md, robustness_md, tradeoff_md
+from .report_sections import (
+    commissioning_json,
+    commissioning_md,
+    fig4_verdict,
+    hifi_md,
+    line_md,
+    robustness_md,
+    tradeoff_md,
+)
 
 __all__ = [
     "METRICS",
     "SI_UNITS",
+    "commissioning_json",
+    "commissioning_md",
     "fig4_verdict",
     "findings",
     "hifi_md",

@@ -1,6 +1,8 @@
 """The report's markdown sections beyond the paper's table: the line physics, the
 Fig. 4 verdict and the high-fidelity plant (:func:`hifi_md`), the robustness of the
-presets (:func:`robustness_md`) and the trade-off (:func:`tradeoff_md`)."""
+presets (:func:`robustness_md`), the trade-off (:func:`tradeoff_md`) and the
+commissioning acceptance (:func:`commissioning_md`, :func:`commissioning_json`; the opt-in
+``--commissioning``)."""
 
 from __future__ import annotations
 
@@ -462,3 +464,35 @@ def robustness_md(spread_rows, ranges, n_plants, preset_rows) -> list[str]:
         "",
     ]
     return lines
+
+
+def commissioning_json(df) -> list[dict[str, Any]]:
+    """The rows of :func:`pneumri.commissioning.acceptance` for report.json (NaN as null)."""
+    rows = df.to_dict("records")
+    return [
+        {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in r.items()}
+        for r in rows
+    ]
+
+
+def commissioning_md(df) -> list[str]:
+    """The report's section of the commissioning acceptance (``--commissioning``)."""
+    from ..commissioning import (
+        ACCEPTANCE_FACTOR,
+        MAX_SATURATION,
+        MAX_VARIATION,
+        acceptance_markdown,
+    )
+
+    text = (
+        "Each rig (the truth) is a `pneumri.Plant` of the plant named, commissioned with "
+        "`pneumri.commission` from `PlantParams()` with its line length given, then tracks "
+        "each reference with the default controller and the commissioned model and gains "
+        "(`pneumri.commissioning.acceptance`, docs/commissioning.md). Columns: the "
+        "identification's errors (b, F_f, A_max in %, the constant force p_b A_b + d_f in N), "
+        "then max / steady error in mm per reference (`x`: the run fails). A run passes "
+        f"within {ACCEPTANCE_FACTOR:g}x the paper's figures (the benchmark's lumped targets "
+        f"for held-out references), valve saturation <= {100 * MAX_SATURATION:g} % and "
+        f"command variation <= {MAX_VARIATION:g} V/s."
+    )
+    return ["", "## Commissioning acceptance", "", text, *acceptance_markdown(df)]
