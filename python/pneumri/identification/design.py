@@ -273,9 +273,9 @@ def excitation(
     default 0.6 keeps 30 mm from each stop), ``|dx_d| <= max(speeds)``, ``|ddx_d| <=
     accel`` (a little more where a move is too short for its speed), ``|dither| <=
     dither``. The piston stays in the stroke only as well as the controller tracks: keep
-    its tracking error below the margin (the DSC, ``simulate_log``'s default, stays within about 1 mm on
-    the default ``closed-loop`` reference on the lumped plant, within about 10 mm on the
-    high-fidelity one) and ``dither`` small (0.1-0.3 V).
+    its tracking error below the margin (the DSC, ``simulate_log``'s default, stays within
+    about 2 mm on the default 30 s ``closed-loop`` reference on the lumped plant, within
+    about 9 mm on the high-fidelity one) and ``dither`` small (0.1-0.3 V).
 
     At most :data:`MAX_SAMPLES` samples (``duration / dt``; one hour at 1 kHz fits): a
     longer signal is refused before anything is allocated.
