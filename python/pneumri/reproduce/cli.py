@@ -11,7 +11,7 @@ from .experiments import QUICK_SCALE
 
 #: What ``--commissioning`` costs, minutes on the two-core development machine
 #: (docs/scenarios.md gives the measurement).
-ACCEPTANCE_MINUTES = "TBD"
+ACCEPTANCE_MINUTES = "5"
 from .job import run
 
 
