@@ -98,6 +98,30 @@ pub unsafe extern "C" fn pneu_controller_new(c: *const PneuConfig, dt: f64) -> *
     })
 }
 
+/// The step's input: the pressure argument is the one the kind measures.
+#[inline(always)]
+fn step_input(
+    ctrl: &Controller,
+    x: f64,
+    p: f64,
+    x_d: f64,
+    dx_d: f64,
+    ddx_d: f64,
+) -> ControllerInput {
+    let (p_v, p_a) = match ctrl.measured_pressure() {
+        MeasuredPressure::ValvePort => (p, f64::NAN),
+        MeasuredPressure::Chamber => (f64::NAN, p),
+    };
+    ControllerInput {
+        x,
+        p_v,
+        p_a,
+        x_d,
+        dx_d,
+        ddx_d,
+    }
+}
+
 /// One control step at a sampling instant: measured position `x` (m) and pressure `p_v`
 /// (Pa), reference `x_d` (m), `dx_d` (m/s), `ddx_d` (m/s^2). Writes the valve voltage
 /// (V, in [0, 10]) to `*u` and returns `PNEU_OK`.
@@ -130,18 +154,7 @@ pub unsafe extern "C" fn pneu_controller_step(
         if u.is_null() {
             return Err(null("u"));
         }
-        let (p_v, p_a) = match k.ctrl.measured_pressure() {
-            MeasuredPressure::ValvePort => (p_v, f64::NAN),
-            MeasuredPressure::Chamber => (f64::NAN, p_v),
-        };
-        let input = ControllerInput {
-            x,
-            p_v,
-            p_a,
-            x_d,
-            dx_d,
-            ddx_d,
-        };
+        let input = step_input(&k.ctrl, x, p_v, x_d, dx_d, ddx_d);
         let volts = k.ctrl.step(&mut k.state, &input);
         // SAFETY: non-null and writable by the caller's contract.
         unsafe { u.write(volts) };
@@ -200,18 +213,7 @@ pub unsafe extern "C" fn pneu_controller_step_ahead(
             preview: sample(0),
             friction: sample(3),
         };
-        let (p_v, p_a) = match k.ctrl.measured_pressure() {
-            MeasuredPressure::ValvePort => (p_v, f64::NAN),
-            MeasuredPressure::Chamber => (f64::NAN, p_v),
-        };
-        let input = ControllerInput {
-            x,
-            p_v,
-            p_a,
-            x_d,
-            dx_d,
-            ddx_d,
-        };
+        let input = step_input(&k.ctrl, x, p_v, x_d, dx_d, ddx_d);
         let volts = k.ctrl.step_ahead(&mut k.state, &input, &ahead);
         // SAFETY: non-null and writable by the caller's contract.
         unsafe { u.write(volts) };
