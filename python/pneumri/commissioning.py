@@ -19,7 +19,7 @@ What it guarantees (docs/commissioning.md gives the measurements behind each):
   (10 mm) to an end stop aborts. Measured with the default model on a 3 x 3 x 3 x 3 grid of
   the envelope (b 0.5-15 N s/m, F_f 0.05-4.5 N, d_f -5..5 N, line 5-15 m), the tuner's
   corners and lines of 6 and 14 m, both plants (92 rigs each): the piston came no closer
-  than 27.5 mm to a stop (``benches/commission_envelope.py``; ``tests/test_commission.py``
+  than 10.1 mm to a stop (``benches/commission_envelope.py``; ``tests/test_commission.py``
   checks the envelope's 16 corners).
 - **Clean aborts**: Ctrl-C, a reading outside the stroke or the supply range (or not two
   finite numbers), a rig call that raises or answers after more than ``timeout`` s: the
