@@ -357,7 +357,8 @@ impl Unit {
             return Ok(());
         };
         let t = k as f64 * dt;
-        let r = sc.reference().at(k as usize, dt);
+        let reference = sc.reference();
+        let r = reference.at(k as usize, dt);
         let sensed = p.measure(ps);
         let truth = p.truth(ps);
         let e = eps(dt);
@@ -378,7 +379,6 @@ impl Unit {
         // `pneumri.simulate` does).
         let u = match c.preview_steps() {
             Some((n_p, n_f)) => {
-                let reference = sc.reference();
                 let ahead = pneu_core::ReferenceAhead {
                     preview: reference.at(k as usize + n_p, dt),
                     friction: reference.at(k as usize + n_f, dt),
