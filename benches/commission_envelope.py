@@ -23,7 +23,12 @@ import numpy as np
 
 import pneumri
 from pneumri import LinePreviewGains, PlantParams, tune
-from pneumri.commissioning import STOP_MARGIN, STROKE_FRACTION, run_excitation
+from pneumri.commissioning import (
+    STOP_MARGIN,
+    STROKE_FRACTION,
+    CommissionError,
+    run_excitation,
+)
 
 
 def rigs() -> list[dict]:
@@ -68,7 +73,11 @@ def main(argv=None) -> None:
                 xs, es = [], []
                 for r in rs:
                     rig = pneumri.Plant(PlantParams().replace(**r), plant=plant)
-                    log, _ = run_excitation(rig, seed=args.seed, timeout=None)
+                    try:
+                        log, _ = run_excitation(rig, seed=args.seed, timeout=None)
+                    except CommissionError as err:  # the guard: counted, its log kept
+                        print(f"# aborted on {r} ({plant}): {err}", flush=True)
+                        log = err.log
                     xs.append(float(np.max(np.abs(log["x"]))))
                     es.append(float(np.max(np.abs(log["x"] - log["x_d"]))))
                 _row(plant, name, rs, np.array(xs), np.array(es), half)

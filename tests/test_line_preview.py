@@ -206,7 +206,7 @@ def test_step_api_equals_the_batch_run_and_checkpoints_resume():
 #: the others are outside (issue 14: a friction error at the first motion, through the
 #: line's delay, moves the piston before the estimator can see it; the low-damping corners
 #: run into the end stops). A strict xfail turns into a failure the day a corner passes.
-PASSING_CORNERS = {4}
+PASSING_CORNERS = {4, 6}
 
 
 @pytest.mark.parametrize(
@@ -329,3 +329,38 @@ def test_a_short_move_to_rest_is_not_taken_for_a_reversal():
     e_given = np.max(np.abs(given.x - ref.x[: len(given.t)]))
     e_extrapolated = np.max(np.abs(xs - ref.x[: len(given.t)]))
     assert e_given < 0.75 * e_extrapolated, (e_given, e_extrapolated)
+
+
+def test_the_estimators_dead_zone_takes_effect_and_is_checked():
+    """``est_dead_zone``: a dead zone wider than any force error the run makes leaves the
+    estimates at the model's for the whole run; a moderate one walks less far from the truth
+    than none (it only removes learning); a negative or non-finite one is refused by name."""
+    walks = {}
+    for dz in (0.0, 0.3, 1e3):
+        r = pneumri.simulate(
+            "sine", plant="lumped", gains=pneumri.LinePreviewGains(est_dead_zone=dz)
+        )
+        walks[dz] = max(
+            float(np.max(np.abs(r.b_hat - NOMINAL.b))) / NOMINAL.b,
+            float(np.max(np.abs(r.F_f_hat - NOMINAL.F_f))) / NOMINAL.F_f,
+        )
+    assert walks[1e3] == 0.0
+    assert 0.0 < walks[0.3] < walks[0.0]
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(pneumri.ParameterError, match="est_dead_zone"):
+            pneumri.LinePreviewGains(est_dead_zone=bad)
+
+
+def test_a_wrong_coulomb_friction_is_learnt_through_the_dead_zone():
+    """Started wrong (the model's F_f 2 N, the rig's 0.5 N), the estimator with a dead zone
+    of 0.2 N still learns the friction while the sine excites it: F_f^ ends within 0.3 N of
+    the truth on both plants."""
+    for plant in ("lumped", "high-fidelity"):
+        r = pneumri.simulate(
+            "sine",
+            plant=plant,
+            params={"F_f": 0.5},
+            model={"F_f": 2.0},
+            gains=pneumri.LinePreviewGains(est_dead_zone=0.2),
+        )
+        assert abs(r.F_f_hat[-1] - 0.5) < 0.3, (plant, r.F_f_hat[-1])

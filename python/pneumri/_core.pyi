@@ -180,6 +180,7 @@ class LinePreviewGains:
     est_memory: float
     est_v_min: float
     est_prior: float
+    est_dead_zone: float
     b_spread: float
     F_f_spread: float
     d_f_spread: float

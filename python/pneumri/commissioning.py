@@ -14,12 +14,12 @@ What it guarantees (docs/commissioning.md gives the measurements behind each):
 - **Away from the end stops**: the excitation's reference stays within
   :data:`STROKE_FRACTION` of the half stroke (37.5 mm of 75 mm) and the loop runs the
   line-preview law with :func:`commissioning_gains` (a fifth of the default's
-  proportional and derivative gains, a twentieth of its integral gain: a low-bandwidth loop
-  that the model's errors cannot destabilize); a reading closer than :data:`STOP_MARGIN`
+  proportional and derivative gains, a twentieth of its integral gain, a Coulomb switch ten
+  times as soft: a low-bandwidth loop that the model's errors cannot destabilize); a reading closer than :data:`STOP_MARGIN`
   (10 mm) to an end stop aborts. Measured with the default model on a 3 x 3 x 3 x 3 grid of
   the envelope (b 0.5-15 N s/m, F_f 0.05-4.5 N, d_f -5..5 N, line 5-15 m), the tuner's
   corners and lines of 6 and 14 m, both plants (92 rigs each): the piston came no closer
-  than 10.1 mm to a stop (``benches/commission_envelope.py``; ``tests/test_commission.py``
+  than 35.0 mm to a stop (``benches/commission_envelope.py``; ``tests/test_commission.py``
   checks the envelope's 16 corners).
 - **Clean aborts**: Ctrl-C, a reading outside the stroke or the supply range (or not two
   finite numbers), a rig call that raises or answers after more than ``timeout`` s: the
@@ -63,6 +63,15 @@ STROKE_FRACTION = 0.5
 DITHER = 0.1
 #: The commissioning loop's gains: these fractions of the default line-preview gains.
 GAIN_FRACTIONS = {"kp": 0.2, "kd": 0.2, "ki": 0.05}
+#: The commissioning loop's prior spreads of the friction estimates (``b_spread`` N s/m,
+#: ``F_f_spread`` N): wide, because the model it starts from may be anywhere in the
+#: envelope (the default controller's tighter spreads are for a model that is right).
+PRIOR_SPREADS = {"b_spread": 10.0, "F_f_spread": 5.0}
+#: The commissioning loop's Coulomb switch width, m/s (``friction_width``; the default
+#: controller's is 0.41 mm/s): spread over +-4 mm/s, because the friction it compensates
+#: is the model's, not yet the rig's (with the default width the piston came within
+#: 10.1 mm of a stop on the envelope, with this one 35.0 mm: benches/commission_envelope.py).
+FRICTION_WIDTH = 0.004
 #: A reading closer than this to an end stop aborts, m.
 STOP_MARGIN = 0.010
 #: The valve's neutral command, V: where every abort leaves it.
@@ -199,9 +208,14 @@ class CommissionResult:
 
 def commissioning_gains() -> LinePreviewGains:
     """The line-preview gains of the commissioning loop: the defaults with ``kp``, ``kd``
-    and ``ki`` scaled by :data:`GAIN_FRACTIONS`."""
+    and ``ki`` scaled by :data:`GAIN_FRACTIONS`, the estimator's prior spreads
+    :data:`PRIOR_SPREADS` and the Coulomb switch's width :data:`FRICTION_WIDTH`."""
     g = LinePreviewGains()
-    return g.replace(**{k: f * getattr(g, k) for k, f in GAIN_FRACTIONS.items()})
+    return g.replace(
+        **{k: f * getattr(g, k) for k, f in GAIN_FRACTIONS.items()},
+        **PRIOR_SPREADS,
+        friction_width=FRICTION_WIDTH,
+    )
 
 
 def _approach(x0: float, x1: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -44,7 +44,7 @@ pub fn unit(name: &str) -> Option<&'static str> {
         "kd" | "b_spread" => "N.s/m",
         "ki" => "N/(m.s)",
         "est_bandwidth" => "rad/s",
-        "F_f_spread" | "d_f_spread" => "N",
+        "F_f_spread" | "d_f_spread" | "est_dead_zone" => "N",
         // HiFiParams
         "n_segments"
         | "inertance"

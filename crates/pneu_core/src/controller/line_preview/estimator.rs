@@ -95,6 +95,17 @@ impl LinePreviewLaw {
         }
         let y = force - p.m * accel;
         let phi = [v_f, s_f, 1.0];
+        // The dead zone (`est_dead_zone`): an error the reconstruction makes by itself
+        // teaches nothing; a larger one teaches with the share beyond it.
+        let weight = if g.est_dead_zone > 0.0 {
+            let miss = (y - phi[0] * st.b_hat - phi[1] * st.F_f_hat - phi[2] * st.d_f_hat).abs();
+            if miss.is_nan() || miss <= g.est_dead_zone {
+                return;
+            }
+            1.0 - g.est_dead_zone / miss
+        } else {
+            1.0
+        };
         // Least squares with exponential forgetting in information form, the prior's
         // information topped up by the share it loses to the forgetting (stabilized
         // forgetting, `est_prior`): a direction the motion does not excite (b against F_f
@@ -111,11 +122,11 @@ impl LinePreviewLaw {
             phi[2] * phi[2],
         ];
         for ((a, o), r) in i.iter_mut().zip(outer).zip(r0) {
-            *a = lam * *a + o + w * r;
+            *a = lam * *a + weight * o + w * r;
         }
         let pull = super::law::sym_mul(r0, &st.prior);
         for ((b, ph), q) in iv.iter_mut().zip(phi).zip(pull) {
-            *b = lam * *b + ph * y + w * q;
+            *b = lam * *b + weight * ph * y + w * q;
         }
         let Some(theta) = solve3(i, iv) else {
             return;

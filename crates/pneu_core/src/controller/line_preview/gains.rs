@@ -66,11 +66,19 @@ named_fields! {
         /// prior's information is kept, a direction the motion does not excite stays at
         /// its prior; 0: plain exponential forgetting).
         est_prior = 1.0;
+        /// Dead zone of the estimator, N (0: off): a step whose prediction error `|y -
+        /// phi theta^|` (the filtered force balance against today's estimates) is within
+        /// this learns nothing and forgets nothing, and a larger one learns with the weight
+        /// `1 - est_dead_zone / |y - phi theta^|`. It is the size of the force error the
+        /// pressure reconstruction makes by itself (the line's losses and the lumped
+        /// chamber are not the lossless line it assumes): errors of that size say nothing
+        /// about `b` or `F_f`, and would bias them (robust adaptation's dead zone).
+        est_dead_zone = 0.0;
         /// Initial standard deviation of the `b` estimate, N s/m (the prior's spread: its
         /// information is `1/b_spread^2`).
-        b_spread = 10.0;
+        b_spread = 3.0;
         /// Initial standard deviation of the `F_f` estimate, N.
-        F_f_spread = 5.0;
+        F_f_spread = 0.5;
         /// Initial standard deviation of the load estimate `d_f`, N.
         d_f_spread = 5.0;
         /// Lower projection bound of the `b` estimate, N s/m.
@@ -159,6 +167,7 @@ impl LinePreviewGains {
             ("ki", self.ki),
             ("est_v_min", self.est_v_min),
             ("est_prior", self.est_prior),
+            ("est_dead_zone", self.est_dead_zone),
             ("pv_filter", self.pv_filter),
         ] {
             non_negative(name, value)?;
