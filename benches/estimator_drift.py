@@ -6,9 +6,9 @@ within 0.3 N of the truth over the whole run, the largest and median walk, and t
 wrong start's median end errors and tracking ratio; and the force error of the law's
 pressure reconstruction itself (``p_a_rec`` against the plant's ``p_a`` the estimator's
 delay earlier, times ``A_a``) fitted by least squares on ``(v, sgn v, 1)`` while the piston
-moves: its ``v`` coefficient is the damping the estimator would learn from a perfect fit to
-those data, beyond the truth (median and range over the cases). The figures of docs/controllers.md
-("The estimator started at the truth") come from
+moves: its ``v`` coefficient is the damping the estimator would learn from a perfect fit
+to those data, beyond the truth (median and range over the cases). The figures of
+docs/controllers.md ("The estimator started at the truth") come from
 
     python benches/estimator_drift.py --split tuning
     python benches/estimator_drift.py --split held-out
@@ -46,16 +46,23 @@ def runs(plant: str, split: str, gains, wrong: bool) -> list[tuple[dict, object]
 
 
 def reconstruction_bias(rig: dict, res, gains) -> float:
-    """The ``v`` coefficient of the reconstruction's force error (see the module), N s/m.
-    The estimator's delay is ``est_delay`` scaled by the line's transit over the nominal
-    line's (``model_timing`` of the core), in periods, 1 to 64."""
+    """The ``v`` coefficient of the reconstruction's force error (see the module), N s/m,
+    on the estimator's own regressors ``(v, S_f(v), 1)``, ``S_f`` Eq. 1's Coulomb shape.
+    The estimator's delay is the core's rule (``model_timing``): ``est_delay`` scaled by
+    the line's transit ``L_l / sqrt(1.4 R T_s)`` over the nominal line's, in periods, 1 to
+    64."""
     p = pneumri.PlantParams().replace(**rig)
-    nominal = pneumri.PlantParams()
-    d = int(min(64, max(1, round(gains.est_delay / 1e-3 * p.L_l / nominal.L_l))))
+
+    def transit(q):
+        return q.L_l / np.sqrt(1.4 * q.R * q.T_s)
+
+    scale = transit(p) / transit(pneumri.PlantParams())
+    d = int(min(64, max(1, round(scale * gains.est_delay / 1e-3))))
     err = (res.p_a_rec[d:] - res.p_a[:-d]) * p.A_a
     v = res.v[:-d]
     moving = np.abs(v) > gains.est_v_min
-    regressors = np.c_[v, np.tanh(v / gains.friction_width), np.ones_like(v)][moving]
+    shape = (2 / np.pi) * np.arctan(900.0 * v)
+    regressors = np.c_[v, shape, np.ones_like(v)][moving]
     return float(np.linalg.lstsq(regressors, err[moving], rcond=None)[0][0])
 
 

@@ -15,8 +15,8 @@ What it guarantees (docs/commissioning.md gives the measurements behind each):
   :data:`STROKE_FRACTION` of the half stroke (37.5 mm of 75 mm) and the loop runs the
   line-preview law with :func:`commissioning_gains` (a fifth of the default's
   proportional and derivative gains, a twentieth of its integral gain, a Coulomb switch ten
-  times as soft: a low-bandwidth loop that the model's errors cannot destabilize); a reading closer than :data:`STOP_MARGIN`
-  (10 mm) to an end stop aborts. Measured with the default model on a 3 x 3 x 3 x 3 grid of
+  times as soft: a low-bandwidth loop that the model's errors cannot destabilize); a
+  reading closer than :data:`STOP_MARGIN` (10 mm) to an end stop aborts. Measured with the default model on a 3 x 3 x 3 x 3 grid of
   the envelope (b 0.5-15 N s/m, F_f 0.05-4.5 N, d_f -5..5 N, line 5-15 m), the tuner's
   corners and lines of 6 and 14 m, both plants (92 rigs each): the piston came no closer
   than 35.0 mm to a stop (``benches/commission_envelope.py``; ``tests/test_commission.py``
