@@ -8,6 +8,7 @@ use crate::error::{ParameterError, PneuError, SimulationError};
 use crate::integrator::Integrator;
 use crate::params::PlantParams;
 use crate::plant::{AnyPlant, LumpedPlant, Plant, PlantState, PlantVisitor};
+use crate::reference::{RefSample, Reference};
 use crate::scenario::check_dt;
 use crate::valve::{U_MAX, U_MIN};
 use rayon::prelude::*;
@@ -99,6 +100,52 @@ pub fn run_loop<P: Plant>(spec: &RunSpec, plant: &P) -> Result<RunResult, PneuEr
     run_loop_cancellable(spec, plant, &NEVER)
 }
 
+/// Samples of a reference by index, each evaluated once: a ring of the last
+/// [`RefWindow::LEN`] samples evaluated (`Reference::at(k, dt)` is a function of `k`
+/// alone, so a sample read back is the one evaluated, bit for bit). An index older than
+/// the ring is evaluated again (a preview longer than the ring: correct, only slower).
+struct RefWindow<'a> {
+    reference: &'a Reference,
+    dt: f64,
+    ring: [RefSample; RefWindow::LEN],
+    /// The next index to evaluate: the ring holds `[next - LEN, next)`.
+    next: usize,
+}
+
+impl<'a> RefWindow<'a> {
+    /// Capacity, samples (a power of two): 1.024 s of preview at 1 ms.
+    const LEN: usize = 1024;
+
+    fn new(reference: &'a Reference, dt: f64) -> Self {
+        Self {
+            reference,
+            dt,
+            ring: [RefSample {
+                x: 0.0,
+                dx: 0.0,
+                ddx: 0.0,
+            }; Self::LEN],
+            next: 0,
+        }
+    }
+
+    /// The sample at index `k`.
+    #[inline(always)]
+    fn at(&mut self, k: usize) -> RefSample {
+        if k >= self.next {
+            // Jump ahead (the first call, a long preview) without evaluating the gap.
+            self.next = self.next.max(k.saturating_sub(Self::LEN - 1));
+            while self.next <= k {
+                self.ring[self.next % Self::LEN] = self.reference.at(self.next, self.dt);
+                self.next += 1;
+            }
+        } else if k + Self::LEN < self.next {
+            return self.reference.at(k, self.dt);
+        }
+        self.ring[k % Self::LEN]
+    }
+}
+
 /// [`run_loop`] that stops with [`PneuError::Interrupted`] soon after `cancel` is set.
 pub fn run_loop_cancellable<P: Plant>(
     spec: &RunSpec,
@@ -133,8 +180,10 @@ pub fn run_loop_cancellable<P: Plant>(
     let mut warnings = Warnings::default();
 
     // The reference of the next step is computed before the plant's (latency-bound) step,
-    // so that the CPU overlaps the two.
-    let mut r_next = spec.reference.at(0, dt);
+    // so that the CPU overlaps the two. Every sample is evaluated once, at the furthest
+    // index a step reads, and read back from the window at the nearer ones.
+    let mut window = RefWindow::new(&spec.reference, dt);
+    let mut r_next = window.at(0);
     let mut poll = CancelPoll::new();
     for k in 0..n {
         let t = k as f64 * dt;
@@ -166,9 +215,10 @@ pub fn run_loop_cancellable<P: Plant>(
         // The reference is known: a law that previews it reads it ahead.
         let mut u = match ahead_steps {
             Some((n_p, n_f)) => {
+                let friction = window.at(k + n_f);
                 let ahead = ReferenceAhead {
-                    preview: spec.reference.at(k + n_p, dt),
-                    friction: spec.reference.at(k + n_f, dt),
+                    preview: window.at(k + n_p),
+                    friction,
                 };
                 ctrl.step_ahead(&mut cs, &input, &ahead)
             }
@@ -242,7 +292,7 @@ pub fn run_loop_cancellable<P: Plant>(
             Some((w, p_s)) if w.contains(t, eps) => Some(p_s),
             _ => None,
         };
-        r_next = spec.reference.at(k + 1, dt);
+        r_next = window.at(k + 1);
         let Some(info) = plant.step_cancellable(&mut ps, u, dt, sag, cancel)? else {
             return Err(PneuError::Interrupted { time: t });
         };
@@ -601,6 +651,36 @@ mod tests {
         let many = simulate_many(&[spec.clone(), spec.clone()], Some(1_000_000));
         let one = simulate(&spec).unwrap();
         assert!(many.iter().all(|r| r.as_ref().unwrap() == &one));
+    }
+
+    /// The reference window reads back exactly what `Reference::at` gives for any pattern
+    /// of indices: ahead and behind in a period, a jump past the ring, an index older than
+    /// the ring (evaluated again), on an analytic and a piecewise reference.
+    #[test]
+    fn the_reference_window_returns_every_sample_bit_for_bit() {
+        use crate::reference::Reference;
+        let dt = 1e-3;
+        for reference in [Reference::sine(), Reference::smooth_square()] {
+            let mut w = RefWindow::new(&reference, dt);
+            let mut check = |k: usize| assert_eq!(w.at(k), reference.at(k, dt), "index {k}");
+            for k in 0..3000 {
+                check(k + 43);
+                check(k + 70);
+                check(k);
+                check(k + 1);
+            }
+            // A jump far past the ring, then back into it and behind it.
+            for k in [
+                10_000,
+                9_990,
+                10_000 - RefWindow::LEN + 1,
+                10_000 - RefWindow::LEN,
+                5,
+                10_001,
+            ] {
+                check(k);
+            }
+        }
     }
 
     #[test]
