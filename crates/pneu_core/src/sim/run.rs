@@ -136,13 +136,19 @@ impl<'a> RefWindow<'a> {
             // Jump ahead (the first call, a long preview) without evaluating the gap.
             self.next = self.next.max(k.saturating_sub(Self::LEN - 1));
             while self.next <= k {
-                self.ring[self.next % Self::LEN] = self.reference.at(self.next, self.dt);
+                let sample = self.reference.at(self.next, self.dt);
+                if let Some(slot) = self.ring.get_mut(self.next % Self::LEN) {
+                    *slot = sample;
+                }
                 self.next += 1;
             }
         } else if k + Self::LEN < self.next {
             return self.reference.at(k, self.dt);
         }
-        self.ring[k % Self::LEN]
+        match self.ring.get(k % Self::LEN) {
+            Some(sample) => *sample,
+            None => self.reference.at(k, self.dt),
+        }
     }
 }
 
