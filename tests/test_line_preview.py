@@ -364,3 +364,27 @@ def test_a_wrong_coulomb_friction_is_learnt_through_the_dead_zone():
             gains=pneumri.LinePreviewGains(est_dead_zone=0.2),
         )
         assert abs(r.F_f_hat[-1] - 0.5) < 0.3, (plant, r.F_f_hat[-1])
+
+
+def test_the_line_drop_takes_effect_and_is_checked():
+    """``est_line_drop``: 0 (the default) is the lossless reconstruction, bit for bit; 1
+    lowers the reconstructed chamber pressure while the chamber fills (the laminar drop of
+    the flow into it: positive on the extending strokes of ``sine``) and changes what the
+    estimator learns; a weight outside [0, 2] or not finite is refused by name."""
+    base = pneumri.simulate("sine", plant="high-fidelity")
+    zero = pneumri.simulate(
+        "sine", plant="high-fidelity", gains=pneumri.LinePreviewGains(est_line_drop=0.0)
+    )
+    assert np.array_equal(base.x, zero.x) and np.array_equal(base.p_a_rec, zero.p_a_rec)
+    one = pneumri.simulate(
+        "sine", plant="high-fidelity", gains=pneumri.LinePreviewGains(est_line_drop=1.0)
+    )
+    assert not np.array_equal(base.b_hat, one.b_hat)
+    # While the piston extends fast (v > 20 mm/s; the estimator's frame is about 24 ms
+    # behind), the reconstruction with the drop is below the lossless one.
+    extending = base.v > 0.02
+    lower = one.p_a_rec[extending] < base.p_a_rec[extending]
+    assert lower.mean() > 0.9, lower.mean()
+    for bad in (-0.1, 2.5, float("nan"), float("inf")):
+        with pytest.raises(pneumri.ParameterError, match="est_line_drop"):
+            pneumri.LinePreviewGains(est_line_drop=bad)

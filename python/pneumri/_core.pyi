@@ -181,6 +181,7 @@ class LinePreviewGains:
     est_v_min: float
     est_prior: float
     est_dead_zone: float
+    est_line_drop: float
     b_spread: float
     F_f_spread: float
     d_f_spread: float

@@ -79,7 +79,11 @@ impl LinePreviewLaw {
         }
         st.head = (st.head + 1) % LINE_HISTORY;
         let q_a_old = p_v * p.A_a / self.rt * v_old;
-        let p_a_old = p_v - self.z_c * (q_v - q_a_old);
+        // The returning wave of a lossless line, less `est_line_drop` times the line's
+        // laminar drop `Q_a / a(p_v)` at the chamber's flow (the drop the feedforward's
+        // `1/a` term assumes; 0 leaves the lossless reconstruction bit for bit).
+        let drop = g.est_line_drop * q_a_old / (self.k_a * p_v);
+        let p_a_old = p_v - self.z_c * (q_v - q_a_old) - drop;
         st.p_a_rec = p_a_old;
         let sig = [p.A_a * p_a_old - self.load, v_old, coulomb_shape(v_old)];
         let k = self.lp_factor;
@@ -142,6 +146,43 @@ mod tests {
     use super::*;
     use crate::controller::line_preview::LinePreviewGains;
     use crate::params::PlantParams;
+
+    /// At steady flow (the valve feeding exactly what the moving piston takes) the
+    /// reconstruction with `est_line_drop = 1` is the chamber pressure of the model's
+    /// laminar line, `p_a = p_v - Q / a(p_v)` with `a(p_v) = k_a p_v` of Eq. 3 (the closed
+    /// form, computed here from the parameters); with 0 it is `p_v`, off by that drop.
+    #[test]
+    fn the_line_drop_makes_the_reconstruction_exact_at_steady_flow() {
+        let params = PlantParams::default();
+        let dt = 1e-3;
+        let rt = params.R * params.T_s;
+        let k_a = params.A_l * params.D_l * params.D_l / (32.0 * rt * params.L_l * params.mu);
+        let p_v = 3.2e5;
+        let a_u = 0.3 * params.A_max;
+        for w in [0.0, 1.0] {
+            let gains = LinePreviewGains {
+                est_line_drop: w,
+                ..LinePreviewGains::default()
+            };
+            let law = LinePreviewLaw::new(&params, &gains, dt);
+            let q = law.valve.flow(a_u, p_v);
+            let v = q * rt / (p_v * params.A_a);
+            let mut st = LinePreviewState::new(&gains);
+            law.start(&mut st, p_v, v);
+            for _ in 0..200 {
+                law.estimate(&mut st, p_v, v, a_u, false);
+            }
+            let p_a = p_v - q / (k_a * p_v);
+            let drop = p_v - p_a;
+            assert!(drop > 1e3, "a drop of {drop} Pa tests nothing");
+            let err = st.p_a_rec - p_a;
+            if w == 1.0 {
+                assert!(err.abs() < 1e-9 * p_a, "{err} Pa");
+            } else {
+                assert!((err - drop).abs() < 1e-9 * p_a, "{err} Pa against {drop}");
+            }
+        }
+    }
 
     /// Fed the pressure a valve-end sensor would read on a lossless matched line, with the
     /// valve closed, for a piston moving by Eq. 1 with known friction and load, the

@@ -74,6 +74,10 @@ named_fields! {
         /// chamber are not the lossless line it assumes): errors of that size say nothing
         /// about `b` or `F_f`, and would bias them (robust adaptation's dead zone).
         est_dead_zone = 0.0;
+        /// Weight of the line's laminar pressure drop in the estimator's reconstruction (0:
+        /// the lossless line, 1: the model's drop `Q_a / a(p_v)` at the chamber's flow,
+        /// the drop the feedforward's `1/a` term assumes; opt-in, docs/controllers.md).
+        est_line_drop = 0.0;
         /// Initial standard deviation of the `b` estimate, N s/m (the prior's spread: its
         /// information is `1/b_spread^2`).
         b_spread = 3.0;
@@ -175,6 +179,7 @@ impl LinePreviewGains {
         for (name, value, lo, hi) in [
             ("model_scaling", self.model_scaling, 0.0, 3.0),
             ("model_lag", self.model_lag, 0.0, 0.1),
+            ("est_line_drop", self.est_line_drop, 0.0, 2.0),
         ] {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
                 return Err(ParameterError::new(
