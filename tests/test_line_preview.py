@@ -388,3 +388,41 @@ def test_the_line_drop_takes_effect_and_is_checked():
     for bad in (-0.1, 2.5, float("nan"), float("inf")):
         with pytest.raises(pneumri.ParameterError, match="est_line_drop"):
             pneumri.LinePreviewGains(est_line_drop=bad)
+
+
+def test_the_rate_gate_takes_effect_and_is_checked():
+    """``est_rate_gate``: 0 (the default) changes nothing, bit for bit; with the weight
+    learning less during fast force swings, the estimator started at the truth walks less
+    far from it on the high-fidelity ``sine`` (its reversals are the swings), and a wrong
+    model's friction is still learnt (b 7 N s/m, F_f 1.5 N, d_f 0 -> the default plant's 10,
+    2, 1 within 15 % / 0.3 N / 0.2 N after a minute); a negative or non-finite gate is
+    refused by name."""
+    base = pneumri.simulate("sine", plant="high-fidelity")
+    zero = pneumri.simulate(
+        "sine", plant="high-fidelity", gains=pneumri.LinePreviewGains(est_rate_gate=0.0)
+    )
+    assert np.array_equal(base.x, zero.x) and np.array_equal(base.b_hat, zero.b_hat)
+    gated = pneumri.simulate(
+        "sine", plant="high-fidelity", gains=pneumri.LinePreviewGains(est_rate_gate=0.3)
+    )
+
+    def walk(r):
+        return max(
+            float(np.max(np.abs(r.b_hat - NOMINAL.b))) / NOMINAL.b,
+            float(np.max(np.abs(r.F_f_hat - NOMINAL.F_f))) / NOMINAL.F_f,
+        )
+
+    assert walk(gated) < 0.8 * walk(base), (walk(gated), walk(base))
+    wrong = pneumri.simulate(
+        "sine",
+        plant="high-fidelity",
+        duration=60.0,
+        model={"b": 7.0, "F_f": 1.5, "d_f": 0.0},
+        gains=pneumri.LinePreviewGains(est_rate_gate=0.3),
+    )
+    assert abs(wrong.b_hat[-1] - NOMINAL.b) < 0.15 * NOMINAL.b, wrong.b_hat[-1]
+    assert abs(wrong.F_f_hat[-1] - NOMINAL.F_f) < 0.3, wrong.F_f_hat[-1]
+    assert abs(wrong.d_f_hat[-1] - NOMINAL.d_f) < 0.2, wrong.d_f_hat[-1]
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(pneumri.ParameterError, match="est_rate_gate"):
+            pneumri.LinePreviewGains(est_rate_gate=bad)

@@ -182,6 +182,7 @@ class LinePreviewGains:
     est_prior: float
     est_dead_zone: float
     est_line_drop: float
+    est_rate_gate: float
     b_spread: float
     F_f_spread: float
     d_f_spread: float

@@ -44,6 +44,7 @@ pub fn unit(name: &str) -> Option<&'static str> {
         "kd" | "b_spread" => "N.s/m",
         "ki" => "N/(m.s)",
         "est_bandwidth" => "rad/s",
+        "est_rate_gate" => "s/N",
         "F_f_spread" | "d_f_spread" | "est_dead_zone" => "N",
         // HiFiParams
         "n_segments"

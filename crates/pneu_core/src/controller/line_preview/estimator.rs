@@ -101,15 +101,26 @@ impl LinePreviewLaw {
         let phi = [v_f, s_f, 1.0];
         // The dead zone (`est_dead_zone`): an error the reconstruction makes by itself
         // teaches nothing; a larger one teaches with the share beyond it.
-        let weight = if g.est_dead_zone > 0.0 {
-            let miss = (y - phi[0] * st.b_hat - phi[1] * st.F_f_hat - phi[2] * st.d_f_hat).abs();
-            if miss.is_nan() || miss <= g.est_dead_zone {
-                return;
-            }
-            1.0 - g.est_dead_zone / miss
+        // The rate gate (`est_rate_gate`): while the filtered force changes fast (a valve
+        // swing, a reversal) the reconstruction's timing errors dominate its data; the
+        // step learns with the weight `1 / (1 + (est_rate_gate dF/dt)^2)`.
+        let gate = if g.est_rate_gate > 0.0 {
+            let z = g.est_rate_gate * (st.lp1[0] - force) * g.est_bandwidth;
+            1.0 / (1.0 + z * z)
         } else {
             1.0
         };
+        let weight = gate
+            * if g.est_dead_zone > 0.0 {
+                let miss =
+                    (y - phi[0] * st.b_hat - phi[1] * st.F_f_hat - phi[2] * st.d_f_hat).abs();
+                if miss.is_nan() || miss <= g.est_dead_zone {
+                    return;
+                }
+                1.0 - g.est_dead_zone / miss
+            } else {
+                1.0
+            };
         // Least squares with exponential forgetting in information form, the prior's
         // information topped up by the share it loses to the forgetting (stabilized
         // forgetting, `est_prior`): a direction the motion does not excite (b against F_f

@@ -78,6 +78,11 @@ named_fields! {
         /// the lossless line, 1: the model's drop `Q_a / a(p_v)` at the chamber's flow,
         /// the drop the feedforward's `1/a` term assumes; opt-in, docs/controllers.md).
         est_line_drop = 0.0;
+        /// Rate gate of the estimator, s/N (0: off; opt-in, docs/controllers.md): a step
+        /// learns with the weight `1 / (1 + (est_rate_gate dF/dt)^2)`, `dF/dt` the rate of
+        /// the filtered reconstructed force, so that the fast swings of a reversal (where
+        /// the reconstruction's timing errors are largest) teach little.
+        est_rate_gate = 0.0;
         /// Initial standard deviation of the `b` estimate, N s/m (the prior's spread: its
         /// information is `1/b_spread^2`).
         b_spread = 3.0;
@@ -172,6 +177,7 @@ impl LinePreviewGains {
             ("est_v_min", self.est_v_min),
             ("est_prior", self.est_prior),
             ("est_dead_zone", self.est_dead_zone),
+            ("est_rate_gate", self.est_rate_gate),
             ("pv_filter", self.pv_filter),
         ] {
             non_negative(name, value)?;
