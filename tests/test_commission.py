@@ -198,6 +198,26 @@ def test_commission_a_lumped_rig_and_use_the_result(tmp_path):
     res.save(path)
     assert pneumri.load_params(path) == res.params
     assert json.loads(path.read_text())["params"]["b"] == res.params.b
+    # Fitted on the lumped model: the default gains, in the same file as a gains file.
+    assert res.gains == pneumri.LinePreviewGains()
+    assert pneumri.load_gains(path) == ("line-preview", res.gains)
+
+
+def test_a_rig_commissioned_through_the_line_runs_the_real_line_gains(tmp_path):
+    """Fitted through the line (``plant="high-fidelity"``, a real line), the result's
+    gains are the defaults with ``REAL_LINE_GAINS`` (the estimator's line drop and rate
+    gate), its controller runs them, and the saved file carries them for every reader."""
+    from pneumri.commissioning import REAL_LINE_GAINS
+
+    truth = PlantParams().replace(b=4.0, F_f=1.5, d_f=-1.0)
+    res = pneumri.commission(pneumri.Plant(truth, plant="high-fidelity"), duration=8.0)
+    assert res.gains == pneumri.LinePreviewGains(**REAL_LINE_GAINS)
+    assert res.gains != pneumri.LinePreviewGains()
+    assert res.controller().gains == res.gains
+    path = tmp_path / "rig.json"
+    res.save(path)
+    assert pneumri.load_gains(path) == ("line-preview", res.gains)
+    assert pneumri.load_params(path) == res.params
 
 
 @pytest.mark.parametrize(

@@ -166,9 +166,8 @@ def test_a_rig_commissioned_from_python_runs_from_c(closed_loop: Path, tmp_path:
     res = pneumri.commission(pneumri.Plant(truth), plant="lumped", duration=8.0)
     params_file = tmp_path / "rig.json"
     res.save(params_file)
-    gains_file = tmp_path / "gains.json"
-    pneumri.save_gains(gains_file, "line-preview", res.gains)
-    args = ("--params", str(params_file), "--gains", str(gains_file), "--steps", str(STEPS))
+    # The one file is both the parameter file and the gains file.
+    args = ("--params", str(params_file), "--gains", str(params_file), "--steps", str(STEPS))
     c_rows = _c_trace(closed_loop, tmp_path, *args)
     assert pneumri.load_params(params_file) == res.params
     _assert_same(c_rows, _python_rig_loop(res.params, res.gains, "line-preview"))

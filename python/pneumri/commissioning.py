@@ -72,6 +72,11 @@ PRIOR_SPREADS = {"b_spread": 10.0, "F_f_spread": 5.0}
 #: is the model's, not yet the rig's (with the default width the piston came within
 #: 10.1 mm of a stop on the envelope, with this one 35.0 mm: benches/commission_envelope.py).
 FRICTION_WIDTH = 0.004
+#: The line-preview options a rig with a real (distributed) line runs with after
+#: commissioning through the line (``plant="high-fidelity"``): the line's laminar drop in
+#: the estimator's reconstruction and its rate gate (docs/controllers.md, "The estimator
+#: started at the truth"). A commissioning on the lumped model keeps the defaults.
+REAL_LINE_GAINS = {"est_line_drop": 1.0, "est_rate_gate": 0.3}
 #: A reading closer than this to an end stop aborts, m.
 STOP_MARGIN = 0.010
 #: The valve's neutral command, V: where every abort leaves it.
@@ -101,7 +106,7 @@ class CommissionError(RuntimeError):
 class CommissionResult:
     """What :func:`commission` found: ``params`` (the identified model, a ``PlantParams``
     for ``model=``), ``gains`` (the line-preview gains to use: the defaults, whose feedback
-    follows the model), ``log`` (the excitation's log, a DataFrame ``t, u, x, x_d, p_v``),
+    follows the model, with :data:`REAL_LINE_GAINS` when the fit was through the line), ``log`` (the excitation's log, a DataFrame ``t, u, x, x_d, p_v``),
     ``identification`` (the fit), ``model`` (the model it started from), ``excitation``
     and ``settings``."""
 
@@ -185,14 +190,20 @@ class CommissionResult:
         return fig
 
     def save(self, path) -> None:
-        """Writes the commissioned model as a parameter file (``{"params": {...}}``, what
-        :func:`pneumri.load_params`, ``--params`` and the C ABI's
-        ``pneu_config_load_params`` read), with the fit's standard errors beside it."""
+        """Writes the commissioned model and gains in one file: a parameter file
+        (``{"params": {...}}``, what :func:`pneumri.load_params`, ``--params`` and the C
+        ABI's ``pneu_config_load_params`` read) that is also a gains file (``"controller":
+        "line-preview", "gains": {...}``, what :func:`pneumri.load_gains`, ``--gains`` and
+        ``pneu_config_load_gains`` read; each reader ignores the other's entries), with the
+        fit's standard errors beside them."""
         import json
         import os
 
+        from .gains_file import gains_document
+
         doc = {
             "params": self.params.to_dict(),
+            **gains_document("line-preview", self.gains),
             "identified": {
                 f: {"value": self.identification.values[f], "se": self.identification.se[f]}
                 for f in self.identification.fields
@@ -297,7 +308,7 @@ def commission(
     )
     return CommissionResult(
         params=ident.params,
-        gains=LinePreviewGains(),
+        gains=LinePreviewGains(**(REAL_LINE_GAINS if plant == "high-fidelity" else {})),
         log=log,
         identification=ident,
         model=model,
