@@ -366,19 +366,18 @@ def test_a_wrong_coulomb_friction_is_learnt_through_the_dead_zone():
         assert abs(r.F_f_hat[-1] - 0.5) < 0.3, (plant, r.F_f_hat[-1])
 
 
+def _hifi_sine(**gains):
+    """The high-fidelity ``sine`` with these line-preview gains (the defaults otherwise)."""
+    return pneumri.simulate("sine", plant="high-fidelity", gains=pneumri.LinePreviewGains(**gains))
+
+
 def test_the_line_drop_takes_effect_and_is_checked():
     """``est_line_drop``: 0 (the default) is the lossless reconstruction, bit for bit; 1
     lowers the reconstructed chamber pressure while the chamber fills (the laminar drop of
     the flow into it: positive on the extending strokes of ``sine``) and changes what the
     estimator learns; a weight outside [0, 2] or not finite is refused by name."""
-    base = pneumri.simulate("sine", plant="high-fidelity")
-    zero = pneumri.simulate(
-        "sine", plant="high-fidelity", gains=pneumri.LinePreviewGains(est_line_drop=0.0)
-    )
+    base, zero, one = _hifi_sine(), _hifi_sine(est_line_drop=0.0), _hifi_sine(est_line_drop=1.0)
     assert np.array_equal(base.x, zero.x) and np.array_equal(base.p_a_rec, zero.p_a_rec)
-    one = pneumri.simulate(
-        "sine", plant="high-fidelity", gains=pneumri.LinePreviewGains(est_line_drop=1.0)
-    )
     assert not np.array_equal(base.b_hat, one.b_hat)
     # While the piston extends fast (v > 20 mm/s; the estimator's frame is about 24 ms
     # behind), the reconstruction with the drop is below the lossless one.
@@ -397,14 +396,8 @@ def test_the_rate_gate_takes_effect_and_is_checked():
     model's friction is still learnt (b 7 N s/m, F_f 1.5 N, d_f 0 -> the default plant's 10,
     2, 1 within 15 % / 0.3 N / 0.2 N after a minute); a negative or non-finite gate is
     refused by name."""
-    base = pneumri.simulate("sine", plant="high-fidelity")
-    zero = pneumri.simulate(
-        "sine", plant="high-fidelity", gains=pneumri.LinePreviewGains(est_rate_gate=0.0)
-    )
+    base, zero, gated = _hifi_sine(), _hifi_sine(est_rate_gate=0.0), _hifi_sine(est_rate_gate=0.3)
     assert np.array_equal(base.x, zero.x) and np.array_equal(base.b_hat, zero.b_hat)
-    gated = pneumri.simulate(
-        "sine", plant="high-fidelity", gains=pneumri.LinePreviewGains(est_rate_gate=0.3)
-    )
 
     def walk(r):
         return max(
