@@ -419,3 +419,33 @@ def test_the_rate_gate_takes_effect_and_is_checked():
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(pneumri.ParameterError, match="est_rate_gate"):
             pneumri.LinePreviewGains(est_rate_gate=bad)
+
+
+def test_feedback_that_follows_the_estimate_survives_a_wrong_damping():
+    """``feedback_estimate``: 0 (the default) changes nothing, bit for bit. With a model
+    whose damping is 17x the rig's (model b 10 N s/m, rig 0.6 N s/m, F_f 0.3 N, the
+    high-fidelity plant), the feedback designed on the model's b drives the piston into an
+    end stop (over 50 mm of error); designed on the estimate b^ it settles within twice the
+    high-fidelity steady target. A weight outside [0, 1] is refused by name."""
+    base = _hifi_sine()
+    zero = _hifi_sine(feedback_estimate=0.0)
+    assert np.array_equal(base.x, zero.x) and np.array_equal(base.u, zero.u)
+    rig, model = {"b": 0.6, "F_f": 0.3}, {"b": 10.0}
+    runs = {
+        w: pneumri.simulate(
+            "sine",
+            plant="high-fidelity",
+            params=rig,
+            model=model,
+            gains=pneumri.LinePreviewGains(feedback_estimate=w),
+            record=False,
+        ).metrics
+        for w in (0.0, 1.0)
+    }
+    assert runs[0.0]["max_abs_error"] > 0.05, runs[0.0]
+    steady = scenarios.HIFI_TARGET_FACTOR * TARGETS["sine"]["steady_error"]
+    assert runs[1.0]["steady_error"] < 2 * steady, runs[1.0]
+    assert runs[1.0]["max_abs_error"] < 0.015, runs[1.0]
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(pneumri.ParameterError, match="feedback_estimate"):
+            pneumri.LinePreviewGains(feedback_estimate=bad)

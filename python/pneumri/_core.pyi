@@ -174,6 +174,7 @@ class LinePreviewGains:
     ki: float
     model_scaling: float
     model_lag: float
+    feedback_estimate: float
     omega_v: float
     est_delay: float
     est_bandwidth: float

@@ -38,7 +38,8 @@ pub fn unit(name: &str) -> Option<&'static str> {
         "preview" | "preview_lag" | "friction_preview" | "model_lag" | "est_delay"
         | "est_memory" => "s",
         "friction_width" | "est_v_min" => "m/s",
-        "impedance" | "flow_ff" | "model_scaling" | "est_prior" | "est_line_drop" => "",
+        "impedance" | "flow_ff" | "model_scaling" | "est_prior" | "est_line_drop"
+        | "feedback_estimate" => "",
         "pv_filter" => "Hz",
         "kp" => "N/m",
         "kd" | "b_spread" => "N.s/m",

@@ -48,6 +48,11 @@ named_fields! {
         /// The lag the scaling adds to the line's transit time, s: the valve's spool, the
         /// sampling and the `p_v` filter.
         model_lag = 0.01;
+        /// Weight of the estimate `b^` in the damping the feedback's design uses (0: the
+        /// model's `b`; 1: `b^`, the design redone at every step as the estimate moves;
+        /// opt-in, docs/controllers.md). With a model whose `b` is far off, the feedback
+        /// then follows what the estimator learns instead of the model's mistake.
+        feedback_estimate = 0.0;
         /// Bandwidth of the velocity estimator, rad/s (both poles of the alpha-beta filter
         /// at `exp(-omega_v T)`).
         omega_v = 615.4;
@@ -186,6 +191,7 @@ impl LinePreviewGains {
             ("model_scaling", self.model_scaling, 0.0, 3.0),
             ("model_lag", self.model_lag, 0.0, 0.1),
             ("est_line_drop", self.est_line_drop, 0.0, 2.0),
+            ("feedback_estimate", self.feedback_estimate, 0.0, 1.0),
         ] {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
                 return Err(ParameterError::new(
@@ -217,18 +223,48 @@ pub fn model_feedback(
     params: &crate::params::PlantParams,
     g: &LinePreviewGains,
 ) -> (f64, f64, f64) {
-    if g.model_scaling <= 0.0 {
-        return (g.kp, g.kd, g.ki);
+    match FeedbackDesign::new(params, g) {
+        Some(d) => d.gains(g, params.b),
+        None => (g.kp, g.kd, g.ki),
     }
-    let crossover = |p: &crate::params::PlantParams| {
-        let c = (1.4 * p.R * p.T_s).sqrt();
-        let wc = g.model_scaling / (p.L_l / c + g.model_lag);
-        (wc, wc * (p.m * wc).hypot(p.b))
-    };
-    let (w0, z0) = crossover(&crate::params::PlantParams::default());
-    let (wc, z) = crossover(params);
-    let (k, q) = (z / z0, wc / w0);
-    (g.kp * k, g.kd * k / q, g.ki * k * q)
+}
+
+/// The parts of [`model_feedback`]'s design that do not depend on the damping: the model's
+/// crossover `w_c`, the nominal loop's impedance there `|P_0^-1(j w_0)|`, the frequency
+/// ratio `q` and the mass. `None` when the feedback does not follow the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct FeedbackDesign {
+    wc: f64,
+    z0: f64,
+    q: f64,
+    m: f64,
+}
+
+impl FeedbackDesign {
+    pub(crate) fn new(params: &crate::params::PlantParams, g: &LinePreviewGains) -> Option<Self> {
+        if g.model_scaling <= 0.0 {
+            return None;
+        }
+        let crossover = |p: &crate::params::PlantParams| {
+            let c = (1.4 * p.R * p.T_s).sqrt();
+            g.model_scaling / (p.L_l / c + g.model_lag)
+        };
+        let nominal = crate::params::PlantParams::default();
+        let (w0, wc) = (crossover(&nominal), crossover(params));
+        Some(Self {
+            wc,
+            z0: w0 * (nominal.m * w0).hypot(nominal.b),
+            q: wc / w0,
+            m: params.m,
+        })
+    }
+
+    /// `(kp, kd, ki)` for the damping `b`, N s/m.
+    #[inline(always)]
+    pub(crate) fn gains(&self, g: &LinePreviewGains, b: f64) -> (f64, f64, f64) {
+        let k = self.wc * (self.m * self.wc).hypot(b) / self.z0;
+        (g.kp * k, g.kd * k / self.q, g.ki * k * self.q)
+    }
 }
 
 /// The factor the line-preview law's timing (`preview`, `friction_preview`, `est_delay`)

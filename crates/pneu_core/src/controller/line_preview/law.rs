@@ -60,6 +60,9 @@ pub(crate) struct LinePreviewLaw {
     /// `gains::model_friction_preview`).
     pub(super) tp: f64,
     pub(super) tf: f64,
+    /// The design of the feedback, kept to redo it with the estimate `b^`
+    /// (`feedback_estimate > 0`).
+    pub(super) design: Option<super::gains::FeedbackDesign>,
 }
 
 impl LinePreviewLaw {
@@ -76,6 +79,8 @@ impl LinePreviewLaw {
             ki,
             tp,
             tf: tp + super::gains::model_friction_preview(params, gains),
+            design: super::gains::FeedbackDesign::new(params, gains)
+                .filter(|_| gains.feedback_estimate > 0.0),
             valve: Valve::new(params),
             rt,
             z_c: (GAMMA_AIR * rt).sqrt() / params.A_l,
@@ -241,8 +246,16 @@ impl LinePreviewLaw {
         // Part 3's feedback, in force units.
         let e = x - x_d;
         st.e = e;
-        let f_pd = -(self.kp * e + self.kd * (v - dx_d));
-        st.force_i -= self.ki * e * dt;
+        let (kp, kd, ki) = match &self.design {
+            // The design redone for the damping the estimator has learnt.
+            Some(d) => {
+                let w = g.feedback_estimate;
+                d.gains(g, (1.0 - w) * p.b + w * st.b_hat)
+            }
+            None => (self.kp, self.kd, self.ki),
+        };
+        let f_pd = -(kp * e + kd * (v - dx_d));
+        st.force_i -= ki * e * dt;
         st.f_fb = f_pd + st.force_i;
         p_src += f_pd / p.A_a;
         st.p_src = p_src;
