@@ -736,7 +736,7 @@ def register(sub):
                    help="the seed of the excitation's multisine and of the dither (default 0)")  # fmt: skip
     p.add_argument("--fields", default=",".join(DEFAULT_FIELDS),
                    help=f"PlantParams fields to identify (default {','.join(DEFAULT_FIELDS)})")  # fmt: skip
-    p.add_argument("--out", default="rig.json", help="the commissioned model, JSON")
+    p.add_argument("--out", default="rig.json", help="the model and gains file (JSON)")
     p.add_argument("--log", default=None, metavar="LOG.csv", help="also write the log")
     p.add_argument("--plot", default=None, metavar="FIG.png", help="also save the plot")
     p.set_defaults(run=run_cli)
