@@ -33,6 +33,17 @@ pub(crate) trait LawStep {
     /// large state: one copy per step) rather than on a local copy committed when finite
     /// (a small state the compiler keeps in registers: the faster of the two there).
     const IN_PLACE: bool = false;
+    /// What a plain in-place step writes (one that neither starts, restarts nor applies a
+    /// guard action to the trusted estimates): saved before such a step instead of the
+    /// whole state, and put back when it ends non-finite.
+    type Plain: Copy;
+    /// The words a plain step writes, before it.
+    fn save_plain(st: &Self::State) -> Self::Plain;
+    /// Puts back what [`LawStep::save_plain`] saved: the state before the plain step.
+    fn restore_plain(st: &mut Self::State, saved: &Self::Plain);
+    /// [`LawStep::finite`] of the words a plain step writes (the others were finite
+    /// before it and it left them).
+    fn finite_plain(st: &Self::State) -> bool;
 }
 
 /// The frame's mutable state: counters, the last valid sample, the position filters, the
@@ -600,7 +611,19 @@ impl Frame {
             }
             u
         };
-        if L::IN_PLACE {
+        // A plain step (no start, restart or guard action) writes a small part of a large
+        // state: only that part is saved for its rollback.
+        if L::IN_PLACE && !(sample.first || sample.restart || back || commit) {
+            let saved = L::save_plain(state);
+            let u = step(state, &mut f);
+            if Self::finite(&f) && L::finite_plain(state) {
+                *frame = f;
+                u
+            } else {
+                L::restore_plain(state, &saved);
+                frame.fault_step(fault::NUMERIC)
+            }
+        } else if L::IN_PLACE {
             let backup = *state;
             let u = step(state, &mut f);
             if Self::finite(&f) && L::finite(state) {

@@ -302,6 +302,14 @@ impl LawStep for DscLaw {
     fn guard(st: &mut DscState, action: crate::controller::frame::Guard) {
         st.guard(action);
     }
+
+    // The DSC steps a local copy (`IN_PLACE` false): it saves no plain part.
+    type Plain = ();
+    fn save_plain(_: &DscState) {}
+    fn restore_plain(_: &mut DscState, _: &()) {}
+    fn finite_plain(st: &DscState) -> bool {
+        st.finite()
+    }
 }
 
 /// One step of the first-order filter `tau y' + y = ybar` discretised exactly for a held

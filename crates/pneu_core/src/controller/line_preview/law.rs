@@ -293,6 +293,23 @@ impl LawStep for LinePreviewLaw {
     fn guard(st: &mut LinePreviewState, action: crate::controller::frame::Guard) {
         st.guard(action);
     }
+
+    type Plain = super::state::PlainStep;
+
+    #[inline(always)]
+    fn save_plain(st: &LinePreviewState) -> super::state::PlainStep {
+        st.save_plain()
+    }
+
+    #[inline(always)]
+    fn restore_plain(st: &mut LinePreviewState, saved: &super::state::PlainStep) {
+        st.restore_plain(saved);
+    }
+
+    #[inline(always)]
+    fn finite_plain(st: &LinePreviewState) -> bool {
+        st.finite_plain()
+    }
 }
 
 #[cfg(test)]

@@ -155,6 +155,13 @@ impl LinePreviewState {
     /// are made.
     #[inline(always)]
     pub(crate) fn finite(&self) -> bool {
+        self.finite_plain() && self.trust.finite()
+    }
+
+    /// [`LinePreviewState::finite`] without the trusted estimates, which only a guard
+    /// action writes.
+    #[inline(always)]
+    pub(crate) fn finite_plain(&self) -> bool {
         self.info
             .iter()
             .chain(&self.info_vec)
@@ -164,7 +171,6 @@ impl LinePreviewState {
             && [self.b_hat, self.F_f_hat, self.d_f_hat, self.p_a_rec]
                 .iter()
                 .all(|v| v.is_finite())
-            && self.trust.finite()
             && (self.force_i
                 + self.a_prev
                 + self.p_star
@@ -173,6 +179,71 @@ impl LinePreviewState {
                 + self.p_v_filtered)
                 .is_finite()
     }
+
+    /// The words a plain step writes (it neither starts, restarts nor applies a guard
+    /// action): every field but the prior, the trusted estimates and the delay line, of
+    /// which it writes one sample (at `head`) and moves `head`.
+    #[inline(always)]
+    pub(crate) fn save_plain(&self) -> PlainStep {
+        PlainStep {
+            scalars: [
+                self.b_hat,
+                self.F_f_hat,
+                self.d_f_hat,
+                self.p_a_rec,
+                self.e,
+                self.force_i,
+                self.a_prev,
+                self.p_star,
+                self.p_src,
+                self.f_fb,
+                self.p_v_filtered,
+            ],
+            info: self.info,
+            info_vec: self.info_vec,
+            lp1: self.lp1,
+            lp2: self.lp2,
+            head: self.head,
+            sample: self.history.get(self.head).copied().unwrap_or(0.0),
+        }
+    }
+
+    /// Puts back what [`LinePreviewState::save_plain`] saved.
+    #[inline(always)]
+    pub(crate) fn restore_plain(&mut self, saved: &PlainStep) {
+        [
+            self.b_hat,
+            self.F_f_hat,
+            self.d_f_hat,
+            self.p_a_rec,
+            self.e,
+            self.force_i,
+            self.a_prev,
+            self.p_star,
+            self.p_src,
+            self.f_fb,
+            self.p_v_filtered,
+        ] = saved.scalars;
+        (self.info, self.info_vec, self.lp1, self.lp2) =
+            (saved.info, saved.info_vec, saved.lp1, saved.lp2);
+        self.head = saved.head;
+        if let Some(slot) = self.history.get_mut(saved.head) {
+            *slot = saved.sample;
+        }
+    }
+}
+
+/// What a plain line-preview step writes, saved before it (see
+/// [`LinePreviewState::save_plain`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlainStep {
+    scalars: [f64; 11],
+    info: [f64; 6],
+    info_vec: [f64; 3],
+    lp1: [f64; 3],
+    lp2: [f64; 3],
+    head: usize,
+    sample: f64,
 }
 
 /// The prior's information: the inverse of the start covariance `diag(b_spread^2,
