@@ -335,10 +335,14 @@ def test_command_variation_is_in_the_lumped_table(report):
 def test_report_has_the_benchmark_of_rigs_per_plant_and_controller(report, result):
     """The held-out benchmark's distribution, one row per plant and controller, in the JSON
     and the Markdown report; the ratios are the benchmark's own (median <= p90 <= worst)."""
+    from pneumri.reproduce.job import DEFAULT_GAINS_LABEL, REAL_LINE_LABEL
+
     rows = report["benchmark"]
-    assert {(r["plant"], r["controller"]) for r in rows} == {
-        (p, c) for p in ("lumped", "high-fidelity") for c in pneumri.CONTROLLER_NAMES
-    }
+    assert {(r["plant"], r["controller"], r["gains"]) for r in rows} == {
+        (p, c, DEFAULT_GAINS_LABEL)
+        for p in ("lumped", "high-fidelity")
+        for c in pneumri.CONTROLLER_NAMES
+    } | {(p, "line-preview", REAL_LINE_LABEL) for p in ("lumped", "high-fidelity")}
     for r in rows:
         assert r["split"] == "held-out" and r["cases"] == 4  # --quick: 2 rigs x 2 references
         assert r["median"] <= r["p90"] <= r["worst"]

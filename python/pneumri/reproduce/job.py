@@ -17,7 +17,7 @@ from .. import __version__, tune
 from .. import benchmark as bench
 from .._api import simulate_many
 from .._core import CONTROLLER_NAMES, DscGains, PlantParams
-from ..commissioning import acceptance
+from ..commissioning import REAL_LINE_GAINS, acceptance
 from ..scenarios import DISTURBANCE_STEP, DT, OBSERVER_INIT, REFERENCES
 from ..validation import error
 from . import experiments, figures, line_preview, report
@@ -328,16 +328,30 @@ def _run(out, gains, duration_scale, progress, robustness_plants, t_start, worke
     }
 
 
+#: The label of the shipped gains in the benchmark rows, and of the real line's options.
+DEFAULT_GAINS_LABEL = "shipped"
+REAL_LINE_LABEL = "shipped + " + ", ".join(f"{k} {v:g}" for k, v in REAL_LINE_GAINS.items())
+
+
 def _benchmark(duration_scale: float) -> list[dict[str, Any]]:
     """The distribution of the ratio to the targets on the benchmark's held-out set, per
-    plant and controller (16 rigs x 4 references; 2 x 2 with ``--quick``)."""
+    plant and controller with its shipped gains, and line-preview with the real line's
+    options (``pneumri.commissioning.REAL_LINE_GAINS``, opt-in; 16 rigs x 4 references;
+    2 x 2 with ``--quick``). Each row's ``gains`` names which."""
     n_rigs, n_refs = (16, 4) if duration_scale == 1.0 else (2, 2)
-    tables = [
-        bench.benchmark(c, plant=p, split="held-out", n_rigs=n_rigs, n_references=n_refs)
+    runs = [
+        (p, c, None, DEFAULT_GAINS_LABEL)
         for p in ("lumped", "high-fidelity")
         for c in CONTROLLER_NAMES
+    ] + [(p, "line-preview", REAL_LINE_GAINS, REAL_LINE_LABEL) for p in ("lumped", "high-fidelity")]
+    tables = [
+        bench.benchmark(c, plant=p, split="held-out", n_rigs=n_rigs, n_references=n_refs, gains=g)
+        for p, c, g, _ in runs
     ]
-    return [{k: _finite_or_none(v) for k, v in s.items()} for s in bench.summary(tables)]
+    return [
+        {**{k: _finite_or_none(v) for k, v in s.items()}, "gains": label}
+        for s, (*_, label) in zip(bench.summary(tables), runs)
+    ]
 
 
 def _benchmark_md(rows: list[dict[str, Any]], duration_scale: float) -> list[str]:
@@ -353,13 +367,23 @@ def _benchmark_md(rows: list[dict[str, Any]], duration_scale: float) -> list[str
         "sine figures on the lumped plant, 1.5x them on the high-fidelity one)"
         + (" (`--quick`: 4 cases per row)." if duration_scale != 1.0 else "."),
         "",
-        "| plant | controller | cases | median | 90th pct | worst | meet every target |",
-        "|---|---|---|---|---|---|---|",
+        "| plant | controller | gains | cases | median | 90th pct | worst | meet every target |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     fmt = lambda v: "n/a" if v is None else f"{v:.2f}"
     for r in rows:
         lines.append(
-            f"| {r['plant']} | {r['controller']} | {r['cases']} | {fmt(r['median'])} | "
-            f"{fmt(r['p90'])} | {fmt(r['worst'])} | {100 * (r['meets'] or 0):.0f} % |"
+            f"| {r['plant']} | {r['controller']} | {r['gains']} | {r['cases']} | "
+            f"{fmt(r['median'])} | {fmt(r['p90'])} | {fmt(r['worst'])} | "
+            f"{100 * (r['meets'] or 0):.0f} % |"
         )
+    lines += [
+        "",
+        (
+            f"The `{REAL_LINE_LABEL}` rows are an opt-in configuration for a rig with a "
+            "real (distributed) line: `gains=pneumri.commissioning.REAL_LINE_GAINS` on the "
+            "line-preview law, what `pneumri.commission` returns for a fit through the line "
+            '(docs/controllers.md, "The estimator started at the truth").'
+        ),
+    ]
     return lines
