@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -132,13 +133,13 @@ def main() -> None:
             f"load {os.getloadavg()[0]:.2f}"
         )
         if control:
-            ratios_w = sorted(a / b for a, b in zip(times[1], times[2]))
-            ratios_p = sorted(a / b for a, b in zip(times[1], control))
+            ratios_w = [a / b for a, b in zip(times[1], times[2])]
+            ratios_p = [a / b for a, b in zip(times[1], control)]
             print(
-                f"{plant}: per round, speed-up over 1 worker: 2 workers "
+                f"{plant}: per round, in order, speed-up over 1 worker: 2 workers "
                 f"{[round(r, 2) for r in ratios_w]}, two processes "
-                f"{[round(r, 2) for r in ratios_p]} (medians {ratios_w[len(ratios_w) // 2]:.2f}x, "
-                f"{ratios_p[len(ratios_p) // 2]:.2f}x)"
+                f"{[round(r, 2) for r in ratios_p]} (medians "
+                f"{statistics.median(ratios_w):.2f}x, {statistics.median(ratios_p):.2f}x)"
             )
 
 

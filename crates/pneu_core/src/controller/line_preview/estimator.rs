@@ -81,9 +81,9 @@ impl LinePreviewLaw {
         let q_a_old = p_v * p.A_a / self.rt * v_old;
         // The returning wave of a lossless line, less `est_line_drop` times the line's
         // laminar drop `Q_a / a(p_v)` at the chamber's flow (the drop the feedforward's
-        // `1/a` term assumes; 0 leaves the lossless reconstruction bit for bit).
-        let drop = g.est_line_drop * q_a_old / (self.k_a * p_v);
-        let p_a_old = p_v - self.z_c * (q_v - q_a_old) - drop;
+        // `1/a` term assumes): `Q_a / (k_a p_v) = A_a v / (R T_s k_a)`, a fixed multiple
+        // of the speed (0 leaves the lossless reconstruction bit for bit).
+        let p_a_old = p_v - self.z_c * (q_v - q_a_old) - self.drop_per_speed * v_old;
         st.p_a_rec = p_a_old;
         let sig = [p.A_a * p_a_old - self.load, v_old, coulomb_shape(v_old)];
         let k = self.lp_factor;
@@ -99,8 +99,6 @@ impl LinePreviewLaw {
         }
         let y = force - p.m * accel;
         let phi = [v_f, s_f, 1.0];
-        // The dead zone (`est_dead_zone`): an error the reconstruction makes by itself
-        // teaches nothing; a larger one teaches with the share beyond it.
         // The rate gate (`est_rate_gate`): while the filtered force changes fast (a valve
         // swing, a reversal) the reconstruction's timing errors dominate its data; the
         // step learns with the weight `1 / (1 + (est_rate_gate dF/dt)^2)`.
@@ -110,6 +108,8 @@ impl LinePreviewLaw {
         } else {
             1.0
         };
+        // The dead zone (`est_dead_zone`): an error the reconstruction makes by itself
+        // teaches nothing; a larger one teaches with the share beyond it.
         let weight = gate
             * if g.est_dead_zone > 0.0 {
                 let miss =

@@ -60,6 +60,9 @@ pub(crate) struct LinePreviewLaw {
     /// `gains::model_friction_preview`).
     pub(super) tp: f64,
     pub(super) tf: f64,
+    /// The estimator's line drop per unit piston speed, `est_line_drop A_a / (R T_s
+    /// k_a)`, Pa s/m.
+    pub(super) drop_per_speed: f64,
     /// The design of the feedback, kept to redo it with the estimate `b^`
     /// (`feedback_estimate > 0`).
     pub(super) design: Option<super::gains::FeedbackDesign>,
@@ -79,6 +82,8 @@ impl LinePreviewLaw {
             ki,
             tp,
             tf: tp + super::gains::model_friction_preview(params, gains),
+            drop_per_speed: gains.est_line_drop * params.A_a
+                / (rt * params.line_conductance_coeff()),
             design: super::gains::FeedbackDesign::new(params, gains)
                 .filter(|_| gains.feedback_estimate > 0.0),
             valve: Valve::new(params),

@@ -60,6 +60,26 @@ pub struct LinePreviewState {
     pub trust: Trusted<TRUSTED_WORDS>,
 }
 
+/// The scalar fields a plain step writes, in [`PlainStep::scalars`]'s order: one list for
+/// saving them (an array expression) and restoring them (an assignee).
+macro_rules! plain_scalars {
+    ($s:expr) => {
+        [
+            $s.b_hat,
+            $s.F_f_hat,
+            $s.d_f_hat,
+            $s.p_a_rec,
+            $s.e,
+            $s.force_i,
+            $s.a_prev,
+            $s.p_star,
+            $s.p_src,
+            $s.f_fb,
+            $s.p_v_filtered,
+        ]
+    };
+}
+
 impl LinePreviewState {
     /// Words of the state in a checkpoint: `LEGACY_WORDS`, then `EXT_WORDS`.
     pub const WORDS: usize = Self::LEGACY_WORDS + Self::EXT_WORDS;
@@ -186,19 +206,7 @@ impl LinePreviewState {
     #[inline(always)]
     pub(crate) fn save_plain(&self) -> PlainStep {
         PlainStep {
-            scalars: [
-                self.b_hat,
-                self.F_f_hat,
-                self.d_f_hat,
-                self.p_a_rec,
-                self.e,
-                self.force_i,
-                self.a_prev,
-                self.p_star,
-                self.p_src,
-                self.f_fb,
-                self.p_v_filtered,
-            ],
+            scalars: plain_scalars!(self),
             info: self.info,
             info_vec: self.info_vec,
             lp1: self.lp1,
@@ -211,19 +219,7 @@ impl LinePreviewState {
     /// Puts back what [`LinePreviewState::save_plain`] saved.
     #[inline(always)]
     pub(crate) fn restore_plain(&mut self, saved: &PlainStep) {
-        [
-            self.b_hat,
-            self.F_f_hat,
-            self.d_f_hat,
-            self.p_a_rec,
-            self.e,
-            self.force_i,
-            self.a_prev,
-            self.p_star,
-            self.p_src,
-            self.f_fb,
-            self.p_v_filtered,
-        ] = saved.scalars;
+        plain_scalars!(self) = saved.scalars;
         (self.info, self.info_vec, self.lp1, self.lp2) =
             (saved.info, saved.info_vec, saved.lp1, saved.lp2);
         self.head = saved.head;
